@@ -1,0 +1,12 @@
+//! CPU reference of every per-pixel stage. Each module has the same name and buffer signature as
+//! the GPU stage that must reproduce it (`shaders/<stage>.wgsl`).
+
+pub mod blend;
+pub mod describe;
+pub mod fast;
+pub mod gray;
+pub mod nms;
+pub mod orient;
+pub mod resize;
+pub mod smooth;
+pub mod warp;

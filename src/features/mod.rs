@@ -1,0 +1,1 @@
+//! Key points and descriptors (METHOD 2.2–2.4).

@@ -1,0 +1,1 @@
+//! A general Levenberg–Marquardt solver (formula 5) over a problem trait.

@@ -1,0 +1,15 @@
+//! Host-side geometry: homographies (DLT, RANSAC, refinement) and the Levenberg–Marquardt solver.
+
+pub mod homography;
+pub mod lm;
+pub mod ransac;
+pub mod refine;
+
+/// A 2-D point in pixel coordinates (centre of the top-left pixel is (0, 0)).
+pub type Point = nalgebra::Point2<f64>;
+/// A projective map of the plane, normalised so that h33 = 1 where possible.
+pub type Homography = nalgebra::Matrix3<f64>;
+
+pub use homography::{check_plausible, dlt, transfer};
+pub use ransac::{ransac_homography, RansacConfig, RansacResult};
+pub use refine::refine_homography;

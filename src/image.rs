@@ -1,0 +1,101 @@
+//! Plain image buffers shared by every stage. Row-major, no padding, top-left origin.
+//! Pixel coordinates: the centre of the top-left pixel is (0, 0), x right, y down.
+
+/// A single-channel image.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Plane<T> {
+    pub width: usize,
+    pub height: usize,
+    pub data: Vec<T>,
+}
+
+pub type Gray8 = Plane<u8>;
+pub type Gray16 = Plane<u16>;
+
+impl<T: Copy + Default> Plane<T> {
+    pub fn new(width: usize, height: usize) -> Self {
+        Plane {
+            width,
+            height,
+            data: vec![T::default(); width * height],
+        }
+    }
+
+    pub fn from_vec(width: usize, height: usize, data: Vec<T>) -> Self {
+        assert_eq!(data.len(), width * height, "plane buffer size mismatch");
+        Plane {
+            width,
+            height,
+            data,
+        }
+    }
+
+    #[inline]
+    pub fn get(&self, x: usize, y: usize) -> T {
+        self.data[y * self.width + x]
+    }
+
+    #[inline]
+    pub fn set(&mut self, x: usize, y: usize, v: T) {
+        self.data[y * self.width + x] = v;
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.width == 0 || self.height == 0
+    }
+}
+
+/// An interleaved 8-bit RGB image (R, G, B per pixel).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Rgb8 {
+    pub width: usize,
+    pub height: usize,
+    pub data: Vec<u8>,
+}
+
+impl Rgb8 {
+    pub fn new(width: usize, height: usize) -> Self {
+        Rgb8 {
+            width,
+            height,
+            data: vec![0; width * height * 3],
+        }
+    }
+
+    pub fn from_vec(width: usize, height: usize, data: Vec<u8>) -> Self {
+        assert_eq!(data.len(), width * height * 3, "rgb buffer size mismatch");
+        Rgb8 {
+            width,
+            height,
+            data,
+        }
+    }
+
+    #[inline]
+    pub fn get(&self, x: usize, y: usize) -> [u8; 3] {
+        let i = (y * self.width + x) * 3;
+        [self.data[i], self.data[i + 1], self.data[i + 2]]
+    }
+
+    #[inline]
+    pub fn set(&mut self, x: usize, y: usize, c: [u8; 3]) {
+        let i = (y * self.width + x) * 3;
+        self.data[i..i + 3].copy_from_slice(&c);
+    }
+
+    pub fn from_gray(g: &Gray8) -> Self {
+        let mut data = Vec::with_capacity(g.data.len() * 3);
+        for &v in &g.data {
+            data.extend_from_slice(&[v, v, v]);
+        }
+        Rgb8 {
+            width: g.width,
+            height: g.height,
+            data,
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.width == 0 || self.height == 0
+    }
+}

@@ -1,0 +1,1 @@
+//! The match visualisation of METHOD 2.5: both frames side by side, key points, match lines.
