@@ -4,4 +4,4 @@ pub mod palette;
 pub mod weights;
 
 pub use palette::Palette;
-pub use weights::{choose_weights, overlay_stats, GammaMode, OverlayStats, OverlayWeights};
+
