@@ -1,0 +1,113 @@
+//! Key point selection: the best K, spread over the image, in a total order.
+//!
+//! Order: score descending, then level ascending, then y, then x (all integers, so the order is
+//! total and identical on every backend). Each level gets a share of K proportional to its area
+//! (ORB's split). Within a level the image is cut into [`CELL`]-pixel cells; a first pass takes
+//! candidates in order while their cell holds fewer than `ceil(2·K_level / cells)`, so strong
+//! texture cannot take every slot, and a second pass fills what is left in order.
+use crate::cpu::nms::Candidate;
+
+pub const CELL: usize = 32;
+
+/// A candidate tagged with its level.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct LevelCandidate {
+    pub level: u8,
+    pub c: Candidate,
+}
+
+/// The total order of DESIGN §2.
+pub fn order_key(k: &LevelCandidate) -> (std::cmp::Reverse<u16>, u8, u16, u16) {
+    (std::cmp::Reverse(k.c.score), k.level, k.c.y, k.c.x)
+}
+
+/// Per-level budgets for `total` points: proportional to level area, rounded, summing to `total`.
+pub fn level_budgets(total: usize, scales: &[f64]) -> Vec<usize> {
+    let weights: Vec<f64> = scales.iter().map(|s| s * s).collect();
+    let sum: f64 = weights.iter().sum();
+    let mut out: Vec<usize> = weights.iter().map(|w| (total as f64 * w / sum).floor() as usize).collect();
+    let mut rest = total - out.iter().sum::<usize>();
+    let mut i = 0;
+    while rest > 0 && !out.is_empty() {
+        let n = out.len();
+        out[i % n] += 1;
+        rest -= 1;
+        i += 1;
+    }
+    out
+}
+
+/// Selects up to `budget` candidates of one level (`w`×`h` pixels); returns them in total order.
+pub fn select_level(mut cands: Vec<LevelCandidate>, w: usize, h: usize, budget: usize) -> Vec<LevelCandidate> {
+    cands.sort_unstable_by_key(order_key);
+    if cands.len() <= budget {
+        return cands;
+    }
+    let (cw, ch) = (w.div_ceil(CELL).max(1), h.div_ceil(CELL).max(1));
+    let quota = (2 * budget).div_ceil(cw * ch).max(1);
+    let mut per_cell = vec![0usize; cw * ch];
+    let mut taken = vec![false; cands.len()];
+    let mut n = 0;
+    for (i, k) in cands.iter().enumerate() {
+        if n == budget {
+            break;
+        }
+        let cell = (k.c.y as usize / CELL) * cw + k.c.x as usize / CELL;
+        if per_cell[cell] < quota {
+            per_cell[cell] += 1;
+            taken[i] = true;
+            n += 1;
+        }
+    }
+    for t in taken.iter_mut() {
+        if n == budget {
+            break;
+        }
+        if !*t {
+            *t = true;
+            n += 1;
+        }
+    }
+    cands
+        .into_iter()
+        .zip(taken)
+        .filter_map(|(k, t)| t.then_some(k))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cand(level: u8, score: u16, x: u16, y: u16) -> LevelCandidate {
+        LevelCandidate {
+            level,
+            c: Candidate { score, x, y },
+        }
+    }
+
+    #[test]
+    fn order_is_total() {
+        let mut v = vec![cand(0, 5, 3, 1), cand(0, 5, 1, 1), cand(1, 5, 0, 0), cand(0, 9, 9, 9), cand(0, 5, 0, 2)];
+        v.sort_by_key(order_key);
+        assert_eq!(v, vec![cand(0, 9, 9, 9), cand(0, 5, 1, 1), cand(0, 5, 3, 1), cand(0, 5, 0, 2), cand(1, 5, 0, 0)]);
+    }
+
+    #[test]
+    fn budgets_sum_to_total() {
+        let s: Vec<f64> = (0..8).map(|l| 1.2f64.powi(-l)).collect();
+        let b = level_budgets(1000, &s);
+        assert_eq!(b.iter().sum::<usize>(), 1000);
+        assert!(b[0] > b[7]);
+    }
+
+    #[test]
+    fn grid_spreads_points() {
+        // 100 strong points crowd one cell, 10 weak ones sit elsewhere: the weak ones get slots.
+        let mut v: Vec<_> = (0..100).map(|i| cand(0, 1000 - i, (i % 10) as u16, (i / 10) as u16)).collect();
+        v.extend((0..10).map(|i| cand(0, 10, 40 + 32 * i as u16, 200)));
+        let s = select_level(v, 512, 512, 20);
+        assert_eq!(s.len(), 20);
+        assert_eq!(s.iter().filter(|k| k.c.score == 10).count(), 10);
+    }
+}
