@@ -13,3 +13,9 @@ pub mod marks;
 pub mod matching;
 
 pub use error::{Error, Result};
+pub mod backend;
+pub mod pipeline;
+pub mod report;
+
+pub use backend::{BackendChoice, BackendKind};
+pub use pipeline::{ComposeOptions, Pipeline, RegisterOptions};

@@ -49,10 +49,16 @@ fn nearest(q: &Descriptor, set: &[Descriptor]) -> Option<(usize, u32, u32)> {
 }
 
 /// Matches `src` against `dst`, in src order.
-pub fn match_descriptors(src: &[Descriptor], dst: &[Descriptor], opts: &MatchOptions) -> Vec<Match> {
+pub fn match_descriptors(
+    src: &[Descriptor],
+    dst: &[Descriptor],
+    opts: &MatchOptions,
+) -> Vec<Match> {
     let forward: Vec<Option<(usize, u32, u32)>> = src.par_iter().map(|q| nearest(q, dst)).collect();
     let backward: Vec<usize> = if opts.mutual {
-        dst.par_iter().map(|q| nearest(q, src).map_or(usize::MAX, |b| b.0)).collect()
+        dst.par_iter()
+            .map(|q| nearest(q, src).map_or(usize::MAX, |b| b.0))
+            .collect()
     } else {
         Vec::new()
     };

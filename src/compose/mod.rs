@@ -4,4 +4,3 @@ pub mod palette;
 pub mod weights;
 
 pub use palette::Palette;
-

@@ -13,6 +13,12 @@ pub struct BlendParams {
 
 /// Colourises `warped` through `lut` and blends it with `rgb` where `valid` is non-zero; invalid
 /// pixels keep the RGB value. Rounds half away from zero, clamps to 0..=255.
-pub fn blend(warped: &Gray8, valid: &[u8], rgb: &Rgb8, lut: &[[u8; 3]; 256], p: &BlendParams) -> Rgb8 {
+pub fn blend(
+    warped: &Gray8,
+    valid: &[u8],
+    rgb: &Rgb8,
+    lut: &[[u8; 3]; 256],
+    p: &BlendParams,
+) -> Rgb8 {
     unimplemented!()
 }

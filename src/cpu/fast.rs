@@ -74,7 +74,9 @@ impl std::fmt::Display for CircleRule {
 impl std::str::FromStr for CircleRule {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        let bad = || format!("unknown circle rule '{s}': use count7 (paper), fast9, or countN / fastN with N in 1..=16");
+        let bad = || {
+            format!("unknown circle rule '{s}': use count7 (paper), fast9, or countN / fastN with N in 1..=16")
+        };
         let (kind, n) = if let Some(n) = s.strip_prefix("count") {
             (0, n)
         } else if let Some(n) = s.strip_prefix("fast") {
@@ -86,7 +88,11 @@ impl std::str::FromStr for CircleRule {
         if !(1..=16).contains(&n) {
             return Err(bad());
         }
-        Ok(if kind == 0 { CircleRule::Count(n) } else { CircleRule::Arc(n) })
+        Ok(if kind == 0 {
+            CircleRule::Count(n)
+        } else {
+            CircleRule::Arc(n)
+        })
     }
 }
 
@@ -227,12 +233,17 @@ mod tests {
     #[test]
     fn flat_image_has_no_key_points() {
         let img = Gray8::from_vec(20, 20, vec![50; 400]);
-        assert!(score_map(&img, 10, CircleRule::Count(7), 3).iter().all(|&s| s == 0));
+        assert!(score_map(&img, 10, CircleRule::Count(7), 3)
+            .iter()
+            .all(|&s| s == 0));
     }
 
     #[test]
     fn parse_rules() {
-        assert_eq!("count7".parse::<CircleRule>().unwrap(), CircleRule::Count(7));
+        assert_eq!(
+            "count7".parse::<CircleRule>().unwrap(),
+            CircleRule::Count(7)
+        );
         assert_eq!("fast9".parse::<CircleRule>().unwrap(), CircleRule::Arc(9));
         assert!("fast17".parse::<CircleRule>().is_err());
         assert!("harris".parse::<CircleRule>().is_err());

@@ -70,7 +70,14 @@ mod tests {
             0, 0, 0, 0,
         ];
         let c = nms(&s, 4, 4);
-        assert_eq!(c, vec![Candidate { score: 5, x: 1, y: 1 }]);
+        assert_eq!(
+            c,
+            vec![Candidate {
+                score: 5,
+                x: 1,
+                y: 1
+            }]
+        );
     }
 
     #[test]
@@ -82,7 +89,14 @@ mod tests {
             0, 0, 9,
         ];
         let c = nms(&s, 3, 3);
-        assert_eq!(c, vec![Candidate { score: 9, x: 2, y: 2 }]);
+        assert_eq!(
+            c,
+            vec![Candidate {
+                score: 9,
+                x: 2,
+                y: 2
+            }]
+        );
     }
 
     #[test]

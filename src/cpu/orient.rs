@@ -29,7 +29,10 @@ pub fn bin_directions() -> [(i32, i32); BINS] {
     let mut out = [(0, 0); BINS];
     for (b, o) in out.iter_mut().enumerate() {
         let a = std::f64::consts::TAU * b as f64 / BINS as f64;
-        *o = ((512.0 * a.cos()).round() as i32, (512.0 * a.sin()).round() as i32);
+        *o = (
+            (512.0 * a.cos()).round() as i32,
+            (512.0 * a.sin()).round() as i32,
+        );
     }
     out
 }

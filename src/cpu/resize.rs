@@ -67,7 +67,8 @@ pub fn halve(src: &Gray8) -> Gray8 {
         let r0 = &src.data[2 * y * src.width..];
         let r1 = &src.data[(2 * y + 1) * src.width..];
         for x in 0..w {
-            let s = r0[2 * x] as u32 + r0[2 * x + 1] as u32 + r1[2 * x] as u32 + r1[2 * x + 1] as u32;
+            let s =
+                r0[2 * x] as u32 + r0[2 * x + 1] as u32 + r1[2 * x] as u32 + r1[2 * x + 1] as u32;
             dst.data[y * w + x] = ((s + 2) >> 2) as u8;
         }
     }

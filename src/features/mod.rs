@@ -9,7 +9,9 @@ pub mod select;
 use crate::cpu::describe::{describe, Descriptor};
 use crate::cpu::fast::{score_map, CircleRule};
 use crate::cpu::nms::nms;
-use crate::cpu::orient::{bin_directions, disk_half_widths, moments, orientation_bin, PATCH_RADIUS};
+use crate::cpu::orient::{
+    bin_directions, disk_half_widths, moments, orientation_bin, PATCH_RADIUS,
+};
 use crate::cpu::smooth::smooth;
 use crate::image::Gray8;
 use rayon::prelude::*;
@@ -66,11 +68,21 @@ pub struct Features {
     pub descriptors: Vec<Descriptor>,
     /// Candidates that survived suppression, before selection.
     pub candidates: usize,
+    /// Milliseconds spent detecting (pyramid, circle test, suppression, selection) and describing.
+    pub detect_ms: f64,
+    pub describe_ms: f64,
 }
 
 /// Detects, orients and describes key points of `img` on the CPU.
 pub fn detect_and_describe(img: &Gray8, opts: &DetectorOptions) -> Features {
-    let levels = pyramid::build(img, opts.levels, opts.scale_factor, opts.max_side, 2 * BORDER + 1);
+    let t0 = std::time::Instant::now();
+    let levels = pyramid::build(
+        img,
+        opts.levels,
+        opts.scale_factor,
+        opts.max_side,
+        2 * BORDER + 1,
+    );
     let per_level: Vec<(Vec<LevelCandidate>, Gray8)> = levels
         .par_iter()
         .enumerate()
@@ -90,9 +102,13 @@ pub fn detect_and_describe(img: &Gray8, opts: &DetectorOptions) -> Features {
         .iter()
         .zip(&levels)
         .zip(&budgets)
-        .flat_map(|(((c, _), lev), &b)| select_level(c.clone(), lev.image.width, lev.image.height, b))
+        .flat_map(|(((c, _), lev), &b)| {
+            select_level(c.clone(), lev.image.width, lev.image.height, b)
+        })
         .collect();
     chosen.sort_unstable_by_key(order_key);
+    let detect_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let t1 = std::time::Instant::now();
 
     let half = disk_half_widths();
     let dirs = bin_directions();
@@ -104,7 +120,12 @@ pub fn detect_and_describe(img: &Gray8, opts: &DetectorOptions) -> Features {
             let (x, y) = (k.c.x as usize, k.c.y as usize);
             let (m10, m01) = moments(&lev.image, x, y, &half);
             let bin = orientation_bin(m10, m01, &dirs);
-            let d = describe(&per_level[k.level as usize].1, x, y, &pattern.rotated[bin as usize]);
+            let d = describe(
+                &per_level[k.level as usize].1,
+                x,
+                y,
+                &pattern.rotated[bin as usize],
+            );
             let (ox, oy) = lev.map.to_original(x as f64, y as f64);
             (
                 Keypoint {
@@ -125,5 +146,7 @@ pub fn detect_and_describe(img: &Gray8, opts: &DetectorOptions) -> Features {
         keypoints,
         descriptors,
         candidates,
+        detect_ms,
+        describe_ms: t1.elapsed().as_secs_f64() * 1e3,
     }
 }

@@ -47,7 +47,10 @@ impl Pattern {
         let gauss_point = |rng: &mut SplitMix64| loop {
             let (u1, u2) = (rng.next_f64(), rng.next_f64());
             let r = (-2.0 * u1.ln()).sqrt() * sigma;
-            let (x, y) = (r * (std::f64::consts::TAU * u2).cos(), r * (std::f64::consts::TAU * u2).sin());
+            let (x, y) = (
+                r * (std::f64::consts::TAU * u2).cos(),
+                r * (std::f64::consts::TAU * u2).sin(),
+            );
             if x * x + y * y <= MAX_RADIUS * MAX_RADIUS {
                 return (x, y);
             }
@@ -57,7 +60,12 @@ impl Pattern {
         while base.len() < PAIRS {
             let a = gauss_point(&mut rng);
             let b = gauss_point(&mut rng);
-            let key = [a.0.round() as i32, a.1.round() as i32, b.0.round() as i32, b.1.round() as i32];
+            let key = [
+                a.0.round() as i32,
+                a.1.round() as i32,
+                b.0.round() as i32,
+                b.1.round() as i32,
+            ];
             if (key[0] - key[2]).pow(2) + (key[1] - key[3]).pow(2) < 4 || !seen.insert(key) {
                 continue;
             }
@@ -67,7 +75,8 @@ impl Pattern {
             .map(|bin| {
                 let t = std::f64::consts::TAU * bin as f64 / BINS as f64;
                 let (s, c) = t.sin_cos();
-                let rot = |x: f64, y: f64| ((c * x - s * y).round() as i8, (s * x + c * y).round() as i8);
+                let rot =
+                    |x: f64, y: f64| ((c * x - s * y).round() as i8, (s * x + c * y).round() as i8);
                 let mut table = [[0i8; 4]; PAIRS];
                 for (dst, p) in table.iter_mut().zip(&base) {
                     let (ax, ay) = rot(p[0], p[1]);

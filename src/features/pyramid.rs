@@ -77,11 +77,20 @@ pub fn working_image(img: &Gray8, max_side: usize) -> (Gray8, LevelMap) {
 /// Level sizes: round(size / f^l); levels smaller than `min_side` are dropped.
 pub fn level_size(w: usize, h: usize, scale_factor: f64, level: usize) -> (usize, usize) {
     let k = scale_factor.powi(level as i32);
-    (((w as f64) / k).round() as usize, ((h as f64) / k).round() as usize)
+    (
+        ((w as f64) / k).round() as usize,
+        ((h as f64) / k).round() as usize,
+    )
 }
 
 /// The pyramid over the working image; each level is resampled from the previous one.
-pub fn build(img: &Gray8, levels: usize, scale_factor: f64, max_side: usize, min_side: usize) -> Vec<Level> {
+pub fn build(
+    img: &Gray8,
+    levels: usize,
+    scale_factor: f64,
+    max_side: usize,
+    min_side: usize,
+) -> Vec<Level> {
     let (work, map0) = working_image(img, max_side);
     let mut out = vec![Level {
         image: work,
@@ -95,7 +104,9 @@ pub fn build(img: &Gray8, levels: usize, scale_factor: f64, max_side: usize, min
             break;
         }
         let prev = &out[l - 1];
-        let map = prev.map.then_resample((prev.image.width, prev.image.height), (w, h));
+        let map = prev
+            .map
+            .then_resample((prev.image.width, prev.image.height), (w, h));
         let image = resize_bilinear(&prev.image, w, h);
         out.push(Level {
             image,

@@ -25,7 +25,10 @@ pub fn order_key(k: &LevelCandidate) -> (std::cmp::Reverse<u16>, u8, u16, u16) {
 pub fn level_budgets(total: usize, scales: &[f64]) -> Vec<usize> {
     let weights: Vec<f64> = scales.iter().map(|s| s * s).collect();
     let sum: f64 = weights.iter().sum();
-    let mut out: Vec<usize> = weights.iter().map(|w| (total as f64 * w / sum).floor() as usize).collect();
+    let mut out: Vec<usize> = weights
+        .iter()
+        .map(|w| (total as f64 * w / sum).floor() as usize)
+        .collect();
     let mut rest = total - out.iter().sum::<usize>();
     let mut i = 0;
     while rest > 0 && !out.is_empty() {
@@ -38,7 +41,12 @@ pub fn level_budgets(total: usize, scales: &[f64]) -> Vec<usize> {
 }
 
 /// Selects up to `budget` candidates of one level (`w`×`h` pixels); returns them in total order.
-pub fn select_level(mut cands: Vec<LevelCandidate>, w: usize, h: usize, budget: usize) -> Vec<LevelCandidate> {
+pub fn select_level(
+    mut cands: Vec<LevelCandidate>,
+    w: usize,
+    h: usize,
+    budget: usize,
+) -> Vec<LevelCandidate> {
     cands.sort_unstable_by_key(order_key);
     if cands.len() <= budget {
         return cands;
@@ -88,9 +96,24 @@ mod tests {
 
     #[test]
     fn order_is_total() {
-        let mut v = vec![cand(0, 5, 3, 1), cand(0, 5, 1, 1), cand(1, 5, 0, 0), cand(0, 9, 9, 9), cand(0, 5, 0, 2)];
+        let mut v = vec![
+            cand(0, 5, 3, 1),
+            cand(0, 5, 1, 1),
+            cand(1, 5, 0, 0),
+            cand(0, 9, 9, 9),
+            cand(0, 5, 0, 2),
+        ];
         v.sort_by_key(order_key);
-        assert_eq!(v, vec![cand(0, 9, 9, 9), cand(0, 5, 1, 1), cand(0, 5, 3, 1), cand(0, 5, 0, 2), cand(1, 5, 0, 0)]);
+        assert_eq!(
+            v,
+            vec![
+                cand(0, 9, 9, 9),
+                cand(0, 5, 1, 1),
+                cand(0, 5, 3, 1),
+                cand(0, 5, 0, 2),
+                cand(1, 5, 0, 0)
+            ]
+        );
     }
 
     #[test]
@@ -104,7 +127,9 @@ mod tests {
     #[test]
     fn grid_spreads_points() {
         // 100 strong points crowd one cell, 10 weak ones sit elsewhere: the weak ones get slots.
-        let mut v: Vec<_> = (0..100).map(|i| cand(0, 1000 - i, (i % 10) as u16, (i / 10) as u16)).collect();
+        let mut v: Vec<_> = (0..100)
+            .map(|i| cand(0, 1000 - i, (i % 10) as u16, (i / 10) as u16))
+            .collect();
         v.extend((0..10).map(|i| cand(0, 10, 40 + 32 * i as u16, 200)));
         let s = select_level(v, 512, 512, 20);
         assert_eq!(s.len(), 20);

@@ -2,6 +2,11 @@
 use super::{Homography, Point};
 
 /// Levenberg–Marquardt refinement of `h` over the correspondences flagged in `inliers`.
-pub fn refine_homography(h: &Homography, src: &[Point], dst: &[Point], inliers: &[bool]) -> Homography {
+pub fn refine_homography(
+    h: &Homography,
+    src: &[Point],
+    dst: &[Point],
+    inliers: &[bool],
+) -> Homography {
     unimplemented!()
 }

@@ -1,0 +1,124 @@
+//! The per-pixel stages behind one interface, so the pipeline never knows which backend ran them.
+use crate::compose::OverlayStats;
+use crate::cpu::blend::BlendParams;
+use crate::features::{DetectorOptions, Features};
+use crate::image::{Gray8, Rgb8};
+use crate::Result;
+
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum BackendKind {
+    Gpu,
+    Cpu,
+}
+
+/// What the user asked for: `auto` takes a hardware GPU when there is one, else the CPU.
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum BackendChoice {
+    #[default]
+    Auto,
+    Gpu,
+    Cpu,
+}
+
+impl std::str::FromStr for BackendChoice {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "auto" => Ok(BackendChoice::Auto),
+            "gpu" => Ok(BackendChoice::Gpu),
+            "cpu" => Ok(BackendChoice::Cpu),
+            _ => Err(format!("unknown backend '{s}': use auto, gpu or cpu")),
+        }
+    }
+}
+
+/// The composite and the statistics its weights were chosen from.
+pub struct Composite {
+    pub image: Rgb8,
+    pub stats: OverlayStats,
+    pub params: BlendParams,
+}
+
+pub trait Backend: Send + Sync {
+    fn kind(&self) -> BackendKind;
+    /// The adapter's name as the report shows it.
+    fn adapter(&self) -> String;
+    fn features(&self, img: &Gray8, opts: &DetectorOptions) -> Result<Features>;
+    /// Warps `thermal` into the `rgb` frame with `h_inv` (RGB px -> thermal px), colours it with
+    /// `lut`, measures the overlap, asks `weights` for the blend parameters and blends.
+    fn compose(
+        &self,
+        thermal: &Gray8,
+        rgb: &Rgb8,
+        h_inv: &[f32; 9],
+        lut: &[[u8; 3]; 256],
+        weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
+    ) -> Result<Composite>;
+}
+
+/// The CPU reference of every stage.
+pub struct CpuBackend;
+
+impl Backend for CpuBackend {
+    fn kind(&self) -> BackendKind {
+        BackendKind::Cpu
+    }
+
+    fn adapter(&self) -> String {
+        format!("cpu reference ({} threads)", rayon::current_num_threads())
+    }
+
+    fn features(&self, img: &Gray8, opts: &DetectorOptions) -> Result<Features> {
+        Ok(crate::features::detect_and_describe(img, opts))
+    }
+
+    fn compose(
+        &self,
+        thermal: &Gray8,
+        rgb: &Rgb8,
+        h_inv: &[f32; 9],
+        lut: &[[u8; 3]; 256],
+        weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
+    ) -> Result<Composite> {
+        let (warped, valid) =
+            crate::cpu::warp::warp_bilinear(thermal, h_inv, rgb.width, rgb.height);
+        let stats = crate::compose::overlay_stats(&warped, &valid, rgb, lut);
+        let params = weights(&stats)?;
+        let image = crate::cpu::blend::blend(&warped, &valid, rgb, lut, &params);
+        Ok(Composite {
+            image,
+            stats,
+            params,
+        })
+    }
+}
+
+/// Resolves the user's choice (and `IRFUSE_BACKEND` when the choice is `auto`).
+pub fn select(choice: BackendChoice) -> Result<Box<dyn Backend>> {
+    let choice = match (choice, std::env::var("IRFUSE_BACKEND")) {
+        (BackendChoice::Auto, Ok(v)) if !v.is_empty() => {
+            v.parse().map_err(crate::Error::InvalidInput)?
+        }
+        (c, _) => c,
+    };
+    match choice {
+        BackendChoice::Cpu | BackendChoice::Auto => Ok(Box::new(CpuBackend)),
+        BackendChoice::Gpu => Err(crate::Error::InvalidInput(
+            "the GPU backend is not available in this build; use --backend cpu".into(),
+        )),
+    }
+}

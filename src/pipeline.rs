@@ -1,0 +1,434 @@
+//! The pipeline of METHOD Block 2: key points on both frames, matching, robust homography, then
+//! warp, palette and weighted overlay. The per-pixel stages run on a [`Backend`].
+use crate::backend::{self, Backend, BackendChoice};
+use crate::compose::{choose_weights, GammaMode, OverlayStats, Palette};
+use crate::features::{DetectorOptions, Features, Keypoint};
+use crate::geometry::{self, Homography, Point, RansacConfig};
+use crate::image::{Gray8, Rgb8};
+use crate::matching::{match_descriptors, Match, MatchOptions};
+use crate::report::{self, ErrorStats, OverlayReport, Report, SrcDst, Timings};
+use crate::{Error, Result};
+use std::time::Instant;
+
+/// How a registration was obtained (the report's `registration` field).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RegistrationPath {
+    Features,
+    Prior,
+    FeaturesAndPrior,
+}
+
+impl RegistrationPath {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RegistrationPath::Features => "features",
+            RegistrationPath::Prior => "prior",
+            RegistrationPath::FeaturesAndPrior => "features+prior",
+        }
+    }
+}
+
+/// A known thermal -> RGB mapping (calibration, camera metadata, a previous frame).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Prior {
+    pub homography: Homography,
+    pub source: String,
+}
+
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RegisterOptions {
+    pub detector: DetectorOptions,
+    pub matching: MatchOptions,
+    #[serde(skip)]
+    pub ransac: RansacConfig,
+    /// RANSAC threshold in working-resolution pixels of the destination.
+    pub ransac_threshold_px: f64,
+    /// Fewer inliers than this is a failure: chance consensus among wrong matches stays below it.
+    pub min_inliers: usize,
+    /// Inliers / matches below this is a failure.
+    pub min_inlier_ratio: f64,
+    #[serde(skip)]
+    pub prior: Option<Prior>,
+    /// Use the prior when features fail (instead of failing).
+    pub fallback_prior: bool,
+}
+
+impl Default for RegisterOptions {
+    fn default() -> Self {
+        RegisterOptions {
+            detector: DetectorOptions::default(),
+            matching: MatchOptions::default(),
+            ransac: RansacConfig::default(),
+            ransac_threshold_px: 2.5,
+            min_inliers: 15,
+            min_inlier_ratio: 0.1,
+            prior: None,
+            fallback_prior: false,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ComposeOptions {
+    /// A fixed α (0..=1); None chooses it by equal contributed variance.
+    pub alpha: Option<f64>,
+    #[serde(serialize_with = "ser_display")]
+    pub gamma: GammaMode,
+    pub palette: Palette,
+}
+
+fn ser_display<S: serde::Serializer, T: std::fmt::Debug>(
+    v: &T,
+    s: S,
+) -> std::result::Result<S::Ok, S::Error> {
+    s.serialize_str(&format!("{v:?}").to_lowercase())
+}
+
+impl Default for ComposeOptions {
+    fn default() -> Self {
+        ComposeOptions {
+            alpha: None,
+            gamma: GammaMode::Balanced,
+            palette: Palette::Iron,
+        }
+    }
+}
+
+/// Everything known about one registration, for the report and the match drawing.
+#[derive(Clone, Debug)]
+pub struct Registration {
+    pub homography: Homography,
+    pub path: RegistrationPath,
+    pub note: Option<String>,
+    pub src: Features,
+    pub dst: Features,
+    pub matches: Vec<Match>,
+    pub inliers: Vec<bool>,
+    pub inlier_count: usize,
+    pub errors: ErrorStats,
+    pub timings: Timings,
+}
+
+/// A failed registration still carries what was measured, so the report can say why.
+#[derive(Clone, Debug)]
+pub struct FailedRegistration {
+    pub reason: String,
+    pub partial: Registration,
+}
+
+pub struct Pipeline {
+    backend: Box<dyn Backend>,
+}
+
+impl Pipeline {
+    pub fn new(choice: BackendChoice) -> Result<Pipeline> {
+        Ok(Pipeline {
+            backend: backend::select(choice)?,
+        })
+    }
+
+    pub fn with_backend(backend: Box<dyn Backend>) -> Pipeline {
+        Pipeline { backend }
+    }
+
+    pub fn backend(&self) -> &dyn Backend {
+        self.backend.as_ref()
+    }
+
+    /// Estimates H mapping `src` pixels to `dst` pixels (METHOD 2.2–2.6).
+    pub fn register(
+        &self,
+        src: &Gray8,
+        dst: &Gray8,
+        opts: &RegisterOptions,
+    ) -> std::result::Result<Registration, FailedRegistration> {
+        let mut timings = Timings::default();
+        let empty = |reason: String, timings: Timings| FailedRegistration {
+            reason,
+            partial: Registration {
+                homography: Homography::identity(),
+                path: RegistrationPath::Features,
+                note: None,
+                src: Features::default(),
+                dst: Features::default(),
+                matches: Vec::new(),
+                inliers: Vec::new(),
+                inlier_count: 0,
+                errors: ErrorStats::default(),
+                timings,
+            },
+        };
+        let (fs, fd) = match (
+            self.backend.features(src, &opts.detector),
+            self.backend.features(dst, &opts.detector),
+        ) {
+            (Ok(a), Ok(b)) => (a, b),
+            (Err(e), _) | (_, Err(e)) => return Err(empty(e.to_string(), timings)),
+        };
+        timings.detect = fs.detect_ms + fd.detect_ms;
+        timings.describe = fs.describe_ms + fd.describe_ms;
+
+        let t = Instant::now();
+        let matches = match_descriptors(&fs.descriptors, &fd.descriptors, &opts.matching);
+        timings.matching = ms(t);
+
+        let t = Instant::now();
+        let outcome = estimate(&fs.keypoints, &fd.keypoints, &matches, src, dst, opts);
+        timings.homography = ms(t);
+
+        let mut reg = Registration {
+            homography: Homography::identity(),
+            path: RegistrationPath::Features,
+            note: None,
+            src: fs,
+            dst: fd,
+            matches,
+            inliers: Vec::new(),
+            inlier_count: 0,
+            errors: ErrorStats::default(),
+            timings,
+        };
+        match outcome {
+            Ok(est) => {
+                reg.homography = est.h;
+                reg.inliers = est.inliers;
+                reg.inlier_count = est.inlier_count;
+                reg.errors = est.errors;
+                if let Some(prior) = &opts.prior {
+                    reg.path = RegistrationPath::FeaturesAndPrior;
+                    reg.note = Some(format!(
+                        "features agree with the {} prior to {:.1} px",
+                        prior.source,
+                        corner_distance(
+                            &reg.homography,
+                            &prior.homography,
+                            (src.width, src.height)
+                        )
+                    ));
+                }
+                Ok(reg)
+            }
+            Err((reason, inliers, count)) => {
+                reg.inliers = inliers;
+                reg.inlier_count = count;
+                match (&opts.prior, opts.fallback_prior) {
+                    (Some(prior), true) => {
+                        reg.homography = prior.homography;
+                        reg.path = RegistrationPath::Prior;
+                        reg.note = Some(format!(
+                            "features failed ({reason}); using the {} prior",
+                            prior.source
+                        ));
+                        Ok(reg)
+                    }
+                    _ => Err(FailedRegistration {
+                        reason,
+                        partial: reg,
+                    }),
+                }
+            }
+        }
+    }
+
+    /// Warps `thermal` into the `rgb` frame with `h` (thermal px -> RGB px) and blends (2.7–2.10).
+    pub fn compose(
+        &self,
+        thermal: &Gray8,
+        rgb: &Rgb8,
+        h: &Homography,
+        opts: &ComposeOptions,
+    ) -> Result<(crate::backend::Composite, OverlayReport)> {
+        let h_inv = inverse_f32(h)
+            .ok_or_else(|| Error::Processing("the homography is not invertible".into()))?;
+        let lut = opts.palette.lut();
+        let weights =
+            |s: &OverlayStats| Ok(choose_weights(s, opts.alpha, opts.gamma)?.blend_params());
+        let c = self.backend.compose(thermal, rgb, &h_inv, &lut, &weights)?;
+        let w = choose_weights(&c.stats, opts.alpha, opts.gamma)?;
+        let rep = OverlayReport {
+            alpha: w.alpha,
+            beta: w.beta,
+            gamma: w.gamma,
+            mean_warped: c.stats.mean_warped,
+            mean_rgb: c.stats.mean_rgb,
+            std_warped: c.stats.std_warped,
+            std_rgb: c.stats.std_rgb,
+            valid_fraction: c.stats.valid_pixels as f64 / (rgb.width * rgb.height).max(1) as f64,
+            gamma_mode: format!("{:?}", opts.gamma).to_lowercase(),
+            alpha_rule: w.alpha_rule.to_string(),
+            palette: opts.palette.to_string(),
+        };
+        Ok((c, rep))
+    }
+
+    /// The report skeleton for a registration (success or failure).
+    pub fn report(
+        &self,
+        reg: &Registration,
+        failed: Option<&str>,
+        opts: serde_json::Value,
+    ) -> Report {
+        Report {
+            homography: report::matrix_rows(&reg.homography),
+            registration: match failed {
+                Some(_) => "failed".into(),
+                None => reg.path.as_str().into(),
+            },
+            registration_note: failed.map(str::to_string).or_else(|| reg.note.clone()),
+            keypoints: SrcDst {
+                src: reg.src.keypoints.len(),
+                dst: reg.dst.keypoints.len(),
+            },
+            matches: reg.matches.len(),
+            inliers: reg.inlier_count,
+            reprojection_error_px: reg.errors.clone(),
+            overlay: None,
+            backend: report::BackendReport {
+                kind: self.backend.kind(),
+                adapter: self.backend.adapter(),
+            },
+            timings_ms: reg.timings.clone(),
+            inputs: Default::default(),
+            options: opts,
+        }
+    }
+}
+
+struct Estimate {
+    h: Homography,
+    inliers: Vec<bool>,
+    inlier_count: usize,
+    errors: ErrorStats,
+}
+
+type EstimateError = (String, Vec<bool>, usize);
+
+fn estimate(
+    ks: &[Keypoint],
+    kd: &[Keypoint],
+    matches: &[Match],
+    src: &Gray8,
+    dst: &Gray8,
+    opts: &RegisterOptions,
+) -> std::result::Result<Estimate, EstimateError> {
+    if matches.len() < 4 {
+        return Err((
+            format!(
+                "only {} matches between the images (need at least 4)",
+                matches.len()
+            ),
+            vec![false; matches.len()],
+            0,
+        ));
+    }
+    let ps: Vec<Point> = matches
+        .iter()
+        .map(|m| Point::new(ks[m.src].x, ks[m.src].y))
+        .collect();
+    let pd: Vec<Point> = matches
+        .iter()
+        .map(|m| Point::new(kd[m.dst].x, kd[m.dst].y))
+        .collect();
+    // The threshold is set at the working resolution, where key points are located.
+    let dst_scale =
+        (dst.width.max(dst.height) as f64 / opts.detector.max_side.max(1) as f64).max(1.0);
+    let cfg = RansacConfig {
+        threshold_px: opts.ransac_threshold_px * dst_scale,
+        ..opts.ransac.clone()
+    };
+    let Some(r) = geometry::ransac_homography(&ps, &pd, &cfg) else {
+        return Err((
+            format!("no consistent homography among {} matches", matches.len()),
+            vec![false; matches.len()],
+            0,
+        ));
+    };
+    let h = geometry::refine_homography(&r.homography, &ps, &pd, &r.inliers);
+    // Re-label inliers under the refined H with the same threshold.
+    let errs = geometry::homography::reprojection_errors(&h, &ps, &pd);
+    let inliers: Vec<bool> = errs.iter().map(|&e| e <= cfg.threshold_px).collect();
+    let count = inliers.iter().filter(|&&b| b).count();
+    let ratio = count as f64 / matches.len() as f64;
+    if count < opts.min_inliers {
+        return Err((
+            format!(
+                "only {count} inliers of {} matches (need {})",
+                matches.len(),
+                opts.min_inliers
+            ),
+            inliers,
+            count,
+        ));
+    }
+    if ratio < opts.min_inlier_ratio {
+        return Err((
+            format!("inlier ratio {ratio:.3} below {:.3}", opts.min_inlier_ratio),
+            inliers,
+            count,
+        ));
+    }
+    if let Err(why) =
+        geometry::check_plausible(&h, (src.width, src.height), (dst.width, dst.height))
+    {
+        return Err((format!("implausible homography: {why}"), inliers, count));
+    }
+    let mut inl: Vec<f64> = errs
+        .iter()
+        .zip(&inliers)
+        .filter_map(|(&e, &i)| i.then_some(e))
+        .collect();
+    inl.sort_by(|a, b| a.total_cmp(b));
+    let rms = (inl.iter().map(|e| e * e).sum::<f64>() / inl.len().max(1) as f64).sqrt();
+    let median = if inl.is_empty() {
+        0.0
+    } else {
+        inl[inl.len() / 2]
+    };
+    Ok(Estimate {
+        h,
+        inliers,
+        inlier_count: count,
+        errors: ErrorStats { rms, median },
+    })
+}
+
+/// Mean distance between the images of `size`'s corners under two homographies.
+pub fn corner_distance(a: &Homography, b: &Homography, size: (usize, usize)) -> f64 {
+    let (w, h) = (size.0 as f64 - 1.0, size.1 as f64 - 1.0);
+    let corners = [
+        Point::new(0.0, 0.0),
+        Point::new(w, 0.0),
+        Point::new(w, h),
+        Point::new(0.0, h),
+    ];
+    let mut sum = 0.0;
+    for c in &corners {
+        match (geometry::transfer(a, c), geometry::transfer(b, c)) {
+            (Some(p), Some(q)) => sum += (p - q).norm(),
+            _ => return f64::INFINITY,
+        }
+    }
+    sum / 4.0
+}
+
+/// H⁻¹ in f32, scaled so its last element is 1 where possible (the warp stage's input).
+pub fn inverse_f32(h: &Homography) -> Option<[f32; 9]> {
+    let inv = h.try_inverse()?;
+    let s = if inv[(2, 2)].abs() > 1e-12 {
+        inv[(2, 2)]
+    } else {
+        inv.norm()
+    };
+    let inv = inv / s;
+    let mut out = [0f32; 9];
+    for r in 0..3 {
+        for c in 0..3 {
+            out[r * 3 + c] = inv[(r, c)] as f32;
+        }
+    }
+    out.iter().all(|v| v.is_finite()).then_some(out)
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}

@@ -1,0 +1,92 @@
+//! The report JSON of DESIGN §3. Field names are a contract: tests and users rely on them.
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Report {
+    /// Thermal (SRC) px -> RGB (DST) px, h33 = 1.
+    pub homography: [[f64; 3]; 3],
+    /// "features" | "prior" | "features+prior" | "failed".
+    pub registration: String,
+    /// Why registration failed or fell back; absent on a clean success.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub registration_note: Option<String>,
+    pub keypoints: SrcDst,
+    pub matches: usize,
+    pub inliers: usize,
+    pub reprojection_error_px: ErrorStats,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub overlay: Option<OverlayReport>,
+    pub backend: BackendReport,
+    pub timings_ms: Timings,
+    pub inputs: Inputs,
+    pub options: serde_json::Value,
+}
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct SrcDst {
+    pub src: usize,
+    pub dst: usize,
+}
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct ErrorStats {
+    pub rms: f64,
+    pub median: f64,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct OverlayReport {
+    pub alpha: f64,
+    pub beta: f64,
+    pub gamma: f64,
+    pub mean_warped: f64,
+    pub mean_rgb: f64,
+    pub std_warped: f64,
+    pub std_rgb: f64,
+    pub valid_fraction: f64,
+    pub gamma_mode: String,
+    pub alpha_rule: String,
+    pub palette: String,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct BackendReport {
+    pub kind: crate::backend::BackendKind,
+    pub adapter: String,
+}
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Timings {
+    pub decode: f64,
+    pub detect: f64,
+    pub describe: f64,
+    #[serde(rename = "match")]
+    pub matching: f64,
+    pub homography: f64,
+    pub warp_blend: f64,
+    pub total: f64,
+}
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Inputs {
+    pub src: String,
+    pub dst: String,
+    pub src_size: [usize; 2],
+    pub dst_size: [usize; 2],
+}
+
+impl Report {
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("report serialises") + "\n"
+    }
+}
+
+pub fn matrix_rows(h: &crate::geometry::Homography) -> [[f64; 3]; 3] {
+    let mut out = [[0.0; 3]; 3];
+    for (r, row) in out.iter_mut().enumerate() {
+        for (c, v) in row.iter_mut().enumerate() {
+            *v = h[(r, c)];
+        }
+    }
+    out
+}
