@@ -19,3 +19,4 @@ pub mod report;
 
 pub use backend::{BackendChoice, BackendKind};
 pub use pipeline::{ComposeOptions, Pipeline, RegisterOptions};
+pub mod eval;

@@ -1,1 +1,7 @@
-fn main() {}
+//! The `irfuse` command line. No algorithm lives here: every command calls the library.
+
+mod cli;
+
+fn main() {
+    std::process::exit(cli::run());
+}

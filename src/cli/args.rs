@@ -1,0 +1,205 @@
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use irfuse::compose::{GammaMode, Palette};
+use irfuse::cpu::fast::CircleRule;
+use irfuse::BackendChoice;
+use std::path::PathBuf;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "irfuse",
+    version,
+    about = "Register and fuse thermal (LWIR) and RGB frames for wind-turbine-blade inspection"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Register a thermal frame onto an RGB frame and write the composite R = α·I_w + β·I_2 + γ.
+    Fuse(FuseArgs),
+    /// Estimate the homography mapping SRC pixels to DST pixels (any two images).
+    Register(RegisterArgs),
+    /// Run `fuse` on the bundled sample pairs into out/demo/.
+    Demo(DemoArgs),
+    /// Score registration on a set of pairs with known homographies (TRUTH.json).
+    EvalRegister(EvalArgs),
+    /// Write synthetic pairs (real photos moved by random homographies) and their TRUTH.json.
+    SynthPairs(SynthArgs),
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct MethodArgs {
+    /// Circle test rule: count7 (the paper: at least 7 of 16 differ by more than τ) or fast9
+    /// (9 contiguous); countN / fastN for other N.
+    #[arg(long, default_value = "count7", value_parser = parse_rule)]
+    pub rule: CircleRule,
+    /// Threshold τ of the circle test, in gray levels.
+    #[arg(long, default_value_t = 20)]
+    pub threshold: u8,
+    /// Key points kept per image (K).
+    #[arg(long, default_value_t = 1500)]
+    pub keypoints: usize,
+    /// Pyramid levels.
+    #[arg(long, default_value_t = 8)]
+    pub levels: usize,
+    /// Pyramid scale factor between levels.
+    #[arg(long, default_value_t = 1.2)]
+    pub scale_factor: f64,
+    /// Working resolution: each image's longer side is first reduced to at most this.
+    #[arg(long, default_value_t = 1024)]
+    pub max_side: usize,
+    /// Ratio test on Hamming distances (best < ratio · second best).
+    #[arg(long, default_value_t = 0.85)]
+    pub ratio: f32,
+    /// Disable the mutual nearest-neighbour check.
+    #[arg(long)]
+    pub no_mutual: bool,
+    /// Largest accepted Hamming distance (of 256 bits).
+    #[arg(long, default_value_t = 80)]
+    pub max_distance: u32,
+    /// RANSAC inlier threshold in working-resolution pixels.
+    #[arg(long, default_value_t = 2.5)]
+    pub ransac_threshold: f64,
+    /// Fewest inliers accepted as a registration.
+    #[arg(long, default_value_t = 15)]
+    pub min_inliers: usize,
+    /// Seed of the RANSAC sampler.
+    #[arg(long, default_value_t = 0x1f05e)]
+    pub seed: u64,
+    /// A prior homography (JSON with a "homography" 3×3 field, thermal px -> RGB px).
+    #[arg(long)]
+    pub prior: Option<PathBuf>,
+    /// What to do when features fail: `none` (exit 1) or `prior` (use --prior and say so).
+    #[arg(long, value_enum, default_value_t = Fallback::None)]
+    pub fallback: Fallback,
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Fallback {
+    None,
+    Prior,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct ComposeArgs {
+    /// Fixed weight α of the warped thermal image (β = 1 − α); default: equal contributed variance.
+    #[arg(long)]
+    pub alpha: Option<f64>,
+    /// Offset γ: `balanced` (both images balanced to the common mean), `paper` (formula 16 as
+    /// printed, saturates), or a number (plain weighted sum plus that offset).
+    #[arg(long, default_value = "balanced", value_parser = parse_gamma)]
+    pub gamma: GammaMode,
+    /// Thermal palette.
+    #[arg(long, default_value = "iron", value_parser = parse_palette)]
+    pub palette: Palette,
+}
+
+#[derive(Args, Debug)]
+pub struct FuseArgs {
+    /// The RGB (visible) frame: the composite is in its geometry.
+    #[arg(long)]
+    pub rgb: PathBuf,
+    /// The thermal frame (8- or 16-bit PNG/TIFF, or JPEG).
+    #[arg(long)]
+    pub thermal: PathBuf,
+    /// Output composite (.png, .jpg or .tif).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Write the report JSON here.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Draw both frames with key points and matches here.
+    #[arg(long)]
+    pub matches: Option<PathBuf>,
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
+    #[command(flatten)]
+    pub method: MethodArgs,
+    #[command(flatten)]
+    pub compose: ComposeArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct RegisterArgs {
+    pub src: PathBuf,
+    pub dst: PathBuf,
+    /// Write the report JSON here.
+    #[arg(long)]
+    pub report: PathBuf,
+    /// Draw both images with key points and matches here.
+    #[arg(long)]
+    pub matches: Option<PathBuf>,
+    /// Also write SRC warped into DST's frame here.
+    #[arg(long)]
+    pub warped: Option<PathBuf>,
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
+    #[command(flatten)]
+    pub method: MethodArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// Where to write the results.
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// Folder of sample pairs (one sub-folder per pair with thermal.*, rgb.*, optional prior.json).
+    #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/pairs"))]
+    pub assets: PathBuf,
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
+}
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// TRUTH.json listing pairs (paths relative to it) and their true homographies.
+    pub truth: PathBuf,
+    /// Measure errors in destination (`dst`) or source (`src`) pixels.
+    #[arg(long, value_enum, default_value_t = irfuse::eval::ErrorUnit::Dst)]
+    pub unit: irfuse::eval::ErrorUnit,
+    /// A reported success with an error above this is a false success.
+    #[arg(long, default_value_t = 6.0)]
+    pub false_success_px: f64,
+    /// Write the full per-pair results here as JSON.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
+    #[command(flatten)]
+    pub method: MethodArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct SynthArgs {
+    /// Source photos.
+    #[arg(required = true)]
+    pub images: Vec<PathBuf>,
+    /// Output folder (pairs and TRUTH.json).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Number of pairs (source photos are reused in turn).
+    #[arg(long, default_value_t = 20)]
+    pub count: usize,
+    #[arg(long, default_value_t = 2024)]
+    pub seed: u64,
+    /// Corner displacement, as a fraction of the image size.
+    #[arg(long, default_value_t = 0.2)]
+    pub corner_jitter: f64,
+    /// Largest rotation in degrees.
+    #[arg(long, default_value_t = 20.0)]
+    pub rotation: f64,
+}
+
+fn parse_rule(s: &str) -> Result<CircleRule, String> {
+    s.parse()
+}
+
+fn parse_gamma(s: &str) -> Result<GammaMode, String> {
+    s.parse::<GammaMode>().map_err(|e| e.to_string())
+}
+
+fn parse_palette(s: &str) -> Result<Palette, String> {
+    s.parse::<Palette>().map_err(|e| e.to_string())
+}

@@ -1,0 +1,417 @@
+use super::args::*;
+use irfuse::eval::{self, PairScore, TruthSet};
+
+use irfuse::image::{Gray8, Rgb8};
+use irfuse::io::{read, write};
+use irfuse::pipeline::{FailedRegistration, Pipeline, Prior, RegisterOptions, Registration};
+use irfuse::report::{Inputs, Report};
+use irfuse::{ComposeOptions, Error, Result};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+pub fn dispatch(cli: Cli) -> Result<i32> {
+    match cli.command {
+        Command::Fuse(a) => fuse(&a),
+        Command::Register(a) => register(&a),
+        Command::Demo(a) => demo(&a),
+        Command::EvalRegister(a) => eval_register(&a),
+        Command::SynthPairs(a) => synth(&a),
+    }
+}
+
+pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
+    let mut o = RegisterOptions::default();
+    o.detector.rule = m.rule;
+    o.detector.threshold = m.threshold;
+    o.detector.max_keypoints = m.keypoints;
+    o.detector.levels = m.levels;
+    o.detector.scale_factor = m.scale_factor;
+    o.detector.max_side = m.max_side;
+    o.matching.ratio = m.ratio;
+    o.matching.mutual = !m.no_mutual;
+    o.matching.max_distance = m.max_distance;
+    o.ransac_threshold_px = m.ransac_threshold;
+    o.ransac.seed = m.seed;
+    o.min_inliers = m.min_inliers;
+    if !(m.scale_factor > 1.0 && m.scale_factor < 4.0) {
+        return Err(Error::InvalidInput(format!(
+            "--scale-factor {} must be in (1, 4)",
+            m.scale_factor
+        )));
+    }
+    if m.keypoints == 0 || m.levels == 0 || m.max_side < 64 {
+        return Err(Error::InvalidInput(
+            "--keypoints and --levels must be positive, --max-side at least 64".into(),
+        ));
+    }
+    if let Some(p) = &m.prior {
+        o.prior = Some(load_prior(p)?);
+    }
+    o.fallback_prior = m.fallback == Fallback::Prior;
+    if o.fallback_prior && o.prior.is_none() {
+        return Err(Error::InvalidInput(
+            "--fallback prior needs a prior (--prior FILE)".into(),
+        ));
+    }
+    Ok(o)
+}
+
+/// A prior file: any JSON object with a 3×3 "homography" (a report or a TRUTH pair will do).
+fn load_prior(path: &Path) -> Result<Prior> {
+    #[derive(serde::Deserialize)]
+    struct P {
+        homography: [[f64; 3]; 3],
+        source: Option<String>,
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let p: P = serde_json::from_str(&text)
+        .map_err(|e| Error::InvalidInput(format!("{}: not a prior file: {e}", path.display())))?;
+    let h = eval::to_matrix(&p.homography);
+    if !h.iter().all(|v| v.is_finite()) || h.determinant().abs() < 1e-12 {
+        return Err(Error::InvalidInput(format!(
+            "{}: the prior homography is singular or not finite",
+            path.display()
+        )));
+    }
+    Ok(Prior {
+        homography: h / h[(2, 2)],
+        source: p
+            .source
+            .unwrap_or_else(|| format!("file {}", path.display())),
+    })
+}
+
+fn compose_options(c: &ComposeArgs) -> Result<ComposeOptions> {
+    if let Some(a) = c.alpha {
+        if !(0.0..=1.0).contains(&a) {
+            return Err(Error::InvalidInput(format!(
+                "--alpha {a} must be within 0..=1"
+            )));
+        }
+    }
+    Ok(ComposeOptions {
+        alpha: c.alpha,
+        gamma: c.gamma,
+        palette: c.palette,
+    })
+}
+
+fn options_json(reg: &RegisterOptions, comp: Option<&ComposeOptions>) -> serde_json::Value {
+    let mut v = serde_json::json!({ "register": reg });
+    if let Some(c) = comp {
+        v["compose"] = serde_json::to_value(c).unwrap_or_default();
+    }
+    v
+}
+
+fn write_report(path: &Path, report: &Report) -> Result<()> {
+    write::write_bytes_atomic(path, report.to_json().as_bytes())
+}
+
+fn write_matches(path: &Path, src: &Rgb8, dst: &Rgb8, reg: &Registration) -> Result<()> {
+    let sp: Vec<(f32, f32)> = reg
+        .src
+        .keypoints
+        .iter()
+        .map(|k| (k.x as f32, k.y as f32))
+        .collect();
+    let dp: Vec<(f32, f32)> = reg
+        .dst
+        .keypoints
+        .iter()
+        .map(|k| (k.x as f32, k.y as f32))
+        .collect();
+    let pairs: Vec<(usize, usize)> = reg.matches.iter().map(|m| (m.src, m.dst)).collect();
+    let mut inl = reg.inliers.clone();
+    inl.resize(pairs.len(), false);
+    let img = irfuse::marks::draw_matches(src, dst, &sp, &dp, &pairs, &inl);
+    write::write_image_atomic(path, &img)
+}
+
+fn split(
+    r: std::result::Result<Registration, FailedRegistration>,
+) -> (Registration, Option<String>) {
+    match r {
+        Ok(reg) => (reg, None),
+        Err(f) => (f.partial, Some(f.reason)),
+    }
+}
+
+fn fuse(a: &FuseArgs) -> Result<i32> {
+    let t_total = Instant::now();
+    let inputs = [a.rgb.as_path(), a.thermal.as_path()];
+    for out in [Some(&a.output), a.report.as_ref(), a.matches.as_ref()]
+        .into_iter()
+        .flatten()
+    {
+        write::ensure_distinct(out, &inputs)?;
+    }
+    let reg_opts = register_options(&a.method)?;
+    let comp_opts = compose_options(&a.compose)?;
+    let pipeline = Pipeline::new(a.backend)?;
+
+    let t = Instant::now();
+    let rgb = read::load_rgb(&a.rgb)?;
+    let thermal = read::load_thermal(&a.thermal)?;
+    let decode_ms = t.elapsed().as_secs_f64() * 1e3;
+    let rgb_gray = irfuse::cpu::gray::gray_of(&rgb);
+
+    let (reg, failed) = split(pipeline.register(&thermal.gray, &rgb_gray, &reg_opts));
+    let mut report = pipeline.report(
+        &reg,
+        failed.as_deref(),
+        options_json(&reg_opts, Some(&comp_opts)),
+    );
+    report.timings_ms.decode = decode_ms;
+    report.inputs = Inputs {
+        src: a.thermal.display().to_string(),
+        dst: a.rgb.display().to_string(),
+        src_size: [thermal.gray.width, thermal.gray.height],
+        dst_size: [rgb.width, rgb.height],
+    };
+    if let Some(m) = &a.matches {
+        write_matches(m, &Rgb8::from_gray(&thermal.gray), &rgb, &reg)?;
+    }
+    if let Some(reason) = failed {
+        report.timings_ms.total = t_total.elapsed().as_secs_f64() * 1e3;
+        if let Some(r) = &a.report {
+            write_report(r, &report)?;
+        }
+        return Err(Error::RegistrationFailed(format!(
+            "{} onto {}: {reason}",
+            a.thermal.display(),
+            a.rgb.display()
+        )));
+    }
+    let t = Instant::now();
+    let (composite, overlay) =
+        pipeline.compose(&thermal.gray, &rgb, &reg.homography, &comp_opts)?;
+    write::write_image_atomic(&a.output, &composite.image)?;
+    report.timings_ms.warp_blend = t.elapsed().as_secs_f64() * 1e3;
+    report.overlay = Some(overlay);
+    report.timings_ms.total = t_total.elapsed().as_secs_f64() * 1e3;
+    if let Some(r) = &a.report {
+        write_report(r, &report)?;
+    }
+    eprintln!(
+        "irfuse: {} ({} inliers of {} matches, rms {:.2} px) -> {}",
+        report.registration,
+        report.inliers,
+        report.matches,
+        report.reprojection_error_px.rms,
+        a.output.display()
+    );
+    Ok(0)
+}
+
+fn register(a: &RegisterArgs) -> Result<i32> {
+    let t_total = Instant::now();
+    let inputs = [a.src.as_path(), a.dst.as_path()];
+    for out in [Some(&a.report), a.matches.as_ref(), a.warped.as_ref()]
+        .into_iter()
+        .flatten()
+    {
+        write::ensure_distinct(out, &inputs)?;
+    }
+    let opts = register_options(&a.method)?;
+    let pipeline = Pipeline::new(a.backend)?;
+    let t = Instant::now();
+    let src = read::load_rgb(&a.src)?;
+    let dst = read::load_rgb(&a.dst)?;
+    let decode_ms = t.elapsed().as_secs_f64() * 1e3;
+    let (sg, dg) = (
+        irfuse::cpu::gray::gray_of(&src),
+        irfuse::cpu::gray::gray_of(&dst),
+    );
+    let (reg, failed) = split(pipeline.register(&sg, &dg, &opts));
+    let mut report = pipeline.report(&reg, failed.as_deref(), options_json(&opts, None));
+    report.timings_ms.decode = decode_ms;
+    report.inputs = Inputs {
+        src: a.src.display().to_string(),
+        dst: a.dst.display().to_string(),
+        src_size: [src.width, src.height],
+        dst_size: [dst.width, dst.height],
+    };
+    if let Some(m) = &a.matches {
+        write_matches(m, &src, &dst, &reg)?;
+    }
+    if failed.is_none() {
+        if let Some(w) = &a.warped {
+            let t = Instant::now();
+            let inv = irfuse::pipeline::inverse_f32(&reg.homography)
+                .ok_or_else(|| Error::Processing("singular homography".into()))?;
+            let (warped, _) = irfuse::cpu::warp::warp_bilinear(&sg, &inv, dg.width, dg.height);
+            write::write_gray_atomic(w, &warped)?;
+            report.timings_ms.warp_blend = t.elapsed().as_secs_f64() * 1e3;
+        }
+    }
+    report.timings_ms.total = t_total.elapsed().as_secs_f64() * 1e3;
+    write_report(&a.report, &report)?;
+    match failed {
+        Some(reason) => Err(Error::RegistrationFailed(format!(
+            "{} onto {}: {reason}",
+            a.src.display(),
+            a.dst.display()
+        ))),
+        None => Ok(0),
+    }
+}
+
+fn find_with_stem(dir: &Path, stem: &str) -> Option<PathBuf> {
+    let mut found: Vec<PathBuf> = std::fs::read_dir(dir)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.file_stem().and_then(|s| s.to_str()) == Some(stem))
+        .collect();
+    found.sort();
+    found.into_iter().next()
+}
+
+fn demo(a: &DemoArgs) -> Result<i32> {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(&a.assets)
+        .map_err(|e| Error::io(&a.assets, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir())
+        .collect();
+    dirs.sort();
+    if dirs.is_empty() {
+        return Err(Error::InvalidInput(format!(
+            "{}: no sample pairs",
+            a.assets.display()
+        )));
+    }
+    let mut failures = 0;
+    for d in &dirs {
+        let name = d
+            .file_name()
+            .and_then(|s| s.to_str())
+            .unwrap_or("pair")
+            .to_string();
+        let (Some(thermal), Some(rgb)) = (find_with_stem(d, "thermal"), find_with_stem(d, "rgb"))
+        else {
+            eprintln!(
+                "irfuse demo: {}: missing thermal.* or rgb.*, skipped",
+                d.display()
+            );
+            failures += 1;
+            continue;
+        };
+        let prior = d.join("prior.json");
+        let out_dir = a.out.join(&name);
+        let mut method = default_method();
+        if prior.exists() {
+            method.prior = Some(prior);
+            method.fallback = Fallback::Prior;
+        }
+        let args = FuseArgs {
+            rgb,
+            thermal,
+            output: out_dir.join("composite.png"),
+            report: Some(out_dir.join("report.json")),
+            matches: Some(out_dir.join("matches.png")),
+            backend: a.backend,
+            method,
+            compose: ComposeArgs {
+                alpha: None,
+                gamma: irfuse::compose::GammaMode::Balanced,
+                palette: irfuse::compose::Palette::Iron,
+            },
+        };
+        match fuse(&args) {
+            Ok(_) => println!("{name}: wrote {}", out_dir.display()),
+            Err(e) => {
+                failures += 1;
+                println!("{name}: {e} (report in {})", out_dir.display());
+            }
+        }
+    }
+    println!(
+        "demo: {} of {} pairs fused into {}",
+        dirs.len() - failures,
+        dirs.len(),
+        a.out.display()
+    );
+    Ok(if failures == 0 { 0 } else { 1 })
+}
+
+fn default_method() -> MethodArgs {
+    use clap::Parser;
+    #[derive(Parser)]
+    struct Wrap {
+        #[command(flatten)]
+        m: MethodArgs,
+    }
+    Wrap::parse_from(["irfuse"]).m
+}
+
+fn eval_register(a: &EvalArgs) -> Result<i32> {
+    let set = TruthSet::load(&a.truth)?;
+    let base = a.truth.parent().unwrap_or(Path::new("."));
+    let opts = register_options(&a.method)?;
+    let pipeline = Pipeline::new(a.backend)?;
+    let mut scores = Vec::with_capacity(set.pairs.len());
+    for p in &set.pairs {
+        let t = Instant::now();
+        let load = |rel: &str| -> Result<Gray8> {
+            Ok(irfuse::cpu::gray::gray_of(&read::load_rgb(
+                &base.join(rel),
+            )?))
+        };
+        let (src, dst) = (load(&p.src)?, load(&p.dst)?);
+        let truth = eval::to_matrix(&p.homography);
+        let (reg, failed) = split(pipeline.register(&src, &dst, &opts));
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        let error = (!reg.matches.is_empty() || failed.is_none())
+            .then(|| eval::corner_error(&reg.homography, &truth, (src.width, src.height), a.unit));
+        scores.push(PairScore {
+            src: p.src.clone(),
+            dst: p.dst.clone(),
+            registration: if failed.is_some() {
+                "failed".into()
+            } else {
+                reg.path.as_str().into()
+            },
+            error_px: error.filter(|e| e.is_finite()),
+            inliers: reg.inlier_count,
+            ms,
+        });
+    }
+    let s = eval::summarise(scores, a.unit, a.false_success_px);
+    println!("pairs            {}", s.pairs);
+    println!("registered       {}", s.registered);
+    println!("correct@1px      {:.1}%", 100.0 * s.correct_at_1);
+    println!("correct@3px      {:.1}%", 100.0 * s.correct_at_3);
+    println!("correct@5px      {:.1}%", 100.0 * s.correct_at_5);
+    match s.median_error_px {
+        Some(m) => println!("median error     {m:.3} px ({:?})", s.unit),
+        None => println!("median error     n/a (nothing registered)"),
+    }
+    println!(
+        "false success    {:.1}% (error > {} px)",
+        100.0 * s.false_success_rate,
+        s.false_success_px
+    );
+    println!("median time      {:.1} ms/pair", s.median_ms);
+    if let Some(j) = &a.json {
+        let text =
+            serde_json::to_string_pretty(&s).map_err(|e| Error::Processing(e.to_string()))?;
+        write::write_bytes_atomic(j, text.as_bytes())?;
+    }
+    Ok(0)
+}
+
+fn synth(a: &SynthArgs) -> Result<i32> {
+    let opts = eval::SynthOptions {
+        corner_jitter: a.corner_jitter,
+        max_rotation_deg: a.rotation,
+        seed: a.seed,
+        ..Default::default()
+    };
+    let set = eval::write_synth_set(&a.images, &a.out, a.count, &opts)?;
+    println!(
+        "wrote {} pairs and TRUTH.json to {}",
+        set.pairs.len(),
+        a.out.display()
+    );
+    Ok(0)
+}
