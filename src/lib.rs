@@ -19,4 +19,5 @@ pub mod report;
 
 pub use backend::{BackendChoice, BackendKind};
 pub use pipeline::{ComposeOptions, Pipeline, RegisterOptions};
+pub mod bench;
 pub mod eval;

@@ -25,6 +25,8 @@ pub enum Command {
     Demo(DemoArgs),
     /// Score registration on a set of pairs with known homographies (TRUTH.json).
     EvalRegister(EvalArgs),
+    /// Time the pipeline per stage over N frame pairs on one or more backends.
+    Bench(BenchArgs),
     /// Write synthetic pairs (real photos moved by random homographies) and their TRUTH.json.
     SynthPairs(SynthArgs),
 }
@@ -202,4 +204,25 @@ fn parse_gamma(s: &str) -> Result<GammaMode, String> {
 
 fn parse_palette(s: &str) -> Result<Palette, String> {
     s.parse::<Palette>().map_err(|e| e.to_string())
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Backends to compare (repeat the flag); default: cpu, plus gpu when one is available.
+    #[arg(long, value_enum)]
+    pub backend: Vec<BackendChoice>,
+    /// Frame sizes THERMALxH:RGBxH of generated pairs (from the bundled photos).
+    #[arg(long, default_value = "640x512:1920x1080")]
+    pub size: String,
+    /// Number of distinct pairs.
+    #[arg(long, default_value_t = 4)]
+    pub pairs: usize,
+    /// Timed runs per pair (after one warm-up run).
+    #[arg(long, default_value_t = 5)]
+    pub repeats: usize,
+    /// Write the results as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub method: MethodArgs,
 }

@@ -16,6 +16,7 @@ pub fn dispatch(cli: Cli) -> Result<i32> {
         Command::Demo(a) => demo(&a),
         Command::EvalRegister(a) => eval_register(&a),
         Command::SynthPairs(a) => synth(&a),
+        Command::Bench(a) => bench(&a),
     }
 }
 
@@ -413,5 +414,104 @@ fn synth(a: &SynthArgs) -> Result<i32> {
         set.pairs.len(),
         a.out.display()
     );
+    Ok(0)
+}
+
+fn parse_size(s: &str) -> Option<(usize, usize)> {
+    let (w, h) = s.split_once('x')?;
+    let (w, h) = (w.trim().parse().ok()?, h.trim().parse().ok()?);
+    (w > 0 && h > 0 && w <= 16384 && h <= 16384).then_some((w, h))
+}
+
+fn bench(a: &BenchArgs) -> Result<i32> {
+    let bad = || {
+        Error::InvalidInput(format!(
+            "--size {}: expected WxH:WxH, e.g. 640x512:1920x1080",
+            a.size
+        ))
+    };
+    let (ts, rs) = a.size.split_once(':').ok_or_else(bad)?;
+    let (ts, rs) = (
+        parse_size(ts).ok_or_else(bad)?,
+        parse_size(rs).ok_or_else(bad)?,
+    );
+    if a.pairs == 0 || a.repeats == 0 {
+        return Err(Error::InvalidInput(
+            "--pairs and --repeats must be positive".into(),
+        ));
+    }
+    let photos_dir = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/photos"));
+    let mut photos: Vec<PathBuf> = std::fs::read_dir(&photos_dir)
+        .map_err(|e| Error::io(&photos_dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "png" || e == "jpg"))
+        .collect();
+    photos.sort();
+    if photos.is_empty() {
+        return Err(Error::InvalidInput(format!(
+            "{}: no photos to build pairs from",
+            photos_dir.display()
+        )));
+    }
+    let mut pairs = Vec::with_capacity(a.pairs);
+    for i in 0..a.pairs {
+        let photo = read::load_rgb(&photos[i % photos.len()])?;
+        pairs.push(irfuse::bench::generated_pair(
+            &photo,
+            ts,
+            rs,
+            1000 + i as u64,
+        )?);
+    }
+    let ropts = register_options(&a.method)?;
+    let copts = ComposeOptions::default();
+    let backends = if a.backend.is_empty() {
+        vec![irfuse::BackendChoice::Cpu]
+    } else {
+        a.backend.clone()
+    };
+    let mut results = Vec::new();
+    for b in backends {
+        let pipeline = Pipeline::new(b)?;
+        results.push(irfuse::bench::run(
+            &pipeline, &pairs, a.repeats, &ropts, &copts,
+        )?);
+    }
+    let stages = [
+        "detect",
+        "describe",
+        "match",
+        "homography",
+        "warp_blend",
+        "total",
+    ];
+    print!("{:<28}", "stage (median ms)");
+    for r in &results {
+        print!("{:>16}", r.backend);
+    }
+    println!();
+    for s in stages {
+        print!("{s:<28}");
+        for r in &results {
+            print!("{:>16.2}", r.median_ms.get(s).copied().unwrap_or(f64::NAN));
+        }
+        println!();
+    }
+    print!("{:<28}", "pairs/s");
+    for r in &results {
+        print!("{:>16.1}", r.pairs_per_s);
+    }
+    println!();
+    for r in &results {
+        println!(
+            "{}: {} ({}/{} pairs registered, {}x{} thermal + {}x{} rgb)",
+            r.backend, r.adapter, r.registered, r.pairs, ts.0, ts.1, rs.0, rs.1
+        );
+    }
+    if let Some(j) = &a.json {
+        let text =
+            serde_json::to_string_pretty(&results).map_err(|e| Error::Processing(e.to_string()))?;
+        write::write_bytes_atomic(j, text.as_bytes())?;
+    }
     Ok(0)
 }
