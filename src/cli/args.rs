@@ -223,6 +223,10 @@ pub struct BenchArgs {
     /// Write the results as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Also write the generated pairs here (NNN_thermal.png, NNN_rgb.png), e.g. for the OpenCV
+    /// comparison script.
+    #[arg(long)]
+    pub dump: Option<PathBuf>,
     #[command(flatten)]
     pub method: MethodArgs,
 }
