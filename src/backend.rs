@@ -68,6 +68,12 @@ pub trait Backend: Send + Sync {
         lut: &[[u8; 3]; 256],
         weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
     ) -> Result<Composite>;
+
+    /// Device time per stage (milliseconds, from GPU timestamp queries) accumulated since the
+    /// last call, which resets it. Empty for backends or adapters without such timers.
+    fn stage_timings(&self) -> Vec<(String, f64)> {
+        Vec::new()
+    }
 }
 
 /// The CPU reference of every stage.
@@ -116,9 +122,15 @@ pub fn select(choice: BackendChoice) -> Result<Box<dyn Backend>> {
         (c, _) => c,
     };
     match choice {
-        BackendChoice::Cpu | BackendChoice::Auto => Ok(Box::new(CpuBackend)),
-        BackendChoice::Gpu => Err(crate::Error::InvalidInput(
-            "the GPU backend is not available in this build; use --backend cpu".into(),
-        )),
+        BackendChoice::Cpu => Ok(Box::new(CpuBackend)),
+        // `auto` takes a hardware GPU only: on a machine with just a software rasteriser
+        // (llvmpipe) the CPU reference is faster, and it gives the same results.
+        BackendChoice::Auto => {
+            match crate::gpu::GpuBackend::new(crate::gpu::context::AdapterPolicy::HardwareOnly) {
+                Ok(g) => Ok(Box::new(g)),
+                Err(_) => Ok(Box::new(CpuBackend)),
+            }
+        }
+        BackendChoice::Gpu => Ok(Box::new(crate::gpu::GpuBackend::any()?)),
     }
 }

@@ -77,7 +77,8 @@ pub struct BenchResult {
     pub adapter: String,
     pub pairs: usize,
     pub registered: usize,
-    /// Median milliseconds per stage over all runs.
+    /// Median milliseconds per stage over all runs. Keys `gpu_<stage>` hold device time from GPU
+    /// timestamp queries (pyramid, fast, nms, smooth, orient, describe, warp, …) where available.
     pub median_ms: std::collections::BTreeMap<String, f64>,
     pub pairs_per_s: f64,
 }
@@ -107,6 +108,8 @@ pub fn run(
             let t2 = Instant::now();
             pipeline.compose(&p.thermal, &p.rgb, &reg.homography, copts)?;
             let t_comp = t2.elapsed().as_secs_f64() * 1e3;
+            // Device time per GPU stage over this run (register + compose); empty on the CPU.
+            let gpu_stages = pipeline.backend().stage_timings();
             if r == 0 {
                 registered += ok as usize;
                 continue;
@@ -122,6 +125,9 @@ pub fn run(
                 ("total", t_reg + t_comp),
             ] {
                 samples.entry(k.to_string()).or_default().push(v);
+            }
+            for (stage, v) in gpu_stages {
+                samples.entry(format!("gpu_{stage}")).or_default().push(v);
             }
         }
     }

@@ -7,6 +7,7 @@ pub mod cpu;
 pub mod error;
 pub mod features;
 pub mod geometry;
+pub mod gpu;
 pub mod image;
 pub mod io;
 pub mod marks;
