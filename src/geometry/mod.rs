@@ -11,5 +11,6 @@ pub type Point = nalgebra::Point2<f64>;
 pub type Homography = nalgebra::Matrix3<f64>;
 
 pub use homography::{check_plausible, dlt, transfer};
+pub use lm::{Damping, LmConfig, LmReport, Problem, Termination};
 pub use ransac::{ransac_homography, RansacConfig, RansacResult};
 pub use refine::refine_homography;
