@@ -10,7 +10,10 @@ pub type Point = nalgebra::Point2<f64>;
 /// A projective map of the plane, normalised so that h33 = 1 where possible.
 pub type Homography = nalgebra::Matrix3<f64>;
 
-pub use homography::{check_plausible, dlt, transfer};
+pub use homography::{
+    check_plausible, check_plausible_with, dlt, normalize_homography, reprojection_errors,
+    transfer, Implausible, PlausibilityLimits,
+};
 pub use lm::{Damping, LmConfig, LmReport, Problem, Termination};
-pub use ransac::{ransac_homography, RansacConfig, RansacResult};
-pub use refine::refine_homography;
+pub use ransac::{ransac_homography, RansacConfig, RansacResult, SplitMix64};
+pub use refine::{refine_homography, refine_homography_with};
