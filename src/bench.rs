@@ -1,7 +1,7 @@
 //! `irfuse bench`: the whole pipeline over N frame pairs, per-stage medians and pairs/s.
 //! Decoding is outside the timed region so backends are compared on the engine's own work.
 use crate::eval::{random_homography, SynthOptions};
-use crate::features::pattern::SplitMix64;
+use crate::rng::SplitMix64;
 use crate::image::{Gray8, Rgb8};
 use crate::pipeline::{ComposeOptions, Pipeline, RegisterOptions};
 use crate::{Error, Result};
@@ -23,7 +23,7 @@ pub fn generated_pair(
 ) -> Result<BenchPair> {
     let rgb = resize_rgb(photo, rgb_size.0, rgb_size.1);
     let gray = crate::cpu::gray::gray_of(&rgb);
-    let mut rng = SplitMix64(seed);
+    let mut rng = SplitMix64::new(seed);
     let opts = SynthOptions {
         corner_jitter: 0.05,
         max_rotation_deg: 3.0,

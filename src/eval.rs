@@ -1,6 +1,6 @@
 //! Registration accuracy: synthetic pairs with a known homography, and the scores of
 //! `irfuse eval-register` (correct@1/3/5 px, median corner error, false-success rate).
-use crate::features::pattern::SplitMix64;
+use crate::rng::SplitMix64;
 use crate::geometry::{Homography, Point};
 use crate::image::{Gray8, Rgb8};
 use crate::{Error, Result};
@@ -245,7 +245,7 @@ pub fn synth_pair(
         }
     }
     for px in out.data.chunks_exact_mut(3) {
-        let n = gaussian(rng) * sigma;
+        let n = rng.gaussian() * sigma;
         for v in px.iter_mut() {
             *v = (lut[*v as usize] + n).round().clamp(0.0, 255.0) as u8;
         }
@@ -253,10 +253,6 @@ pub fn synth_pair(
     Ok(out)
 }
 
-fn gaussian(rng: &mut SplitMix64) -> f64 {
-    let (u1, u2) = (rng.next_f64(), rng.next_f64());
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
 
 /// Writes `count` synthetic pairs drawn from `images` into `out_dir` with their TRUTH.json.
 pub fn write_synth_set(
@@ -269,7 +265,7 @@ pub fn write_synth_set(
         return Err(Error::InvalidInput("no source images given".into()));
     }
     std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
-    let mut rng = SplitMix64(opts.seed);
+    let mut rng = SplitMix64::new(opts.seed);
     let mut pairs = Vec::with_capacity(count);
     let loaded: Vec<Rgb8> = images
         .iter()

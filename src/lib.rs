@@ -21,3 +21,4 @@ pub use backend::{BackendChoice, BackendKind};
 pub use pipeline::{ComposeOptions, Pipeline, RegisterOptions};
 pub mod bench;
 pub mod eval;
+pub mod rng;

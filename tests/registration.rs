@@ -3,7 +3,7 @@
 mod common;
 
 use irfuse::eval::{corner_error, random_homography, synth_pair, ErrorUnit, SynthOptions};
-use irfuse::features::pattern::SplitMix64;
+use irfuse::rng::SplitMix64;
 use irfuse::pipeline::{Pipeline, RegisterOptions};
 use irfuse::BackendChoice;
 
@@ -12,7 +12,7 @@ fn same_modality_registration_is_within_3px_on_90_percent() {
     let photos = common::photos();
     assert!(photos.len() >= 10, "test photos missing");
     let opts = SynthOptions::default();
-    let mut rng = SplitMix64(opts.seed);
+    let mut rng = SplitMix64::new(opts.seed);
     let pipeline = Pipeline::new(BackendChoice::Cpu).unwrap();
     let ropts = RegisterOptions::default();
     let (mut total, mut good, mut false_success) = (0, 0, 0);
@@ -61,7 +61,7 @@ fn same_modality_registration_is_within_3px_on_90_percent() {
 fn registration_is_deterministic() {
     let img = irfuse::io::read::load_rgb(&common::photos()[0]).unwrap();
     let opts = SynthOptions::default();
-    let mut rng = SplitMix64(7);
+    let mut rng = SplitMix64::new(7);
     let h = random_homography((img.width, img.height), &opts, &mut rng);
     let warped = synth_pair(&img, &h, &opts, &mut rng).unwrap();
     let (s, d) = (

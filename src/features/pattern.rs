@@ -14,24 +14,7 @@ pub const PATTERN_SEED: u64 = 0x1f05_e0b5_2022_0002;
 pub const MAX_RADIUS: f64 = 13.0;
 pub const PAIRS: usize = 256;
 
-/// SplitMix64: tiny, well-mixed and fully specified, so the pattern is the same everywhere.
-#[derive(Clone, Debug)]
-pub struct SplitMix64(pub u64);
-
-impl SplitMix64 {
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in (0, 1).
-    pub fn next_f64(&mut self) -> f64 {
-        ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-}
+pub use crate::rng::SplitMix64;
 
 /// The pattern: unrotated float pairs and one rotated integer table per orientation bin.
 #[derive(Clone, Debug)]
@@ -43,9 +26,9 @@ pub struct Pattern {
 impl Pattern {
     pub fn generate(seed: u64) -> Pattern {
         let sigma = 31.0 / 5.0;
-        let mut rng = SplitMix64(seed);
+        let mut rng = SplitMix64::new(seed);
         let gauss_point = |rng: &mut SplitMix64| loop {
-            let (u1, u2) = (rng.next_f64(), rng.next_f64());
+            let (u1, u2) = (rng.next_open_f64(), rng.next_open_f64());
             let r = (-2.0 * u1.ln()).sqrt() * sigma;
             let (x, y) = (
                 r * (std::f64::consts::TAU * u2).cos(),
