@@ -22,3 +22,4 @@ pub use backend::{BackendChoice, BackendKind};
 pub use pipeline::{ComposeOptions, Pipeline, RegisterOptions};
 pub mod bench;
 pub mod eval;
+pub mod rng;
