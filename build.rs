@@ -25,7 +25,7 @@ fn main() {
         let module = match naga::front::wgsl::parse_str(&source) {
             Ok(m) => m,
             Err(e) => {
-                failures.push(e.emit_to_string_with_path(&source, path.display().to_string()));
+                failures.push(e.emit_to_string_with_path(&source, &path.display().to_string()));
                 continue;
             }
         };

@@ -47,13 +47,13 @@ fn score_at(x: u32, y: u32) -> u32 {
             sd += -d - t;
         }
     }
-    var pass = false;
+    var passes = false;
     if (P.rule_kind == 0u) {
-        pass = countOneBits(bright | dark) >= P.rule_n;
+        passes = countOneBits(bright | dark) >= P.rule_n;
     } else {
-        pass = has_arc(bright, P.rule_n) || has_arc(dark, P.rule_n);
+        passes = has_arc(bright, P.rule_n) || has_arc(dark, P.rule_n);
     }
-    if (pass) {
+    if (passes) {
         return u32(max(sb, sd) + 1);
     }
     return 0u;

@@ -29,13 +29,13 @@ fn main(
 ) {
     // Workgroup-uniform, so every thread of a group takes the same branches around the barriers.
     let k = wid.x + wid.y * nwg.x;
-    let active = k < P.n_items;
+    let in_range = k < P.n_items;
     if (li == 0u) {
         atomicStore(&m10_acc, 0);
         atomicStore(&m01_acc, 0);
     }
     workgroupBarrier();
-    if (active && li < u32(2 * RADIUS + 1)) {
+    if (in_range && li < u32(2 * RADIUS + 1)) {
         let kp = kps[P.aux0 + k];
         let x = i32(kp & 0xffffu);
         let y = i32(kp >> 16u);
@@ -54,7 +54,7 @@ fn main(
         atomicAdd(&m01_acc, dy * sum);
     }
     workgroupBarrier();
-    if (active && li == 0u) {
+    if (in_range && li == 0u) {
         let m10 = atomicLoad(&m10_acc);
         let m01 = atomicLoad(&m01_acc);
         var best = 0u;

@@ -6,7 +6,8 @@
 use irfuse::backend::Backend;
 use irfuse::cpu;
 use irfuse::cpu::fast::CircleRule;
-use irfuse::features::pattern::{Pattern, SplitMix64};
+use irfuse::features::pattern::Pattern;
+use irfuse::rng::SplitMix64;
 use irfuse::features::{detect_and_describe, DetectorOptions, Features};
 use irfuse::gpu::GpuBackend;
 use irfuse::image::{Gray8, Rgb8};
@@ -41,13 +42,13 @@ macro_rules! gpu_or_skip {
 const ODD_SIZES: &[(usize, usize)] = &[(1, 1), (3, 5), (17, 33), (641, 513)];
 
 fn noise(w: usize, h: usize, seed: u64) -> Gray8 {
-    let mut r = SplitMix64(seed);
+    let mut r = SplitMix64::new(seed);
     Gray8::from_vec(w, h, (0..w * h).map(|_| r.next_u64() as u8).collect())
 }
 
 /// Smooth blobs plus mild noise: realistic corners, plateaus and score ties, unlike pure noise.
 fn blobs(w: usize, h: usize, seed: u64) -> Gray8 {
-    let mut r = SplitMix64(seed);
+    let mut r = SplitMix64::new(seed);
     let centres: Vec<(f64, f64, f64, f64)> = (0..40)
         .map(|_| {
             (
@@ -99,7 +100,7 @@ const ASSETS: &[&str] = &[
 #[test]
 fn gray_bit_exact_vs_cpu() {
     let g = gpu_or_skip!();
-    let mut r = SplitMix64(7);
+    let mut r = SplitMix64::new(7);
     for &(w, h) in ODD_SIZES.iter().chain(&[(5, 1), (2, 3)]) {
         let rgb = Rgb8::from_vec(w, h, (0..3 * w * h).map(|_| r.next_u64() as u8).collect());
         let got = g.with(|g| g.gray(&rgb)).expect("gpu gray");
@@ -145,7 +146,7 @@ fn fast_scores_bit_exact_vs_cpu() {
 #[test]
 fn nms_bit_exact_vs_cpu() {
     let g = gpu_or_skip!();
-    let mut r = SplitMix64(11);
+    let mut r = SplitMix64::new(11);
     for &(w, h) in ODD_SIZES.iter().chain(&[(64, 48)]) {
         // Scores from a handful of values: plateaus and ties everywhere, the tie rule's worst case.
         let s: Vec<u16> = (0..w * h).map(|_| (r.next_u64() % 4) as u16).collect();
@@ -176,7 +177,7 @@ fn smooth_bit_exact_vs_cpu() {
 }
 
 fn random_points(w: usize, h: usize, n: usize, seed: u64) -> Vec<(u16, u16)> {
-    let mut r = SplitMix64(seed);
+    let mut r = SplitMix64::new(seed);
     let m = 16;
     (0..n)
         .map(|_| {
