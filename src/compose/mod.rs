@@ -4,4 +4,7 @@ pub mod palette;
 pub mod weights;
 
 pub use palette::Palette;
-
+pub use weights::{
+    choose_weights, overlay_stats, overlay_sums, GammaMode, OverlayStats, OverlaySums,
+    OverlayWeights,
+};

@@ -1,1 +1,456 @@
 //! Mean intensities (formulas 17, 18), the offset gamma (2.9) and the weights alpha, beta (2.10).
+//!
+//! The statistics are taken over the valid (overlapping) pixels only, on the luma
+//! ([`crate::cpu::gray::luma`]) of the palette colour C = `lut[warped]` and of the RGB pixel. They
+//! are accumulated as exact integer sums ([`OverlaySums`]) so that a GPU reduction, which adds in
+//! a different order, produces the same numbers to the bit; the conversion to means and standard
+//! deviations happens once, on the host, in [`OverlaySums::stats`].
+//!
+//! Weight rules, as implemented by [`choose_weights`]:
+//!
+//! * β = 1 − α (the paper's α + β = 1; it prints "−α + β = 1").
+//! * α, by default, equalises the contributed variance: α·σ_w = β·σ_2, hence
+//!   α = σ_2 / (σ_w + σ_2), and α = 0.5 when both σ are 0. A user α in 0..=1 overrides it.
+//! * γ and the offsets, by [`GammaMode`]:
+//!   - `Balanced` (default): R = α·(C − m_w) + β·(I2 − m_2) + γ with γ = (m_w + m_2)/2, i.e. both
+//!     images are centred on their own mean and the blend is placed at the common mean
+//!     (offsets = the means).
+//!   - `Paper`: the literal formula 16 with the γ of 2.9: R = α·C + β·I2 + γ, γ = (m_w + m_2)/2,
+//!     offsets 0. This roughly doubles the brightness and saturates; kept for comparison.
+//!   - `Value(g)`: R = α·C + β·I2 + g, offsets 0 (g = 0 is OpenCV's `addWeighted`).
+//!
+//! σ is the population standard deviation (divide by n), m the mean, both over valid pixels.
+
+use crate::cpu::blend::BlendParams;
+use crate::cpu::gray::luma;
+use crate::image::{Gray8, Rgb8};
+use crate::{Error, Result};
+use rayon::prelude::*;
+use std::fmt;
+use std::str::FromStr;
+
+/// Exact integer sums over the valid pixels; the GPU reduction produces the same struct.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct OverlaySums {
+    /// Number of valid pixels.
+    pub count: u64,
+    /// Σ luma(C), Σ luma(C)² of the palette colour of the warped thermal value.
+    pub sum_warped: u64,
+    pub sum_sq_warped: u64,
+    /// Σ luma(I2), Σ luma(I2)² of the RGB pixel.
+    pub sum_rgb: u64,
+    pub sum_sq_rgb: u64,
+}
+
+impl OverlaySums {
+    fn add(self, o: OverlaySums) -> OverlaySums {
+        OverlaySums {
+            count: self.count + o.count,
+            sum_warped: self.sum_warped + o.sum_warped,
+            sum_sq_warped: self.sum_sq_warped + o.sum_sq_warped,
+            sum_rgb: self.sum_rgb + o.sum_rgb,
+            sum_sq_rgb: self.sum_sq_rgb + o.sum_sq_rgb,
+        }
+    }
+
+    /// Means and population standard deviations. The variance is formed as
+    /// (n·Σv² − (Σv)²) / n² in exact integers, so there is no cancellation error and a constant
+    /// image gives exactly σ = 0. All zeros when `count == 0`.
+    pub fn stats(&self) -> OverlayStats {
+        let (mean_warped, std_warped) = mean_std(self.count, self.sum_warped, self.sum_sq_warped);
+        let (mean_rgb, std_rgb) = mean_std(self.count, self.sum_rgb, self.sum_sq_rgb);
+        OverlayStats {
+            valid_pixels: self.count,
+            mean_warped,
+            mean_rgb,
+            std_warped,
+            std_rgb,
+        }
+    }
+}
+
+fn mean_std(n: u64, s: u64, ss: u64) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 0.0);
+    }
+    let num = (n as u128 * ss as u128).saturating_sub(s as u128 * s as u128);
+    let nf = n as f64;
+    (s as f64 / nf, (num as f64).sqrt() / nf)
+}
+
+/// Statistics of the overlap (formulas 17, 18 and the spreads used by 2.10), on luma.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct OverlayStats {
+    pub valid_pixels: u64,
+    pub mean_warped: f64,
+    pub mean_rgb: f64,
+    pub std_warped: f64,
+    pub std_rgb: f64,
+}
+
+/// Exact integer sums over the pixels where `valid` is non-zero; see the module documentation.
+///
+/// # Panics
+/// If `warped`, `valid` and `rgb` do not describe the same width × height (a caller bug: they all
+/// come from one warp into the RGB frame).
+pub fn overlay_sums(warped: &Gray8, valid: &[u8], rgb: &Rgb8, lut: &[[u8; 3]; 256]) -> OverlaySums {
+    assert_eq!(
+        (warped.width, warped.height),
+        (rgb.width, rgb.height),
+        "overlay_sums: warped and RGB frames differ in size"
+    );
+    assert_eq!(
+        warped.data.len(),
+        valid.len(),
+        "overlay_sums: mask size mismatch"
+    );
+    let w = rgb.width;
+    if rgb.is_empty() {
+        return OverlaySums::default();
+    }
+    let mut lw = [0u64; 256];
+    for (l, c) in lw.iter_mut().zip(lut) {
+        *l = luma(c[0], c[1], c[2]) as u64;
+    }
+    warped
+        .data
+        .par_chunks(w)
+        .zip(valid.par_chunks(w))
+        .zip(rgb.data.par_chunks(w * 3))
+        .map(|((wrow, vrow), rrow)| {
+            let mut s = OverlaySums::default();
+            for ((&t, &m), p) in wrow.iter().zip(vrow).zip(rrow.chunks_exact(3)) {
+                if m == 0 {
+                    continue;
+                }
+                let a = lw[t as usize];
+                let b = luma(p[0], p[1], p[2]) as u64;
+                s.count += 1;
+                s.sum_warped += a;
+                s.sum_sq_warped += a * a;
+                s.sum_rgb += b;
+                s.sum_sq_rgb += b * b;
+            }
+            s
+        })
+        .reduce(OverlaySums::default, OverlaySums::add)
+}
+
+/// [`overlay_sums`] turned into means and standard deviations.
+///
+/// # Panics
+/// As [`overlay_sums`].
+pub fn overlay_stats(
+    warped: &Gray8,
+    valid: &[u8],
+    rgb: &Rgb8,
+    lut: &[[u8; 3]; 256],
+) -> OverlayStats {
+    overlay_sums(warped, valid, rgb, lut).stats()
+}
+
+/// How γ and the offsets are chosen (METHOD 2.9); see the module documentation.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum GammaMode {
+    /// Centre both images on their means, place the blend at the common mean.
+    #[default]
+    Balanced,
+    /// The literal formula 16 with γ = (m_w + m_2)/2 and no offsets (saturates).
+    Paper,
+    /// No offsets, γ = the given value.
+    Value(f64),
+}
+
+impl FromStr for GammaMode {
+    type Err = Error;
+
+    /// "balanced", "paper" (ASCII case ignored) or a finite number.
+    fn from_str(s: &str) -> Result<Self> {
+        let t = s.trim();
+        if t.eq_ignore_ascii_case("balanced") {
+            return Ok(GammaMode::Balanced);
+        }
+        if t.eq_ignore_ascii_case("paper") {
+            return Ok(GammaMode::Paper);
+        }
+        match t.parse::<f64>() {
+            Ok(g) if g.is_finite() => Ok(GammaMode::Value(g)),
+            _ => Err(Error::InvalidInput(format!(
+                "invalid gamma {s:?}: expected \"balanced\", \"paper\" or a finite number"
+            ))),
+        }
+    }
+}
+
+impl fmt::Display for GammaMode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            GammaMode::Balanced => f.write_str("balanced"),
+            GammaMode::Paper => f.write_str("paper"),
+            GammaMode::Value(g) => write!(f, "{g}"),
+        }
+    }
+}
+
+/// The chosen blend, in f64 for the report; [`OverlayWeights::blend_params`] gives the f32
+/// parameters both backends use.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct OverlayWeights {
+    pub alpha: f64,
+    pub beta: f64,
+    pub gamma: f64,
+    /// Subtracted from the palette colour before weighting (m_w in `Balanced`, else 0).
+    pub offset_w: f64,
+    /// Subtracted from the RGB pixel before weighting (m_2 in `Balanced`, else 0).
+    pub offset_rgb: f64,
+    /// "equal-variance" (α = σ_2 / (σ_w + σ_2)) or "fixed" (given by the user).
+    pub alpha_rule: &'static str,
+    /// "balanced", "paper" or "value".
+    pub gamma_rule: &'static str,
+}
+
+impl OverlayWeights {
+    pub fn blend_params(&self) -> BlendParams {
+        BlendParams {
+            alpha: self.alpha as f32,
+            beta: self.beta as f32,
+            offset_w: self.offset_w as f32,
+            offset_2: self.offset_rgb as f32,
+            gamma: self.gamma as f32,
+        }
+    }
+}
+
+/// Chooses α, β, γ and the offsets from the overlap statistics:
+///
+/// * β = 1 − α.
+/// * α = `alpha` when given (must lie in 0..=1, rule "fixed"); otherwise equal contributed
+///   variance, α·σ_w = β·σ_2 ⇒ α = σ_2 / (σ_w + σ_2), and 0.5 when both σ are 0
+///   (rule "equal-variance").
+/// * `Balanced`: offsets (m_w, m_2), γ = (m_w + m_2)/2, so R = α·(C − m_w) + β·(I2 − m_2) + γ.
+/// * `Paper`: offsets 0, γ = (m_w + m_2)/2, so R = α·C + β·I2 + γ (formula 16 literally).
+/// * `Value(g)`: offsets 0, γ = g, so R = α·C + β·I2 + g.
+///
+/// Errors: `InvalidInput` for a user α outside 0..=1 (or NaN) or a non-finite `Value(g)`;
+/// `Processing` when there are no valid pixels, i.e. the warped thermal frame does not overlap
+/// the RGB frame, so there is nothing to fuse.
+pub fn choose_weights(
+    stats: &OverlayStats,
+    alpha: Option<f64>,
+    gamma: GammaMode,
+) -> Result<OverlayWeights> {
+    if let Some(a) = alpha {
+        if !(0.0..=1.0).contains(&a) {
+            return Err(Error::InvalidInput(format!(
+                "alpha must lie in 0..=1, got {a}"
+            )));
+        }
+    }
+    if let GammaMode::Value(g) = gamma {
+        if !g.is_finite() {
+            return Err(Error::InvalidInput(format!(
+                "gamma must be finite, got {g}"
+            )));
+        }
+    }
+    if stats.valid_pixels == 0 {
+        return Err(Error::Processing(
+            "the warped thermal frame does not overlap the RGB frame (no valid pixels)".into(),
+        ));
+    }
+    let (alpha, alpha_rule) = match alpha {
+        Some(a) => (a, "fixed"),
+        None => {
+            let sum = stats.std_warped + stats.std_rgb;
+            let a = if sum > 0.0 { stats.std_rgb / sum } else { 0.5 };
+            (a, "equal-variance")
+        }
+    };
+    let common = (stats.mean_warped + stats.mean_rgb) / 2.0;
+    let (gamma, offset_w, offset_rgb, gamma_rule) = match gamma {
+        GammaMode::Balanced => (common, stats.mean_warped, stats.mean_rgb, "balanced"),
+        GammaMode::Paper => (common, 0.0, 0.0, "paper"),
+        GammaMode::Value(g) => (g, 0.0, 0.0, "value"),
+    };
+    Ok(OverlayWeights {
+        alpha,
+        beta: 1.0 - alpha,
+        gamma,
+        offset_w,
+        offset_rgb,
+        alpha_rule,
+        gamma_rule,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compose::Palette;
+
+    fn stats(mw: f64, m2: f64, sw: f64, s2: f64) -> OverlayStats {
+        OverlayStats {
+            valid_pixels: 10,
+            mean_warped: mw,
+            mean_rgb: m2,
+            std_warped: sw,
+            std_rgb: s2,
+        }
+    }
+
+    #[test]
+    fn stats_over_valid_pixels_only() {
+        // Gray palette, so luma(C) is the warped value itself.
+        let lut = Palette::Gray.lut();
+        let warped = Gray8::from_vec(2, 2, vec![10, 30, 200, 77]);
+        let valid = [1, 1, 0, 0];
+        // luma(100,100,100) = 100, luma(255,0,0) = 77; the invalid pixels must not count.
+        let rgb = Rgb8::from_vec(2, 2, vec![100, 100, 100, 255, 0, 0, 9, 9, 9, 9, 9, 9]);
+        let sums = overlay_sums(&warped, &valid, &rgb, &lut);
+        assert_eq!(
+            sums,
+            OverlaySums {
+                count: 2,
+                sum_warped: 40,
+                sum_sq_warped: 100 + 900,
+                sum_rgb: 177,
+                sum_sq_rgb: 10000 + 5929,
+            }
+        );
+        let s = sums.stats();
+        assert_eq!(s.valid_pixels, 2);
+        assert_eq!(s.mean_warped, 20.0);
+        assert_eq!(s.std_warped, 10.0);
+        assert_eq!(s.mean_rgb, 88.5);
+        assert_eq!(s.std_rgb, 11.5);
+    }
+
+    #[test]
+    fn stats_use_the_palette_luma() {
+        let lut = Palette::BlackHot.lut();
+        let warped = Gray8::from_vec(1, 1, vec![0]);
+        let rgb = Rgb8::from_vec(1, 1, vec![0, 0, 0]);
+        let s = overlay_stats(&warped, &[1], &rgb, &lut);
+        assert_eq!((s.mean_warped, s.std_warped), (255.0, 0.0));
+    }
+
+    #[test]
+    fn constant_images_have_exactly_zero_spread() {
+        let lut = Palette::Iron.lut();
+        let warped = Gray8::from_vec(7, 3, vec![123; 21]);
+        let rgb = Rgb8::from_vec(7, 3, vec![201; 63]);
+        let s = overlay_stats(&warped, &[1; 21], &rgb, &lut);
+        assert_eq!((s.std_warped, s.std_rgb), (0.0, 0.0));
+        assert_eq!(s.mean_rgb, 201.0);
+        let w = choose_weights(&s, None, GammaMode::Balanced).ok();
+        assert_eq!(w.map(|w| (w.alpha, w.beta)), Some((0.5, 0.5)));
+    }
+
+    #[test]
+    fn equal_variance_alpha() {
+        // σ_w = 30, σ_2 = 10: α = 10/40 = 0.25, β = 0.75, and α·σ_w = β·σ_2 = 7.5.
+        let w = choose_weights(&stats(100.0, 60.0, 30.0, 10.0), None, GammaMode::Balanced).unwrap();
+        assert_eq!((w.alpha, w.beta), (0.25, 0.75));
+        assert_eq!(w.alpha * 30.0, w.beta * 10.0);
+        assert_eq!(w.alpha_rule, "equal-variance");
+        assert_eq!((w.gamma, w.offset_w, w.offset_rgb), (80.0, 100.0, 60.0));
+        assert_eq!(w.gamma_rule, "balanced");
+    }
+
+    #[test]
+    fn user_alpha_and_gamma_modes() {
+        let s = stats(100.0, 60.0, 30.0, 10.0);
+        let w = choose_weights(&s, Some(0.7), GammaMode::Paper).unwrap();
+        assert_eq!(w.alpha, 0.7);
+        assert!((w.beta - 0.3).abs() < 1e-15);
+        assert_eq!(w.alpha_rule, "fixed");
+        assert_eq!((w.gamma, w.offset_w, w.offset_rgb), (80.0, 0.0, 0.0));
+        let w = choose_weights(&s, Some(1.0), GammaMode::Value(0.0)).unwrap();
+        assert_eq!((w.alpha, w.beta, w.gamma, w.offset_w), (1.0, 0.0, 0.0, 0.0));
+        let p = w.blend_params();
+        assert_eq!((p.alpha, p.beta, p.gamma, p.offset_2), (1.0, 0.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn balanced_blend_lands_on_the_common_mean() {
+        // A mid-gray pixel of each image at its own mean blends to exactly γ.
+        let s = stats(100.0, 60.0, 30.0, 10.0);
+        let p = choose_weights(&s, None, GammaMode::Balanced)
+            .unwrap()
+            .blend_params();
+        let lut = Palette::Gray.lut();
+        let out = crate::cpu::blend::blend(
+            &Gray8::from_vec(1, 1, vec![100]),
+            &[1],
+            &Rgb8::from_vec(1, 1, vec![60; 3]),
+            &lut,
+            &p,
+        );
+        assert_eq!(out.get(0, 0), [80; 3]);
+    }
+
+    #[test]
+    fn errors() {
+        let s = stats(1.0, 2.0, 3.0, 4.0);
+        for a in [-0.1, 1.5, f64::NAN] {
+            assert!(matches!(
+                choose_weights(&s, Some(a), GammaMode::Balanced),
+                Err(Error::InvalidInput(_))
+            ));
+        }
+        assert!(matches!(
+            choose_weights(&s, None, GammaMode::Value(f64::INFINITY)),
+            Err(Error::InvalidInput(_))
+        ));
+        let empty = OverlaySums::default().stats();
+        assert!(matches!(
+            choose_weights(&empty, None, GammaMode::Balanced),
+            Err(Error::Processing(_))
+        ));
+    }
+
+    #[test]
+    fn gamma_mode_parsing() {
+        assert_eq!(
+            "balanced".parse::<GammaMode>().ok(),
+            Some(GammaMode::Balanced)
+        );
+        assert_eq!("Paper".parse::<GammaMode>().ok(), Some(GammaMode::Paper));
+        assert_eq!(
+            "-12.5".parse::<GammaMode>().ok(),
+            Some(GammaMode::Value(-12.5))
+        );
+        assert_eq!("0".parse::<GammaMode>().ok(), Some(GammaMode::Value(0.0)));
+        for bad in ["", "nan", "inf", "loud"] {
+            assert!(bad.parse::<GammaMode>().is_err(), "{bad}");
+        }
+        assert_eq!(GammaMode::Value(3.5).to_string(), "3.5");
+    }
+
+    #[test]
+    fn parallel_sums_are_exact() {
+        let (w, h) = (333, 217);
+        let warped = Gray8::from_vec(w, h, (0..w * h).map(|i| (i * 7 % 256) as u8).collect());
+        let valid: Vec<u8> = (0..w * h).map(|i| (i % 5 != 0) as u8).collect();
+        let rgb = Rgb8::from_vec(w, h, (0..w * h * 3).map(|i| (i * 13 % 256) as u8).collect());
+        let lut = Palette::Iron.lut();
+        let mut serial = OverlaySums::default();
+        for i in 0..w * h {
+            if valid[i] == 0 {
+                continue;
+            }
+            let c = lut[warped.data[i] as usize];
+            let a = luma(c[0], c[1], c[2]) as u64;
+            let p = &rgb.data[i * 3..i * 3 + 3];
+            let b = luma(p[0], p[1], p[2]) as u64;
+            serial = serial.add(OverlaySums {
+                count: 1,
+                sum_warped: a,
+                sum_sq_warped: a * a,
+                sum_rgb: b,
+                sum_sq_rgb: b * b,
+            });
+        }
+        assert_eq!(overlay_sums(&warped, &valid, &rgb, &lut), serial);
+    }
+}

@@ -1,9 +1,226 @@
 //! Bilinear inverse warp of the thermal frame into the RGB frame (METHOD 2.7).
+//!
+//! This is the reference the WGSL warp shader must reproduce within 1 intensity level on at most
+//! 0.1% of pixels (DESIGN §2), so every step is spelled out in f32 and in a fixed order. A shader
+//! that follows the same order can still differ where the compiler contracts `a * b + c` into a
+//! fused multiply-add, or where a source coordinate lands within an ulp of a pixel or image edge;
+//! those cases are what the tolerance is for.
+//!
+//! Per destination pixel (x, y), with x and y converted exactly to f32 (pixel centres at integer
+//! coordinates, DESIGN §3) and `h = h_inv` row-major:
+//!
+//! ```text
+//! xs = (h[0]*x + h[1]*y) + h[2]
+//! ys = (h[3]*x + h[4]*y) + h[5]
+//! w  = (h[6]*x + h[7]*y) + h[8]
+//! valid  iff  w > 0  and  0 <= u <= W-1  and  0 <= v <= H-1,   u = xs / w,  v = ys / w
+//! x0 = floor(u), fx = u - x0, x1 = min(x0 + 1, W-1)     (same for y0, fy, y1 with H)
+//! top = p(x0,y0) + fx * (p(x1,y0) - p(x0,y0))
+//! bot = p(x0,y1) + fx * (p(x1,y1) - p(x0,y1))
+//! val = top + fy * (bot - top)
+//! out = min(floor(val + 0.5), 255)
+//! ```
+//!
+//! Edge rule: the valid region is the closed rectangle spanned by the outermost pixel centres, so a
+//! sample never needs a neighbour outside the image; at u = W-1 exactly, fx = 0 and the clamped
+//! neighbour gets zero weight. Anything that makes the comparison false (w <= 0, a point behind
+//! the camera; NaN or infinite coordinates) is invalid: value 0, mask 0.
+//!
+//! The `a + t * (b - a)` form reproduces `a` exactly when `t == 0`, which is why the identity and
+//! integer translations are bit-exact copies.
 use crate::image::Gray8;
+use rayon::prelude::*;
 
 /// For each destination pixel (x, y), maps (x, y, 1) by `h_inv` (destination -> source, row-major,
 /// f32 so that the GPU computes the same thing) and samples `src` bilinearly. Returns the warped
 /// values and a validity mask (1 where the sample lies inside the source image, else 0).
-pub fn warp_bilinear(src: &Gray8, h_inv: &[f32; 9], dst_w: usize, dst_h: usize) -> (Gray8, Vec<u8>) {
-    unimplemented!()
+///
+/// See the module documentation for the exact arithmetic and the edge rule. The result does not
+/// depend on how rows are distributed over threads.
+pub fn warp_bilinear(
+    src: &Gray8,
+    h_inv: &[f32; 9],
+    dst_w: usize,
+    dst_h: usize,
+) -> (Gray8, Vec<u8>) {
+    let mut out = Gray8::new(dst_w, dst_h);
+    let mut mask = vec![0u8; dst_w * dst_h];
+    if dst_w == 0 || dst_h == 0 || src.is_empty() {
+        return (out, mask);
+    }
+    out.data
+        .par_chunks_mut(dst_w)
+        .zip(mask.par_chunks_mut(dst_w))
+        .enumerate()
+        .for_each(|(y, (row, mrow))| warp_row(src, h_inv, y, row, mrow));
+    (out, mask)
+}
+
+fn warp_row(src: &Gray8, h: &[f32; 9], y: usize, row: &mut [u8], mrow: &mut [u8]) {
+    let sw = src.width;
+    let sh = src.height;
+    // Exact in f32 for any width or height below 2^24, far beyond the decoder's size limit.
+    let umax = (sw - 1) as f32;
+    let vmax = (sh - 1) as f32;
+    let yf = y as f32;
+    let data = &src.data;
+    for (x, (o, m)) in row.iter_mut().zip(mrow.iter_mut()).enumerate() {
+        let xf = x as f32;
+        let xs = h[0] * xf + h[1] * yf + h[2];
+        let ys = h[3] * xf + h[4] * yf + h[5];
+        let w = h[6] * xf + h[7] * yf + h[8];
+        let u = xs / w;
+        let v = ys / w;
+        // One positive test, so that NaN anywhere falls through to "invalid".
+        let ok = w > 0.0 && u >= 0.0 && u <= umax && v >= 0.0 && v <= vmax;
+        // Invalid pixels sample the (always present) top-left pixel and discard the result:
+        // branch-free, which is measurably faster on ragged field-of-view borders.
+        let (u, v) = if ok { (u, v) } else { (0.0, 0.0) };
+        // u, v >= 0 here, so truncation is floor; it avoids a libm call per pixel on targets
+        // without SSE4.1 and gives the same value.
+        let x0 = u as u32 as usize;
+        let y0 = v as u32 as usize;
+        let fx = u - x0 as f32;
+        let fy = v - y0 as f32;
+        let x1 = (x0 + 1).min(sw - 1);
+        let y1 = (y0 + 1).min(sh - 1);
+        let r0 = y0 * sw;
+        let r1 = y1 * sw;
+        let p00 = data[r0 + x0] as f32;
+        let p10 = data[r0 + x1] as f32;
+        let p01 = data[r1 + x0] as f32;
+        let p11 = data[r1 + x1] as f32;
+        let top = p00 + fx * (p10 - p00);
+        let bot = p01 + fx * (p11 - p01);
+        let val = top + fy * (bot - top);
+        // val is a convex combination of u8 values: non-negative, so truncating val + 0.5 is
+        // floor(val + 0.5), and only the upper bound needs a guard.
+        *o = if ok {
+            ((val + 0.5) as u32).min(255) as u8
+        } else {
+            0
+        };
+        *m = ok as u8;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const IDENTITY: [f32; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+
+    fn pattern(w: usize, h: usize) -> Gray8 {
+        let data = (0..w * h)
+            .map(|i| ((i * 37 + (i / w) * 11) % 256) as u8)
+            .collect();
+        Gray8::from_vec(w, h, data)
+    }
+
+    #[test]
+    fn identity_reproduces_the_image_exactly() {
+        for &(w, h) in &[(1, 1), (3, 5), (17, 33), (64, 48)] {
+            let src = pattern(w, h);
+            let (out, mask) = warp_bilinear(&src, &IDENTITY, w, h);
+            assert_eq!(out, src, "{w}x{h}");
+            assert!(mask.iter().all(|&m| m == 1), "{w}x{h}");
+        }
+    }
+
+    #[test]
+    fn integer_translation_shifts_and_marks_the_uncovered_band() {
+        let src = pattern(10, 8);
+        // Destination (x, y) samples source (x - 3, y + 2): the image moves right by 3, up by 2.
+        let h = [1.0, 0.0, -3.0, 0.0, 1.0, 2.0, 0.0, 0.0, 1.0];
+        let (out, mask) = warp_bilinear(&src, &h, 10, 8);
+        for y in 0..8 {
+            for x in 0..10 {
+                let inside = x >= 3 && y + 2 < 8;
+                assert_eq!(mask[y * 10 + x], inside as u8, "({x},{y})");
+                let expect = if inside { src.get(x - 3, y + 2) } else { 0 };
+                assert_eq!(out.get(x, y), expect, "({x},{y})");
+            }
+        }
+    }
+
+    #[test]
+    fn scale_two_interpolates_midpoints_rounding_half_up() {
+        // Source 3x2; destination 6x4 samples at half-pixel steps.
+        let src = Gray8::from_vec(3, 2, vec![10, 21, 100, 30, 40, 200]);
+        let h = [0.5, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 1.0];
+        let (out, mask) = warp_bilinear(&src, &h, 6, 4);
+        // Row 0 (v = 0): 10, (10+21)/2 = 15.5 -> 16, 21, (21+100)/2 = 60.5 -> 61, 100, u = 2.5 out.
+        assert_eq!(&out.data[0..6], &[10, 16, 21, 61, 100, 0]);
+        assert_eq!(&mask[0..6], &[1, 1, 1, 1, 1, 0]);
+        // Row 1 (v = 0.5): column 1 is the centre of 10, 21, 30, 40: 25.25 -> 25.
+        assert_eq!(out.get(0, 1), 20);
+        assert_eq!(out.get(1, 1), 25);
+        // Row 2 (v = 1) is the last source row; row 3 (v = 1.5) lies outside.
+        assert_eq!(&out.data[12..17], &[30, 35, 40, 120, 200]);
+        assert!(mask[18..24].iter().all(|&m| m == 0));
+        assert!(out.data[18..24].iter().all(|&v| v == 0));
+    }
+
+    #[test]
+    fn out_of_field_and_behind_the_camera_are_invalid() {
+        let src = pattern(4, 4);
+        // Far outside.
+        let far = [1.0, 0.0, 100.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        let (out, mask) = warp_bilinear(&src, &far, 5, 5);
+        assert!(mask.iter().all(|&m| m == 0));
+        assert!(out.data.iter().all(|&v| v == 0));
+        // w = -1 everywhere: the projected coordinates would be in range, but w <= 0.
+        let behind = [-1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0];
+        let (_, mask) = warp_bilinear(&src, &behind, 4, 4);
+        assert!(mask.iter().all(|&m| m == 0));
+        // NaN in the matrix must not panic and must not mark anything valid.
+        let nan = [f32::NAN, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        let (_, mask) = warp_bilinear(&src, &nan, 4, 4);
+        assert!(mask.iter().all(|&m| m == 0));
+    }
+
+    #[test]
+    fn edges_are_inclusive() {
+        let src = pattern(3, 5);
+        // Sub-pixel shift of +0.25: the last column maps to u = 2.25 > W-1 and is invalid, the
+        // first to 0.25.
+        let h = [1.0, 0.0, 0.25, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        let (_, mask) = warp_bilinear(&src, &h, 3, 5);
+        for y in 0..5 {
+            assert_eq!(&mask[y * 3..y * 3 + 3], &[1, 1, 0]);
+        }
+    }
+
+    #[test]
+    fn tiny_and_odd_sizes() {
+        let one = Gray8::from_vec(1, 1, vec![77]);
+        let (out, mask) = warp_bilinear(&one, &IDENTITY, 3, 5);
+        assert_eq!(out.get(0, 0), 77);
+        assert_eq!(mask.iter().filter(|&&m| m == 1).count(), 1);
+        let (out, mask) = warp_bilinear(&pattern(3, 5), &IDENTITY, 1, 1);
+        assert_eq!(
+            (out.width, out.height, out.data.len(), mask.len()),
+            (1, 1, 1, 1)
+        );
+        let (out, mask) = warp_bilinear(&pattern(3, 5), &IDENTITY, 0, 4);
+        assert!(out.data.is_empty() && mask.is_empty());
+        let (_, mask) = warp_bilinear(&Gray8::new(0, 0), &IDENTITY, 2, 2);
+        assert_eq!(mask, vec![0; 4]);
+    }
+
+    #[test]
+    fn parallel_rows_match_a_serial_run() {
+        let src = pattern(31, 23);
+        let h = [0.9, 0.05, 1.3, -0.04, 1.1, -0.7, 0.0005, -0.0003, 1.0];
+        let (out, mask) = warp_bilinear(&src, &h, 40, 37);
+        let mut sout = vec![0u8; 40];
+        let mut smask = vec![0u8; 40];
+        for y in 0..37 {
+            sout.iter_mut().for_each(|v| *v = 0);
+            smask.iter_mut().for_each(|v| *v = 0);
+            warp_row(&src, &h, y, &mut sout, &mut smask);
+            assert_eq!(&out.data[y * 40..y * 40 + 40], &sout[..]);
+            assert_eq!(&mask[y * 40..y * 40 + 40], &smask[..]);
+        }
+    }
 }
