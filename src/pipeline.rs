@@ -39,7 +39,6 @@ pub struct Prior {
 pub struct RegisterOptions {
     pub detector: DetectorOptions,
     pub matching: MatchOptions,
-    #[serde(skip)]
     pub ransac: RansacConfig,
     /// RANSAC threshold in working-resolution pixels of the destination.
     pub ransac_threshold_px: f64,

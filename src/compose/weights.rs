@@ -261,9 +261,13 @@ pub fn choose_weights(
     let (alpha, alpha_rule) = match alpha {
         Some(a) => (a, "fixed"),
         None => {
-            let sum = stats.std_warped + stats.std_rgb;
-            let a = if sum > 0.0 { stats.std_rgb / sum } else { 0.5 };
-            (a, "equal-variance")
+            // A flat image carries no detail to balance against: equal variance would hand it
+            // all the weight (σ = 0 on one side gives α = 0 or 1) and erase the other image.
+            if stats.std_warped > 0.0 && stats.std_rgb > 0.0 {
+                (stats.std_rgb / (stats.std_warped + stats.std_rgb), "equal-variance")
+            } else {
+                (0.5, "equal-split (a source is flat)")
+            }
         }
     };
     let common = (stats.mean_warped + stats.mean_rgb) / 2.0;

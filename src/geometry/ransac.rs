@@ -18,7 +18,7 @@ use super::homography::{dlt_selected, normalize_homography, Normalizer};
 use super::{Homography, Point};
 use nalgebra::Matrix3;
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RansacConfig {
     /// Inlier threshold on the transfer error in destination pixels.
     pub threshold_px: f64,
