@@ -69,7 +69,7 @@ pub fn detect_and_describe(g: &mut Gpu, img: &Gray8, opts: &DetectorOptions) -> 
     let mut tables: Vec<u32> = Vec::new();
     let mut table_offs = Vec::new();
     let mut cur = (img.width, img.height);
-    let mut push_tables = |src: (usize, usize), dst: (usize, usize), tables: &mut Vec<u32>| {
+    let push_tables = |src: (usize, usize), dst: (usize, usize), tables: &mut Vec<u32>| {
         let (tx, ty) = packed_tables(src, dst);
         let off = (tables.len(), tables.len() + tx.len());
         tables.extend(tx);
