@@ -28,6 +28,9 @@ pub struct Kernels {
     pub smooth_v: Kernel,
     pub orient: Kernel,
     pub describe: Kernel,
+    pub warp: Kernel,
+    pub stats: Kernel,
+    pub blend: Kernel,
 }
 
 pub struct Context {
@@ -237,6 +240,7 @@ impl Context {
             module("orient"),
             module("describe"),
         );
+        let (warp, stats, blend) = (module("warp"), module("stats"), module("blend"));
         let d = &device;
         let kernels = Kernels {
             gray: kernel(d, &gray, "gray", "main", &[R, W], (256, 1)),
@@ -248,6 +252,9 @@ impl Context {
             smooth_v: kernel(d, &smooth, "smooth", "vertical", &[R, W], (256, 1)),
             orient: kernel(d, &orient, "orient", "main", &[R, R, R, W], (32, 1)),
             describe: kernel(d, &describe, "describe", "main", &[R, R, R, R, W], (256, 1)),
+            warp: kernel(d, &warp, "warp", "main", &[R, W, W], (256, 1)),
+            stats: kernel(d, &stats, "stats", "main", &[R, R, R, R, W], (256, 1)),
+            blend: kernel(d, &blend, "blend", "main", &[R, R, R, R, W], (256, 1)),
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Processing(format!(

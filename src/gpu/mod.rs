@@ -8,6 +8,7 @@
 //! candidates, the orientation bins and the descriptors.
 
 pub mod batch;
+pub mod compose;
 pub mod context;
 pub mod features;
 pub mod params;
@@ -199,9 +200,7 @@ impl Backend for GpuBackend {
         lut: &[[u8; 3]; 256],
         weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
     ) -> Result<Composite> {
-        // Warp and blend move to the GPU once their CPU reference lands (docs/GPU.md); until
-        // then the reference runs here so the backend is complete.
-        crate::backend::CpuBackend.compose(thermal, rgb, h_inv, lut, weights)
+        self.with(|g| g.compose(thermal, rgb, h_inv, lut, weights))
     }
 
     fn stage_timings(&self) -> Vec<(String, f64)> {

@@ -12,6 +12,9 @@ pub const STAGES: &[(&str, &str)] = &[
     ("smooth", include_str!("../../shaders/smooth.wgsl")),
     ("orient", include_str!("../../shaders/orient.wgsl")),
     ("describe", include_str!("../../shaders/describe.wgsl")),
+    ("warp", include_str!("../../shaders/warp.wgsl")),
+    ("stats", include_str!("../../shaders/stats.wgsl")),
+    ("blend", include_str!("../../shaders/blend.wgsl")),
 ];
 
 /// The full source of one stage module.
