@@ -492,11 +492,26 @@ fn report_close_to_cpu() {
     let cp = irfuse::Pipeline::with_backend(Box::new(irfuse::backend::CpuBackend));
     let ropts = irfuse::RegisterOptions::default();
     let copts = irfuse::ComposeOptions::default();
-    for pair in ["tno_house", "tno_street"] {
-        let thermal = load_gray(&format!("assets/pairs/{pair}/thermal.png"));
-        let rgb = load_rgb(&format!("assets/pairs/{pair}/rgb.png"));
-        let rgb_gray = cpu::gray::gray_of(&rgb);
-        let (c, gr) = (cp.register(&thermal, &rgb_gray, &ropts), gp.register(&thermal, &rgb_gray, &ropts));
+    let mut registered = 0;
+    // The bundled cross-modal pairs, and a generated same-scene pair (a photo and a moved,
+    // shrunk copy, as `irfuse bench` uses) that registers on features.
+    let photo = load_rgb("assets/photos/tno_vi_05.png");
+    let generated = irfuse::bench::generated_pair(&photo, (640, 512), (1280, 720), 3).expect("pair");
+    let mut inputs: Vec<(String, Gray8, Rgb8)> = ["tno_house", "tno_street"]
+        .iter()
+        .map(|p| {
+            (
+                p.to_string(),
+                load_gray(&format!("assets/pairs/{p}/thermal.png")),
+                load_rgb(&format!("assets/pairs/{p}/rgb.png")),
+            )
+        })
+        .collect();
+    inputs.push(("generated".into(), generated.thermal, generated.rgb));
+    for (pair, thermal, rgb) in &inputs {
+        let (thermal, rgb) = (thermal, rgb);
+        let rgb_gray = cpu::gray::gray_of(rgb);
+        let (c, gr) = (cp.register(thermal, &rgb_gray, &ropts), gp.register(thermal, &rgb_gray, &ropts));
         let (c, gr) = match (c, gr) {
             (Ok(c), Ok(g)) => (c, g),
             (Err(c), Err(g)) => {
@@ -505,11 +520,12 @@ fn report_close_to_cpu() {
             }
             (c, g) => panic!("{pair}: cpu ok = {}, gpu ok = {}", c.is_ok(), g.is_ok()),
         };
+        registered += 1;
         assert_eq!(c.homography, gr.homography, "{pair}: H");
         assert_eq!(c.matches.len(), gr.matches.len(), "{pair}: matches");
         assert_eq!(c.inlier_count, gr.inlier_count, "{pair}: inliers");
-        let (cc, crep) = cp.compose(&thermal, &rgb, &c.homography, &copts).expect("cpu compose");
-        let (gc, grep) = gp.compose(&thermal, &rgb, &gr.homography, &copts).expect("gpu compose");
+        let (cc, crep) = cp.compose(thermal, rgb, &c.homography, &copts).expect("cpu compose");
+        let (gc, grep) = gp.compose(thermal, rgb, &gr.homography, &copts).expect("gpu compose");
         let n = rgb.width * rgb.height;
         let differing = (0..n)
             .filter(|&i| gc.image.data[3 * i..3 * i + 3] != cc.image.data[3 * i..3 * i + 3])
@@ -521,4 +537,6 @@ fn report_close_to_cpu() {
         assert_eq!(rep.backend.kind, irfuse::BackendKind::Gpu);
         assert!(!rep.backend.adapter.is_empty());
     }
+    // Otherwise only the failure paths were compared.
+    assert!(registered > 0, "no bundled pair registered on either backend");
 }
