@@ -20,7 +20,8 @@ fn main() {
     let mut failures = Vec::new();
     for path in &stages {
         println!("cargo:rerun-if-changed={}", path.display());
-        let stage = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let stage =
+            std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let source = format!("{common}\n{stage}");
         let module = match naga::front::wgsl::parse_str(&source) {
             Ok(m) => m,

@@ -7,10 +7,10 @@ use irfuse::backend::Backend;
 use irfuse::cpu;
 use irfuse::cpu::fast::CircleRule;
 use irfuse::features::pattern::Pattern;
-use irfuse::rng::SplitMix64;
 use irfuse::features::{detect_and_describe, DetectorOptions, Features};
 use irfuse::gpu::GpuBackend;
 use irfuse::image::{Gray8, Rgb8};
+use irfuse::rng::SplitMix64;
 use std::sync::OnceLock;
 
 fn backend() -> Option<&'static GpuBackend> {
@@ -78,14 +78,18 @@ fn blobs(w: usize, h: usize, seed: u64) -> Gray8 {
 
 fn load_gray(path: &str) -> Gray8 {
     let p = format!("{}/{path}", env!("CARGO_MANIFEST_DIR"));
-    let img = image::open(&p).unwrap_or_else(|e| panic!("{p}: {e}")).to_luma8();
+    let img = image::open(&p)
+        .unwrap_or_else(|e| panic!("{p}: {e}"))
+        .to_luma8();
     let (w, h) = img.dimensions();
     Gray8::from_vec(w as usize, h as usize, img.into_raw())
 }
 
 fn load_rgb(path: &str) -> Rgb8 {
     let p = format!("{}/{path}", env!("CARGO_MANIFEST_DIR"));
-    let img = image::open(&p).unwrap_or_else(|e| panic!("{p}: {e}")).to_rgb8();
+    let img = image::open(&p)
+        .unwrap_or_else(|e| panic!("{p}: {e}"))
+        .to_rgb8();
     let (w, h) = img.dimensions();
     Rgb8::from_vec(w as usize, h as usize, img.into_raw())
 }
@@ -108,7 +112,11 @@ fn gray_bit_exact_vs_cpu() {
     }
     for a in ASSETS.iter().filter(|a| a.ends_with("rgb.png")) {
         let rgb = load_rgb(a);
-        assert_eq!(g.with(|g| g.gray(&rgb)).expect("gpu gray"), cpu::gray::gray_of(&rgb), "{a}");
+        assert_eq!(
+            g.with(|g| g.gray(&rgb)).expect("gpu gray"),
+            cpu::gray::gray_of(&rgb),
+            "{a}"
+        );
     }
 }
 
@@ -117,10 +125,23 @@ fn resize_bit_exact_vs_cpu() {
     let g = gpu_or_skip!();
     for (i, &(w, h)) in ODD_SIZES.iter().enumerate() {
         let img = noise(w, h, 100 + i as u64);
-        assert_eq!(g.with(|g| g.halve(&img)).expect("halve"), cpu::resize::halve(&img), "halve {w}x{h}");
-        for &(dw, dh) in &[(1, 1), (w.div_ceil(2), h.div_ceil(3)), (w * 5 / 6 + 1, h * 5 / 6 + 1), (w + 3, h + 1)] {
+        assert_eq!(
+            g.with(|g| g.halve(&img)).expect("halve"),
+            cpu::resize::halve(&img),
+            "halve {w}x{h}"
+        );
+        for &(dw, dh) in &[
+            (1, 1),
+            (w.div_ceil(2), h.div_ceil(3)),
+            (w * 5 / 6 + 1, h * 5 / 6 + 1),
+            (w + 3, h + 1),
+        ] {
             let got = g.with(|g| g.resize(&img, dw, dh)).expect("resize");
-            assert_eq!(got, cpu::resize::resize_bilinear(&img, dw, dh), "{w}x{h} -> {dw}x{dh}");
+            assert_eq!(
+                got,
+                cpu::resize::resize_bilinear(&img, dw, dh),
+                "{w}x{h} -> {dw}x{dh}"
+            );
         }
     }
 }
@@ -128,15 +149,29 @@ fn resize_bit_exact_vs_cpu() {
 #[test]
 fn fast_scores_bit_exact_vs_cpu() {
     let g = gpu_or_skip!();
-    let rules = [CircleRule::Count(7), CircleRule::Arc(9), CircleRule::Count(16), CircleRule::Arc(12), CircleRule::Arc(1)];
+    let rules = [
+        CircleRule::Count(7),
+        CircleRule::Arc(9),
+        CircleRule::Count(16),
+        CircleRule::Arc(12),
+        CircleRule::Arc(1),
+    ];
     for (i, &(w, h)) in ODD_SIZES.iter().enumerate() {
-        for (j, img) in [noise(w, h, 200 + i as u64), blobs(w, h, 300 + i as u64)].iter().enumerate() {
+        for (j, img) in [noise(w, h, 200 + i as u64), blobs(w, h, 300 + i as u64)]
+            .iter()
+            .enumerate()
+        {
             for (k, &rule) in rules.iter().enumerate() {
                 let threshold = [20u8, 0, 5, 40, 255][k];
                 for border in [3, 16] {
-                    let got = g.with(|g| g.score_map(img, threshold, rule, border)).expect("scores");
+                    let got = g
+                        .with(|g| g.score_map(img, threshold, rule, border))
+                        .expect("scores");
                     let want = cpu::fast::score_map(img, threshold, rule, border);
-                    assert_eq!(got, want, "{w}x{h} image {j} {rule} τ={threshold} border {border}");
+                    assert_eq!(
+                        got, want,
+                        "{w}x{h} image {j} {rule} τ={threshold} border {border}"
+                    );
                 }
             }
         }
@@ -163,16 +198,28 @@ fn nms_bit_exact_vs_cpu() {
         // Real score maps.
         let img = blobs(w, h, 17);
         let s = cpu::fast::score_map(&img, 10, CircleRule::Count(7), 3);
-        assert_eq!(g.with(|g| g.nms(&s, w, h, 4096)).expect("nms"), cpu::nms::nms(&s, w, h), "{w}x{h} blobs");
+        assert_eq!(
+            g.with(|g| g.nms(&s, w, h, 4096)).expect("nms"),
+            cpu::nms::nms(&s, w, h),
+            "{w}x{h} blobs"
+        );
     }
 }
 
 #[test]
 fn smooth_bit_exact_vs_cpu() {
     let g = gpu_or_skip!();
-    for (i, &(w, h)) in ODD_SIZES.iter().chain(&[(9, 1), (1, 9), (4, 4)]).enumerate() {
+    for (i, &(w, h)) in ODD_SIZES
+        .iter()
+        .chain(&[(9, 1), (1, 9), (4, 4)])
+        .enumerate()
+    {
         let img = noise(w, h, 400 + i as u64);
-        assert_eq!(g.with(|g| g.smooth(&img)).expect("smooth"), cpu::smooth::smooth(&img), "{w}x{h}");
+        assert_eq!(
+            g.with(|g| g.smooth(&img)).expect("smooth"),
+            cpu::smooth::smooth(&img),
+            "{w}x{h}"
+        );
     }
 }
 
@@ -193,7 +240,14 @@ fn orientation_bins_bit_exact_vs_cpu() {
     let g = gpu_or_skip!();
     let half = cpu::orient::disk_half_widths();
     let dirs = cpu::orient::bin_directions();
-    for (i, img) in [noise(641, 513, 500), blobs(641, 513, 501), load_gray(ASSETS[0])].iter().enumerate() {
+    for (i, img) in [
+        noise(641, 513, 500),
+        blobs(641, 513, 501),
+        load_gray(ASSETS[0]),
+    ]
+    .iter()
+    .enumerate()
+    {
         let mut pts = random_points(img.width, img.height, 600, 600 + i as u64);
         // The extremes of the allowed region.
         pts.push((15, 15));
@@ -214,14 +268,19 @@ fn orientation_bins_bit_exact_vs_cpu() {
         }
     }
     // A point whose disk leaves the image is refused, not read out of bounds.
-    assert!(g.with(|g| g.orientation_bins(&noise(40, 40, 1), &[(3, 20)])).is_err());
+    assert!(g
+        .with(|g| g.orientation_bins(&noise(40, 40, 1), &[(3, 20)]))
+        .is_err());
 }
 
 #[test]
 fn descriptors_bit_exact_vs_cpu() {
     let g = gpu_or_skip!();
     let pattern = Pattern::standard();
-    for (i, img) in [noise(641, 513, 700), load_gray(ASSETS[1])].iter().enumerate() {
+    for (i, img) in [noise(641, 513, 700), load_gray(ASSETS[1])]
+        .iter()
+        .enumerate()
+    {
         let sm = cpu::smooth::smooth(img);
         let pts: Vec<(u16, u16, u8)> = random_points(img.width, img.height, 500, 800 + i as u64)
             .into_iter()
@@ -231,7 +290,9 @@ fn descriptors_bit_exact_vs_cpu() {
         let got = g.with(|g| g.describe(&sm, &pts)).expect("describe");
         let want: Vec<_> = pts
             .iter()
-            .map(|&(x, y, b)| cpu::describe::describe(&sm, x as usize, y as usize, &pattern.rotated[b as usize]))
+            .map(|&(x, y, b)| {
+                cpu::describe::describe(&sm, x as usize, y as usize, &pattern.rotated[b as usize])
+            })
             .collect();
         assert_eq!(got, want, "image {i}");
     }
@@ -239,7 +300,11 @@ fn descriptors_bit_exact_vs_cpu() {
 
 fn assert_same_features(got: &Features, want: &Features, what: &str) {
     assert_eq!(got.candidates, want.candidates, "{what}: candidates");
-    assert_eq!(got.keypoints.len(), want.keypoints.len(), "{what}: key point count");
+    assert_eq!(
+        got.keypoints.len(),
+        want.keypoints.len(),
+        "{what}: key point count"
+    );
     for (i, (a, b)) in got.keypoints.iter().zip(&want.keypoints).enumerate() {
         assert_eq!(a, b, "{what}: key point {i}");
     }
@@ -295,16 +360,20 @@ fn features_overflow_rule_bit_exact_vs_cpu() {
             panic!("second GPU backend: {e}");
         }
     };
-    small.with(|g| {
-        g.initial_capacity = Some(8);
-        Ok(())
-    })
-    .expect("state");
+    small
+        .with(|g| {
+            g.initial_capacity = Some(8);
+            Ok(())
+        })
+        .expect("state");
     let img = load_gray(ASSETS[0]);
     let opts = DetectorOptions::default();
     let got = small.features(&img, &opts).expect("gpu features");
     assert_same_features(&got, &detect_and_describe(&img, &opts), "overflow");
-    assert!(small.with(|g| Ok(g.overflow_reruns)).expect("state") > 0, "no level overflowed");
+    assert!(
+        small.with(|g| Ok(g.overflow_reruns)).expect("state") > 0,
+        "no level overflowed"
+    );
 }
 
 #[test]
@@ -329,7 +398,9 @@ fn bad_input_is_an_error_not_a_panic() {
     };
     assert!(g.features(&bad, &DetectorOptions::default()).is_err());
     let empty = Gray8::new(0, 0);
-    let f = g.features(&empty, &DetectorOptions::default()).expect("empty image");
+    let f = g
+        .features(&empty, &DetectorOptions::default())
+        .expect("empty image");
     assert!(f.keypoints.is_empty());
 }
 
@@ -344,7 +415,9 @@ fn random_h_inv(r: &mut SplitMix64, src: (usize, usize), dst: (usize, usize)) ->
     let ty = (r.next_f64() - 0.5) * 0.3 * src.1 as f64;
     let px = (r.next_f64() - 0.5) * 2e-4;
     let py = (r.next_f64() - 0.5) * 2e-4;
-    [c as f32, -sn as f32, tx as f32, sn as f32, c as f32, ty as f32, px as f32, py as f32, 1.0]
+    [
+        c as f32, -sn as f32, tx as f32, sn as f32, c as f32, ty as f32, px as f32, py as f32, 1.0,
+    ]
 }
 
 /// Pixels (of `n`) where the GPU warp differs from the reference, and the largest difference;
@@ -389,7 +462,12 @@ fn warp_close_to_cpu() {
             let want = cpu::warp::warp_bilinear(src, &h, *dw, *dh);
             let got = g.with(|g| g.warp(src, &h, *dw, *dh)).expect("gpu warp");
             let (b, worst) = warp_diff(&got, &want);
-            assert!(worst <= 1 || b == 0, "{}x{} -> {dw}x{dh}: a pixel differs by {worst}", src.width, src.height);
+            assert!(
+                worst <= 1 || b == 0,
+                "{}x{} -> {dw}x{dh}: a pixel differs by {worst}",
+                src.width,
+                src.height
+            );
             if k == 0 && dw * dh <= src.width * src.height {
                 assert_eq!(b, 0, "identity must be exact");
             }
@@ -418,7 +496,9 @@ fn overlay_sums_bit_exact_vs_cpu() {
         let valid: Vec<u8> = (0..w * h).map(|_| (r.next_u64() % 3 != 0) as u8).collect();
         let rgb = Rgb8::from_vec(w, h, (0..3 * w * h).map(|_| r.next_u64() as u8).collect());
         let lut = test_lut(i as u64);
-        let got = g.with(|g| g.overlay_sums(&warped, &valid, &rgb, &lut)).expect("gpu sums");
+        let got = g
+            .with(|g| g.overlay_sums(&warped, &valid, &rgb, &lut))
+            .expect("gpu sums");
         let want = irfuse::compose::weights::overlay_sums(&warped, &valid, &rgb, &lut);
         assert_eq!(got, want, "{w}x{h}");
     }
@@ -430,11 +510,35 @@ fn blend_bit_exact_vs_cpu() {
     let g = gpu_or_skip!();
     let mut r = SplitMix64::new(99);
     let params = [
-        BlendParams { alpha: 0.37, beta: 0.63, offset_w: 101.3, offset_2: 87.9, gamma: 94.6 },
+        BlendParams {
+            alpha: 0.37,
+            beta: 0.63,
+            offset_w: 101.3,
+            offset_2: 87.9,
+            gamma: 94.6,
+        },
         // The paper's literal form saturates: exercises the clamp.
-        BlendParams { alpha: 0.5, beta: 0.5, offset_w: 0.0, offset_2: 0.0, gamma: 120.0 },
-        BlendParams { alpha: 0.5, beta: 0.5, offset_w: 0.0, offset_2: 0.0, gamma: -0.5 },
-        BlendParams { alpha: 1.0, beta: 0.0, offset_w: 0.0, offset_2: 0.0, gamma: f32::NAN },
+        BlendParams {
+            alpha: 0.5,
+            beta: 0.5,
+            offset_w: 0.0,
+            offset_2: 0.0,
+            gamma: 120.0,
+        },
+        BlendParams {
+            alpha: 0.5,
+            beta: 0.5,
+            offset_w: 0.0,
+            offset_2: 0.0,
+            gamma: -0.5,
+        },
+        BlendParams {
+            alpha: 1.0,
+            beta: 0.0,
+            offset_w: 0.0,
+            offset_2: 0.0,
+            gamma: f32::NAN,
+        },
     ];
     for (i, &(w, h)) in ODD_SIZES.iter().chain(&[(5, 1)]).enumerate() {
         let warped = noise(w, h, 1700 + i as u64);
@@ -442,7 +546,9 @@ fn blend_bit_exact_vs_cpu() {
         let rgb = Rgb8::from_vec(w, h, (0..3 * w * h).map(|_| r.next_u64() as u8).collect());
         let lut = irfuse::compose::Palette::Iron.lut();
         for p in &params {
-            let got = g.with(|g| g.blend(&warped, &valid, &rgb, &lut, p)).expect("gpu blend");
+            let got = g
+                .with(|g| g.blend(&warped, &valid, &rgb, &lut, p))
+                .expect("gpu blend");
             let want = cpu::blend::blend(&warped, &valid, &rgb, &lut, p);
             assert_eq!(got, want, "{w}x{h} {p:?}");
         }
@@ -457,22 +563,40 @@ fn composite_close_to_cpu() {
     let mut r = SplitMix64::new(5);
     let lut = irfuse::compose::Palette::Iron.lut();
     let weights = |s: &irfuse::compose::OverlayStats| {
-        Ok(irfuse::compose::choose_weights(s, None, irfuse::compose::GammaMode::Balanced)?.blend_params())
+        Ok(
+            irfuse::compose::choose_weights(s, None, irfuse::compose::GammaMode::Balanced)?
+                .blend_params(),
+        )
     };
     for _ in 0..2 {
-        let h = random_h_inv(&mut r, (thermal.width, thermal.height), (rgb.width, rgb.height));
-        let want = irfuse::backend::CpuBackend.compose(&thermal, &rgb, &h, &lut, &weights).expect("cpu");
+        let h = random_h_inv(
+            &mut r,
+            (thermal.width, thermal.height),
+            (rgb.width, rgb.height),
+        );
+        let want = irfuse::backend::CpuBackend
+            .compose(&thermal, &rgb, &h, &lut, &weights)
+            .expect("cpu");
         let got = g.compose(&thermal, &rgb, &h, &lut, &weights).expect("gpu");
         let n = rgb.width * rgb.height;
         let differing = (0..n)
             .filter(|&i| got.image.data[3 * i..3 * i + 3] != want.image.data[3 * i..3 * i + 3])
             .count();
-        assert!(differing * 1000 <= n, "{differing} of {n} composite pixels differ");
-        assert_eq!(got.stats.valid_pixels.abs_diff(want.stats.valid_pixels) * 1000 <= n as u64, true);
+        assert!(
+            differing * 1000 <= n,
+            "{differing} of {n} composite pixels differ"
+        );
+        assert_eq!(
+            got.stats.valid_pixels.abs_diff(want.stats.valid_pixels) * 1000 <= n as u64,
+            true
+        );
         assert!((got.stats.mean_warped - want.stats.mean_warped).abs() < 0.05);
         assert!((got.stats.mean_rgb - want.stats.mean_rgb).abs() < 0.05);
         assert!((got.params.alpha - want.params.alpha).abs() < 1e-3);
-        assert!(want.stats.valid_pixels > (n / 4) as u64, "the test warp must overlap the frame");
+        assert!(
+            want.stats.valid_pixels > (n / 4) as u64,
+            "the test warp must overlap the frame"
+        );
     }
 }
 
@@ -496,7 +620,8 @@ fn report_close_to_cpu() {
     // The bundled cross-modal pairs, and a generated same-scene pair (a photo and a moved,
     // shrunk copy, as `irfuse bench` uses) that registers on features.
     let photo = load_rgb("assets/photos/tno_vi_05.png");
-    let generated = irfuse::bench::generated_pair(&photo, (640, 512), (1280, 720), 3).expect("pair");
+    let generated =
+        irfuse::bench::generated_pair(&photo, (640, 512), (1280, 720), 3).expect("pair");
     let mut inputs: Vec<(String, Gray8, Rgb8)> = ["tno_house", "tno_street"]
         .iter()
         .map(|p| {
@@ -511,7 +636,10 @@ fn report_close_to_cpu() {
     for (pair, thermal, rgb) in &inputs {
         let (thermal, rgb) = (thermal, rgb);
         let rgb_gray = cpu::gray::gray_of(rgb);
-        let (c, gr) = (cp.register(thermal, &rgb_gray, &ropts), gp.register(thermal, &rgb_gray, &ropts));
+        let (c, gr) = (
+            cp.register(thermal, &rgb_gray, &ropts),
+            gp.register(thermal, &rgb_gray, &ropts),
+        );
         let (c, gr) = match (c, gr) {
             (Ok(c), Ok(g)) => (c, g),
             (Err(c), Err(g)) => {
@@ -524,13 +652,20 @@ fn report_close_to_cpu() {
         assert_eq!(c.homography, gr.homography, "{pair}: H");
         assert_eq!(c.matches.len(), gr.matches.len(), "{pair}: matches");
         assert_eq!(c.inlier_count, gr.inlier_count, "{pair}: inliers");
-        let (cc, crep) = cp.compose(thermal, rgb, &c.homography, &copts).expect("cpu compose");
-        let (gc, grep) = gp.compose(thermal, rgb, &gr.homography, &copts).expect("gpu compose");
+        let (cc, crep) = cp
+            .compose(thermal, rgb, &c.homography, &copts)
+            .expect("cpu compose");
+        let (gc, grep) = gp
+            .compose(thermal, rgb, &gr.homography, &copts)
+            .expect("gpu compose");
         let n = rgb.width * rgb.height;
         let differing = (0..n)
             .filter(|&i| gc.image.data[3 * i..3 * i + 3] != cc.image.data[3 * i..3 * i + 3])
             .count();
-        assert!(differing * 1000 <= n, "{pair}: {differing} of {n} composite pixels differ");
+        assert!(
+            differing * 1000 <= n,
+            "{pair}: {differing} of {n} composite pixels differ"
+        );
         assert!((crep.alpha - grep.alpha).abs() < 1e-3, "{pair}: alpha");
         assert!((crep.gamma - grep.gamma).abs() < 0.05, "{pair}: gamma");
         let rep = gp.report(&gr, None, serde_json::Value::Null);
@@ -538,5 +673,72 @@ fn report_close_to_cpu() {
         assert!(!rep.backend.adapter.is_empty());
     }
     // Otherwise only the failure paths were compared.
-    assert!(registered > 0, "no bundled pair registered on either backend");
+    assert!(
+        registered > 0,
+        "no bundled pair registered on either backend"
+    );
+}
+
+// ---- backend plumbing -----------------------------------------------------------------------
+
+#[test]
+fn gpu_without_a_matching_adapter_is_bad_input() {
+    // Needs no adapter: the filter matches none, whatever the machine has.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_irfuse"))
+        .args([
+            "register",
+            "assets/pairs/tno_house/thermal.png",
+            "assets/pairs/tno_house/rgb.png",
+        ])
+        .arg("--report")
+        .arg(dir.path().join("r.json"))
+        .args(["--backend", "gpu"])
+        .env("IRFUSE_ADAPTER", "no-such-adapter-anywhere")
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("run irfuse");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "stderr: {err}");
+    assert!(
+        err.contains("no-such-adapter-anywhere") && err.contains("mesa-vulkan-drivers"),
+        "stderr: {err}"
+    );
+}
+
+#[test]
+fn buffers_are_reused_across_frames() {
+    let gpu = match GpuBackend::any() {
+        Ok(b) => b,
+        Err(e) => {
+            if backend().is_none() {
+                return;
+            }
+            panic!("GPU backend: {e}");
+        }
+    };
+    let opts = DetectorOptions::default();
+    let a = blobs(640, 512, 1);
+    let b = blobs(640, 512, 2);
+    gpu.features(&a, &opts).expect("frame 1");
+    let created = gpu.with(|g| Ok(g.res.pool.created)).expect("state");
+    gpu.features(&b, &opts).expect("frame 2");
+    gpu.features(&a, &opts).expect("frame 3");
+    assert_eq!(
+        gpu.with(|g| Ok(g.res.pool.created)).expect("state"),
+        created,
+        "a same-size frame allocated"
+    );
+    // Timestamp queries where the adapter has them; then every feature stage reports a time.
+    let t = gpu.stage_timings();
+    if gpu.has_timestamps() {
+        for stage in ["pyramid", "fast", "nms", "smooth", "orient", "describe"] {
+            assert!(
+                t.iter().any(|(s, ms)| s == stage && *ms >= 0.0),
+                "no timing for {stage}: {t:?}"
+            );
+        }
+    } else {
+        assert!(t.is_empty());
+    }
 }

@@ -103,7 +103,14 @@ impl<'a> Batch<'a> {
         self.steps.push(Step::Clear(buf.clone()));
     }
 
-    pub fn copy(&mut self, src: &wgpu::Buffer, src_off: u64, dst: &wgpu::Buffer, dst_off: u64, size: u64) {
+    pub fn copy(
+        &mut self,
+        src: &wgpu::Buffer,
+        src_off: u64,
+        dst: &wgpu::Buffer,
+        dst_off: u64,
+        size: u64,
+    ) {
         if size > 0 {
             self.steps.push(Step::Copy {
                 src: src.clone(),
@@ -142,8 +149,18 @@ impl<'a> Batch<'a> {
                 }
             }
         }
-        params.resize(params.len().next_multiple_of(align as usize).max(align as usize), 0);
-        if res.arena.as_ref().is_none_or(|a| a.size() < params.len() as u64) {
+        params.resize(
+            params
+                .len()
+                .next_multiple_of(align as usize)
+                .max(align as usize),
+            0,
+        );
+        if res
+            .arena
+            .as_ref()
+            .is_none_or(|a| a.size() < params.len() as u64)
+        {
             res.arena = Some(dev.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("irfuse params"),
                 size: (params.len() as u64).next_power_of_two(),
@@ -151,12 +168,17 @@ impl<'a> Batch<'a> {
                 mapped_at_creation: false,
             }));
         }
-        let arena = res.arena.clone().ok_or_else(|| Error::Processing("no arena".into()))?;
+        let arena = res
+            .arena
+            .clone()
+            .ok_or_else(|| Error::Processing("no arena".into()))?;
         ctx.queue.write_buffer(&arena, 0, &params);
 
         let timed = ctx.timestamps && passes > 0;
         if timed && res.query_capacity < 2 * passes {
-            let count = (2 * passes).next_power_of_two().min(wgpu::QUERY_SET_MAX_QUERIES);
+            let count = (2 * passes)
+                .next_power_of_two()
+                .min(wgpu::QUERY_SET_MAX_QUERIES);
             res.queries = Some(dev.create_query_set(&wgpu::QuerySetDescriptor {
                 label: Some("irfuse timestamps"),
                 ty: wgpu::QueryType::Timestamp,
@@ -177,11 +199,13 @@ impl<'a> Batch<'a> {
                     let q = labels.len() as u32;
                     labels.push(*label);
                     let tw = if timed {
-                        res.queries.as_ref().map(|qs| wgpu::ComputePassTimestampWrites {
-                            query_set: qs,
-                            beginning_of_pass_write_index: Some(2 * q),
-                            end_of_pass_write_index: Some(2 * q + 1),
-                        })
+                        res.queries
+                            .as_ref()
+                            .map(|qs| wgpu::ComputePassTimestampWrites {
+                                query_set: qs,
+                                beginning_of_pass_write_index: Some(2 * q),
+                                end_of_pass_write_index: Some(2 * q + 1),
+                            })
                     } else {
                         None
                     };

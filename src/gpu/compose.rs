@@ -59,7 +59,12 @@ fn rec_warp<'a>(
     mask: &wgpu::Buffer,
 ) {
     let n = (p.dst_w * p.dst_h) as usize;
-    b.dispatch(&ctx.kernels.warp, p, &[src, warped, mask], groups_1d(words8(n), 256));
+    b.dispatch(
+        &ctx.kernels.warp,
+        p,
+        &[src, warped, mask],
+        groups_1d(words8(n), 256),
+    );
 }
 
 /// Groups the stats kernel runs as, and so the number of partial sums it writes.
@@ -132,7 +137,13 @@ fn check_gray(g: &Gray8) -> Result<()> {
 
 impl Gpu {
     /// `cpu::warp::warp_bilinear`: values and mask (within the float tolerance of DESIGN §2).
-    pub fn warp(&mut self, src: &Gray8, h_inv: &[f32; 9], dw: usize, dh: usize) -> Result<(Gray8, Vec<u8>)> {
+    pub fn warp(
+        &mut self,
+        src: &Gray8,
+        h_inv: &[f32; 9],
+        dw: usize,
+        dh: usize,
+    ) -> Result<(Gray8, Vec<u8>)> {
         check_gray(src)?;
         if dw * dh == 0 || src.is_empty() || !h_inv.iter().all(|v| v.is_finite()) {
             // Degenerate or non-finite input: the reference's own answer (see compose()).
@@ -157,11 +168,21 @@ impl Gpu {
     }
 
     /// `compose::weights::overlay_sums` of given warped values and mask (bit-exact).
-    pub fn overlay_sums(&mut self, warped: &Gray8, valid: &[u8], rgb: &Rgb8, lut: &[[u8; 3]; 256]) -> Result<OverlaySums> {
+    pub fn overlay_sums(
+        &mut self,
+        warped: &Gray8,
+        valid: &[u8],
+        rgb: &Rgb8,
+        lut: &[[u8; 3]; 256],
+    ) -> Result<OverlaySums> {
         check_gray(warped)?;
         check_rgb(rgb)?;
-        if (warped.width, warped.height) != (rgb.width, rgb.height) || valid.len() != warped.data.len() {
-            return Err(Error::InvalidInput("overlay_sums: warped, mask and rgb differ in size".into()));
+        if (warped.width, warped.height) != (rgb.width, rgb.height)
+            || valid.len() != warped.data.len()
+        {
+            return Err(Error::InvalidInput(
+                "overlay_sums: warped, mask and rgb differ in size".into(),
+            ));
         }
         let (w, h) = (rgb.width, rgb.height);
         if w * h == 0 {
@@ -188,11 +209,22 @@ impl Gpu {
     }
 
     /// `cpu::blend::blend` (bit-exact given the same warped values and mask).
-    pub fn blend(&mut self, warped: &Gray8, valid: &[u8], rgb: &Rgb8, lut: &[[u8; 3]; 256], bp: &BlendParams) -> Result<Rgb8> {
+    pub fn blend(
+        &mut self,
+        warped: &Gray8,
+        valid: &[u8],
+        rgb: &Rgb8,
+        lut: &[[u8; 3]; 256],
+        bp: &BlendParams,
+    ) -> Result<Rgb8> {
         check_gray(warped)?;
         check_rgb(rgb)?;
-        if (warped.width, warped.height) != (rgb.width, rgb.height) || valid.len() != warped.data.len() {
-            return Err(Error::InvalidInput("blend: warped, mask and rgb differ in size".into()));
+        if (warped.width, warped.height) != (rgb.width, rgb.height)
+            || valid.len() != warped.data.len()
+        {
+            return Err(Error::InvalidInput(
+                "blend: warped, mask and rgb differ in size".into(),
+            ));
         }
         let (w, h) = (rgb.width, rgb.height);
         if w * h == 0 {
@@ -207,11 +239,20 @@ impl Gpu {
         let wb = upload(ctx, &mut res.pool, &warped.data);
         let mb = upload(ctx, &mut res.pool, valid);
         let rb = upload(ctx, &mut res.pool, &padded_rgb(rgb));
-        let tb = upload(ctx, &mut res.pool, bytemuck::cast_slice(&blend_terms(lut, bp)));
+        let tb = upload(
+            ctx,
+            &mut res.pool,
+            bytemuck::cast_slice(&blend_terms(lut, bp)),
+        );
         let ob = scratch(ctx, &mut res.pool, 12 * words8(w * h));
         let mut b = Batch::new(ctx);
         b.pass("blend");
-        b.dispatch(&ctx.kernels.blend, &p, &[&wb, &mb, &rb, &tb, &ob], groups_1d(words8(w * h), 256));
+        b.dispatch(
+            &ctx.kernels.blend,
+            &p,
+            &[&wb, &mb, &rb, &tb, &ob],
+            groups_1d(words8(w * h), 256),
+        );
         b.read(&ob, 0, 3 * (w * h) as u64);
         let (r, t) = b.submit(res)?;
         self.release([wb, mb, rb, tb, ob]);
@@ -258,12 +299,24 @@ impl Gpu {
         let (r, mut timings) = b.submit(res)?;
         let stats = sum_partials(&r[0]).stats();
         let bp = weights(&stats)?;
-        let tb = upload(ctx, &mut res.pool, bytemuck::cast_slice(&blend_terms(lut, &bp)));
+        let tb = upload(
+            ctx,
+            &mut res.pool,
+            bytemuck::cast_slice(&blend_terms(lut, &bp)),
+        );
         let ob = scratch(ctx, &mut res.pool, 12 * words8(n));
-        let p2 = ComposeParams { gamma: bp.gamma, ..p };
+        let p2 = ComposeParams {
+            gamma: bp.gamma,
+            ..p
+        };
         let mut b = Batch::new(ctx);
         b.pass("blend");
-        b.dispatch(&ctx.kernels.blend, &p2, &[&wb, &mb, &rb, &tb, &ob], groups_1d(words8(n), 256));
+        b.dispatch(
+            &ctx.kernels.blend,
+            &p2,
+            &[&wb, &mb, &rb, &tb, &ob],
+            groups_1d(words8(n), 256),
+        );
         b.read(&ob, 0, 3 * n as u64);
         let (r2, t2) = b.submit(res)?;
         timings.extend(t2);

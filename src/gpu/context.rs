@@ -85,13 +85,17 @@ pub fn describe_adapter(info: &wgpu::AdapterInfo) -> String {
 /// The adapter to use, or a message saying why there is none. `IRFUSE_ADAPTER=substring` keeps
 /// only adapters whose name contains it (case-insensitive).
 pub fn choose_adapter(policy: AdapterPolicy) -> std::result::Result<wgpu::Adapter, String> {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let instance =
+        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
     let all = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
     let wanted = std::env::var("IRFUSE_ADAPTER")
         .ok()
         .filter(|s| !s.is_empty())
         .map(|s| s.to_lowercase());
-    let seen: Vec<String> = all.iter().map(|a| describe_adapter(&a.get_info())).collect();
+    let seen: Vec<String> = all
+        .iter()
+        .map(|a| describe_adapter(&a.get_info()))
+        .collect();
     let mut ok: Vec<wgpu::Adapter> = all
         .into_iter()
         .filter(|a| {
@@ -104,8 +108,7 @@ pub fn choose_adapter(policy: AdapterPolicy) -> std::result::Result<wgpu::Adapte
             let name_ok = wanted
                 .as_ref()
                 .is_none_or(|w| info.name.to_lowercase().contains(w));
-            let type_ok =
-                policy == AdapterPolicy::Any || info.device_type != wgpu::DeviceType::Cpu;
+            let type_ok = policy == AdapterPolicy::Any || info.device_type != wgpu::DeviceType::Cpu;
             compute && name_ok && type_ok
         })
         .collect();

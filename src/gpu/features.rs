@@ -86,7 +86,11 @@ pub fn detect_and_describe(g: &mut Gpu, img: &Gray8, opts: &DetectorOptions) -> 
     }
     for l in 1..p.levels.len() {
         let (a, b) = (&p.levels[l - 1], &p.levels[l]);
-        table_offs.push(push_tables((a.width, a.height), (b.width, b.height), &mut tables));
+        table_offs.push(push_tables(
+            (a.width, a.height),
+            (b.width, b.height),
+            &mut tables,
+        ));
     }
     let n_levels = p.levels.len();
     let caps: Vec<usize> = p
@@ -226,7 +230,9 @@ pub fn detect_and_describe(g: &mut Gpu, img: &Gray8, opts: &DetectorOptions) -> 
             let lv = &p.levels[l];
             let c = scratch(ctx, &mut res.pool, 8 * count[l]);
             if let Some(s) = &score_bufs[l] {
-                rec_nms(&mut b, ctx, s, lv.width, lv.height, &c, &counts2, count[l], l);
+                rec_nms(
+                    &mut b, ctx, s, lv.width, lv.height, &c, &counts2, count[l], l,
+                );
             }
             reads.push((l, b.read(&c, 0, 8 * count[l] as u64)));
             owned.push(c);

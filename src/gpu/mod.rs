@@ -162,10 +162,9 @@ impl GpuBackend {
 
     /// Runs `f` with the device state locked.
     pub fn with<T>(&self, f: impl FnOnce(&mut Gpu) -> Result<T>) -> Result<T> {
-        let mut g = self
-            .gpu
-            .lock()
-            .map_err(|_| Error::Processing("GPU backend state poisoned by an earlier panic".into()))?;
+        let mut g = self.gpu.lock().map_err(|_| {
+            Error::Processing("GPU backend state poisoned by an earlier panic".into())
+        })?;
         let r = f(&mut g);
         let u = g.check_uncaptured();
         let r = r?;
@@ -204,6 +203,9 @@ impl Backend for GpuBackend {
     }
 
     fn stage_timings(&self) -> Vec<(String, f64)> {
-        self.gpu.lock().map(|mut g| g.take_timings()).unwrap_or_default()
+        self.gpu
+            .lock()
+            .map(|mut g| g.take_timings())
+            .unwrap_or_default()
     }
 }

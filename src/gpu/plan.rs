@@ -110,7 +110,10 @@ pub fn packed_tables(src: (usize, usize), dst: (usize, usize)) -> (Vec<u32>, Vec
             .map(|(&i, &f)| (i << 8) | f)
             .collect()
     };
-    (pack(axis_table(src.0, dst.0)), pack(axis_table(src.1, dst.1)))
+    (
+        pack(axis_table(src.0, dst.0)),
+        pack(axis_table(src.1, dst.1)),
+    )
 }
 
 #[cfg(test)]

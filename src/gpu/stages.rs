@@ -44,7 +44,10 @@ pub fn scratch(ctx: &Context, pool: &mut BufferPool, bytes: usize) -> wgpu::Buff
 
 /// Rejects sizes whose buffers or coordinates the kernels cannot address.
 pub fn check_size(ctx: &Context, w: usize, h: usize, bytes_per_px: usize) -> Result<()> {
-    let max = ctx.limits.max_storage_buffer_binding_size.min(ctx.limits.max_buffer_size);
+    let max = ctx
+        .limits
+        .max_storage_buffer_binding_size
+        .min(ctx.limits.max_buffer_size);
     let bytes = (w as u64) * (h as u64) * bytes_per_px as u64;
     if w > 65535 || h > 65535 || bytes + 16 > max {
         return Err(Error::InvalidInput(format!(
@@ -76,8 +79,20 @@ fn params(w: usize, h: usize) -> ImageParams {
     }
 }
 
-pub fn rec_gray<'a>(b: &mut Batch<'a>, ctx: &'a Context, rgb: &wgpu::Buffer, out: &wgpu::Buffer, w: usize, h: usize) {
-    b.dispatch(&ctx.kernels.gray, &params(w, h), &[rgb, out], groups_1d(words8(w * h), 256));
+pub fn rec_gray<'a>(
+    b: &mut Batch<'a>,
+    ctx: &'a Context,
+    rgb: &wgpu::Buffer,
+    out: &wgpu::Buffer,
+    w: usize,
+    h: usize,
+) {
+    b.dispatch(
+        &ctx.kernels.gray,
+        &params(w, h),
+        &[rgb, out],
+        groups_1d(words8(w * h), 256),
+    );
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -97,7 +112,12 @@ pub fn rec_halve<'a>(
         dst_h: d.1 as u32,
         ..Default::default()
     };
-    b.dispatch(&ctx.kernels.halve, &p, &[src, dummy, dst], groups_1d(words8(d.0 * d.1), 256));
+    b.dispatch(
+        &ctx.kernels.halve,
+        &p,
+        &[src, dummy, dst],
+        groups_1d(words8(d.0 * d.1), 256),
+    );
 }
 
 /// Bilinear resample; `tables` holds the packed x table at word `offs.0`, the y table at `offs.1`.
@@ -121,7 +141,12 @@ pub fn rec_bilinear<'a>(
         aux1: offs.1 as u32,
         ..Default::default()
     };
-    b.dispatch(&ctx.kernels.bilinear, &p, &[src, tables, dst], groups_1d(words8(d.0 * d.1), 256));
+    b.dispatch(
+        &ctx.kernels.bilinear,
+        &p,
+        &[src, tables, dst],
+        groups_1d(words8(d.0 * d.1), 256),
+    );
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -144,7 +169,12 @@ pub fn rec_fast<'a>(
         border: border.max(3) as u32,
         ..params(w, h)
     };
-    b.dispatch(&ctx.kernels.fast, &p, &[img, scores], groups_1d(words16(w * h), 256));
+    b.dispatch(
+        &ctx.kernels.fast,
+        &p,
+        &[img, scores],
+        groups_1d(words16(w * h), 256),
+    );
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -178,8 +208,18 @@ pub fn rec_smooth<'a>(
     h: usize,
 ) {
     let p = params(w, h);
-    b.dispatch(&ctx.kernels.smooth_h, &p, &[img, tmp], groups_1d(words16(w * h), 256));
-    b.dispatch(&ctx.kernels.smooth_v, &p, &[tmp, out], groups_1d(words8(w * h), 256));
+    b.dispatch(
+        &ctx.kernels.smooth_h,
+        &p,
+        &[img, tmp],
+        groups_1d(words16(w * h), 256),
+    );
+    b.dispatch(
+        &ctx.kernels.smooth_v,
+        &p,
+        &[tmp, out],
+        groups_1d(words8(w * h), 256),
+    );
 }
 
 /// Orientation bins of key points `first..first + count` of `kps` on a level `w` pixels wide.
@@ -202,7 +242,11 @@ pub fn rec_orient<'a>(
         ..Default::default()
     };
     let x = count.min(65535);
-    let groups = if count == 0 { (0, 0) } else { (x as u32, count.div_ceil(x) as u32) };
+    let groups = if count == 0 {
+        (0, 0)
+    } else {
+        (x as u32, count.div_ceil(x) as u32)
+    };
     b.dispatch(&ctx.kernels.orient, &p, &[img, kps, tables, bins], groups);
 }
 
@@ -317,7 +361,15 @@ impl Gpu {
         let out = scratch(ctx, &mut res.pool, 4 * words8(dw * dh));
         let mut b = Batch::new(ctx);
         b.pass("pyramid");
-        rec_halve(&mut b, ctx, &statics.dummy, &src, (img.width, img.height), &out, (dw, dh));
+        rec_halve(
+            &mut b,
+            ctx,
+            &statics.dummy,
+            &src,
+            (img.width, img.height),
+            &out,
+            (dw, dh),
+        );
         b.read(&out, 0, (dw * dh) as u64);
         let (r, t) = b.submit(res)?;
         self.release([src, out]);
@@ -344,7 +396,16 @@ impl Gpu {
         let out = scratch(ctx, &mut res.pool, 4 * words8(dw * dh));
         let mut b = Batch::new(ctx);
         b.pass("pyramid");
-        rec_bilinear(&mut b, ctx, &src, (img.width, img.height), &tab, (0, dw), &out, (dw, dh));
+        rec_bilinear(
+            &mut b,
+            ctx,
+            &src,
+            (img.width, img.height),
+            &tab,
+            (0, dw),
+            &out,
+            (dw, dh),
+        );
         b.read(&out, 0, (dw * dh) as u64);
         let (r, t) = b.submit(res)?;
         self.release([tab, src, out]);
@@ -381,7 +442,13 @@ impl Gpu {
 
     /// `cpu::nms::nms`, survivors in raster order. `capacity` below the survivor count exercises
     /// the overflow rule: the level is re-run with the exact count as its capacity.
-    pub fn nms(&mut self, scores: &[u16], w: usize, h: usize, capacity: usize) -> Result<Vec<Candidate>> {
+    pub fn nms(
+        &mut self,
+        scores: &[u16],
+        w: usize,
+        h: usize,
+        capacity: usize,
+    ) -> Result<Vec<Candidate>> {
         if scores.len() != w * h {
             return Err(Error::InvalidInput(format!(
                 "score map holds {} values for {w}x{h}",
@@ -458,7 +525,10 @@ impl Gpu {
             return Ok(Vec::new());
         }
         check_size(&self.ctx, img.width, img.height, 1)?;
-        let packed: Vec<u32> = points.iter().map(|&(x, y)| x as u32 | (y as u32) << 16).collect();
+        let packed: Vec<u32> = points
+            .iter()
+            .map(|&(x, y)| x as u32 | (y as u32) << 16)
+            .collect();
         let Gpu {
             ctx, res, statics, ..
         } = self;
@@ -467,7 +537,17 @@ impl Gpu {
         let bins = scratch(ctx, &mut res.pool, 4 * points.len());
         let mut b = Batch::new(ctx);
         b.pass("orient");
-        rec_orient(&mut b, ctx, &src, img.width, &kps, &statics.orient_tables, &bins, 0, points.len());
+        rec_orient(
+            &mut b,
+            ctx,
+            &src,
+            img.width,
+            &kps,
+            &statics.orient_tables,
+            &bins,
+            0,
+            points.len(),
+        );
         b.read(&bins, 0, 4 * points.len() as u64);
         let (r, t) = b.submit(res)?;
         self.release([src, kps, bins]);
@@ -476,19 +556,28 @@ impl Gpu {
     }
 
     /// `cpu::describe::describe` with the standard pattern's table for each point's bin.
-    pub fn describe(&mut self, smoothed: &Gray8, points: &[(u16, u16, u8)]) -> Result<Vec<Descriptor>> {
+    pub fn describe(
+        &mut self,
+        smoothed: &Gray8,
+        points: &[(u16, u16, u8)],
+    ) -> Result<Vec<Descriptor>> {
         check_plane(smoothed)?;
         for &(x, y, bin) in points {
             check_disk(smoothed, x as usize, y as usize)?;
             if bin as usize >= crate::cpu::orient::BINS {
-                return Err(Error::InvalidInput(format!("orientation bin {bin} out of range")));
+                return Err(Error::InvalidInput(format!(
+                    "orientation bin {bin} out of range"
+                )));
             }
         }
         if points.is_empty() {
             return Ok(Vec::new());
         }
         check_size(&self.ctx, smoothed.width, smoothed.height, 1)?;
-        let packed: Vec<u32> = points.iter().map(|&(x, y, _)| x as u32 | (y as u32) << 16).collect();
+        let packed: Vec<u32> = points
+            .iter()
+            .map(|&(x, y, _)| x as u32 | (y as u32) << 16)
+            .collect();
         let bins: Vec<u32> = points.iter().map(|&(_, _, b)| b as u32).collect();
         let n = points.len();
         let Gpu {
@@ -500,7 +589,18 @@ impl Gpu {
         let desc = scratch(ctx, &mut res.pool, 32 * n);
         let mut b = Batch::new(ctx);
         b.pass("describe");
-        rec_describe(&mut b, ctx, &src, smoothed.width, &kps, &bbuf, &statics.pattern, &desc, 0, n);
+        rec_describe(
+            &mut b,
+            ctx,
+            &src,
+            smoothed.width,
+            &kps,
+            &bbuf,
+            &statics.pattern,
+            &desc,
+            0,
+            n,
+        );
         b.read(&desc, 0, 32 * n as u64);
         let (r, t) = b.submit(res)?;
         self.release([src, kps, bbuf, desc]);
