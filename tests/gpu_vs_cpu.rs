@@ -586,9 +586,11 @@ fn composite_close_to_cpu() {
             differing * 1000 <= n,
             "{differing} of {n} composite pixels differ"
         );
-        assert_eq!(
+        assert!(
             got.stats.valid_pixels.abs_diff(want.stats.valid_pixels) * 1000 <= n as u64,
-            true
+            "valid pixels: gpu {} cpu {}",
+            got.stats.valid_pixels,
+            want.stats.valid_pixels
         );
         assert!((got.stats.mean_warped - want.stats.mean_warped).abs() < 0.05);
         assert!((got.stats.mean_rgb - want.stats.mean_rgb).abs() < 0.05);

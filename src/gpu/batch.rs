@@ -159,7 +159,7 @@ impl<'a> Batch<'a> {
         if res
             .arena
             .as_ref()
-            .is_none_or(|a| a.size() < params.len() as u64)
+            .map_or(true, |a| a.size() < params.len() as u64)
         {
             res.arena = Some(dev.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("irfuse params"),

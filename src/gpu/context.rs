@@ -107,7 +107,7 @@ pub fn choose_adapter(policy: AdapterPolicy) -> std::result::Result<wgpu::Adapte
                 .contains(wgpu::DownlevelFlags::COMPUTE_SHADERS);
             let name_ok = wanted
                 .as_ref()
-                .is_none_or(|w| info.name.to_lowercase().contains(w));
+                .map_or(true, |w| info.name.to_lowercase().contains(w));
             let type_ok = policy == AdapterPolicy::Any || info.device_type != wgpu::DeviceType::Cpu;
             compute && name_ok && type_ok
         })
