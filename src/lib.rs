@@ -11,5 +11,7 @@ pub mod image;
 pub mod io;
 pub mod marks;
 pub mod matching;
+pub mod metrics;
+pub mod radiometry;
 
 pub use error::{Error, Result};

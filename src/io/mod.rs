@@ -1,4 +1,5 @@
 //! Reading inputs and writing outputs (atomically, never over an input).
 
+pub mod flir;
 pub mod read;
 pub mod write;
