@@ -1,0 +1,1 @@
+//! Fusion-quality metrics (placeholder during build).
