@@ -13,5 +13,6 @@ pub mod marks;
 pub mod matching;
 pub mod metrics;
 pub mod radiometry;
+pub mod radiometry_cli;
 
 pub use error::{Error, Result};

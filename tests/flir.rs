@@ -239,7 +239,9 @@ fn fuzz_loop() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(1_000_000);
-    let bases = [fuzz_seed(), extract_fff(&read("flir/nda_flir_example.jpg")).unwrap()];
+    // Seeds without big embedded JPEGs, so the time goes into the parser, not the decoders:
+    // AX8 (big-endian header, LE records, PNG raw, PiP) and E40 (bare LE raw frame, text).
+    let bases = [fuzz_seed(), extract_fff(&read("flir/tp_FLIR_E40.jpg")).unwrap()];
     let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
     let mut buf = Vec::new();
     let mut ok = 0u64;
@@ -247,4 +249,31 @@ fn fuzz_loop() {
         ok += mutate_and_parse(&bases[(i % 2) as usize], &mut rng, &mut buf) as u64;
     }
     println!("fuzz_loop: {iters} executions, {ok} parsed, no panic");
+}
+
+#[test]
+fn dji_rjpeg_raw_frames() {
+    use irfuse::io::dji::{looks_like_dji, parse_dji_rjpeg};
+    for (name, w, h) in [
+        ("dji/H20T_0001_R.JPG", 640, 512),
+        ("dji/DJI_H20T.jpg", 640, 512),
+        ("dji/M30T_0001_R.JPG", 640, 512),
+        ("dji/M3T_0001_R.JPG", 640, 512),
+        ("dji/H30T_0001_R.JPG", 1280, 1024),
+    ] {
+        let b = read(name);
+        assert!(looks_like_dji(&b), "{name}");
+        let d = parse_dji_rjpeg(&b).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!((d.raw.width, d.raw.height), (w, h), "{name}");
+        // a real scene, not zeros or a constant
+        let (lo, hi) = (d.raw.data.iter().min().unwrap(), d.raw.data.iter().max().unwrap());
+        assert!(hi > lo, "{name}");
+    }
+    assert!(!looks_like_dji(&read("flir/tp_DJI_XT2.jpg")));
+    let e = parse_dji_rjpeg(&read("flirpy/baboons.jpg")).unwrap_err().to_string();
+    assert!(e.contains("no APP3"), "{e}");
+    let b = read("dji/M3T_0001_R.JPG");
+    for len in (0..700_000).step_by(997) {
+        let _ = parse_dji_rjpeg(&b[..len]);
+    }
 }

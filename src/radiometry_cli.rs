@@ -1,0 +1,280 @@
+//! `irfuse temps` and `irfuse metrics`: thin wrappers over [`crate::radiometry`],
+//! [`crate::io::flir`], [`crate::io::dji`] and [`crate::metrics`]. `main.rs` wires them in.
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+use crate::image::{Gray16, Gray8, Plane};
+use crate::radiometry::{self, RadiometricParams};
+
+/// What the samples of a 16-bit TIFF mean.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum TiffUnits {
+    /// Raw sensor counts: °C needs the Planck constants (--planck-*).
+    Counts,
+    /// Hundredths of a kelvin: °C = v / 100 − 273.15.
+    Centikelvin,
+}
+
+#[derive(Clone, Debug, clap::Args)]
+pub struct TempsArgs {
+    /// FLIR radiometric JPEG, FLIR .fff, DJI R-JPEG or 16-bit TIFF.
+    pub input: PathBuf,
+    /// Output: .csv (one row per image row) or .tif/.tiff (float32 °C).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Meaning of a 16-bit TIFF's samples.
+    #[arg(long, value_enum, default_value = "counts")]
+    pub units: TiffUnits,
+    /// Write the raw counts instead of °C (the only output for DJI R-JPEGs).
+    #[arg(long)]
+    pub raw: bool,
+    #[arg(long)]
+    pub emissivity: Option<f64>,
+    /// Object distance in metres.
+    #[arg(long)]
+    pub distance: Option<f64>,
+    /// Reflected apparent temperature, °C.
+    #[arg(long)]
+    pub reflected_temp: Option<f64>,
+    /// Atmospheric temperature, °C.
+    #[arg(long)]
+    pub atmospheric_temp: Option<f64>,
+    /// Relative humidity as a fraction 0..1.
+    #[arg(long)]
+    pub humidity: Option<f64>,
+    #[arg(long)]
+    pub planck_r1: Option<f64>,
+    #[arg(long)]
+    pub planck_r2: Option<f64>,
+    #[arg(long)]
+    pub planck_b: Option<f64>,
+    #[arg(long)]
+    pub planck_f: Option<f64>,
+    #[arg(long)]
+    pub planck_o: Option<f64>,
+}
+
+impl TempsArgs {
+    fn apply(&self, mut p: RadiometricParams) -> RadiometricParams {
+        let set = |dst: &mut f64, v: Option<f64>| {
+            if let Some(v) = v {
+                *dst = v;
+            }
+        };
+        set(&mut p.emissivity, self.emissivity);
+        set(&mut p.object_distance_m, self.distance);
+        set(&mut p.reflected_temp_c, self.reflected_temp);
+        set(&mut p.atmospheric_temp_c, self.atmospheric_temp);
+        set(&mut p.relative_humidity, self.humidity);
+        set(&mut p.planck_r1, self.planck_r1);
+        set(&mut p.planck_r2, self.planck_r2);
+        set(&mut p.planck_b, self.planck_b);
+        set(&mut p.planck_f, self.planck_f);
+        set(&mut p.planck_o, self.planck_o);
+        p
+    }
+
+    /// Parameters for a file without a camera record: the Planck constants must all be given;
+    /// the rest default to a transparent, black-body setting (ε = 1, d = 0).
+    fn standalone(&self) -> Result<RadiometricParams> {
+        let need = |v: Option<f64>, flag: &str| {
+            v.ok_or_else(|| {
+                Error::InvalidInput(format!(
+                    "{}: raw counts need the camera's Planck constants; {flag} is missing \
+                     (or pass --units centikelvin, or --raw)",
+                    self.input.display()
+                ))
+            })
+        };
+        let base = RadiometricParams {
+            emissivity: 1.0,
+            object_distance_m: 0.0,
+            reflected_temp_c: 20.0,
+            atmospheric_temp_c: 20.0,
+            ir_window_temp_c: 20.0,
+            ir_window_transmission: 1.0,
+            relative_humidity: 0.5,
+            planck_r1: need(self.planck_r1, "--planck-r1")?,
+            planck_r2: need(self.planck_r2, "--planck-r2")?,
+            planck_b: need(self.planck_b, "--planck-b")?,
+            planck_f: need(self.planck_f, "--planck-f")?,
+            planck_o: need(self.planck_o, "--planck-o")?,
+            // Distance 0 makes the transmission 1 whatever these are; FLIR's usual values.
+            atm_alpha1: 0.006569,
+            atm_alpha2: 0.01262,
+            atm_beta1: -0.002276,
+            atm_beta2: -0.00667,
+            atm_x: 1.9,
+        };
+        Ok(self.apply(base))
+    }
+}
+
+fn counts_plane(raw: &Gray16) -> Plane<f32> {
+    Plane {
+        width: raw.width,
+        height: raw.height,
+        data: raw.data.iter().map(|&v| v as f32).collect(),
+    }
+}
+
+/// `irfuse temps FILE -o OUT`: writes the temperature (or raw) plane and prints summary JSON.
+pub fn run(args: &TempsArgs) -> Result<()> {
+    let path = &args.input;
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let decode = |e: Error| match e {
+        Error::InvalidInput(reason) => Error::Decode {
+            path: path.clone(),
+            reason,
+        },
+        other => other,
+    };
+    let (plane, kind, params) = if bytes.starts_with(b"II*\0") || bytes.starts_with(b"MM\0*") {
+        let raw = read_tiff16(path)?;
+        if args.raw {
+            (counts_plane(&raw), "tiff", None)
+        } else {
+            match args.units {
+                TiffUnits::Centikelvin => (radiometry::centikelvin_to_celsius(&raw), "tiff", None),
+                TiffUnits::Counts => {
+                    let p = args.standalone()?;
+                    (radiometry::raw_to_celsius(&raw, &p)?, "tiff", Some(p))
+                }
+            }
+        }
+    } else if crate::io::dji::looks_like_dji(&bytes) {
+        let d = crate::io::dji::parse_dji_rjpeg(&bytes).map_err(decode)?;
+        if !args.raw {
+            return Err(Error::InvalidInput(format!(
+                "{}: DJI R-JPEG temperatures need DJI's proprietary calibration (Thermal SDK), \
+                 which irfuse does not implement; --raw writes the raw counts",
+                path.display()
+            )));
+        }
+        (counts_plane(&d.raw), "dji", None)
+    } else {
+        let f = crate::io::flir::parse_flir_jpeg(&bytes).map_err(decode)?;
+        if args.raw {
+            (counts_plane(&f.raw), "flir", None)
+        } else {
+            let p = args.apply(RadiometricParams::from_camera(&f.camera));
+            (radiometry::raw_to_celsius(&f.raw, &p)?, "flir", Some(p))
+        }
+    };
+    radiometry::write_temps(&plane, &args.output)?;
+    let stats = radiometry::temp_stats(&plane)?;
+    let report = serde_json::json!({
+        "input": path, "output": &args.output, "kind": kind,
+        "width": plane.width, "height": plane.height,
+        "units": if args.raw { "counts" } else { "celsius" },
+        "stats": stats, "params": params,
+    });
+    println!("{report:#}");
+    Ok(())
+}
+
+fn read_tiff16(path: &Path) -> Result<Gray16> {
+    let img = image::open(path).map_err(|e| Error::Decode {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    if img.color() != image::ColorType::L16 {
+        return Err(Error::Decode {
+            path: path.to_path_buf(),
+            reason: format!("expected a 16-bit single-channel TIFF, found {:?}", img.color()),
+        });
+    }
+    let g = img.into_luma16();
+    let (w, h) = (g.width() as usize, g.height() as usize);
+    Ok(Gray16::from_vec(w, h, g.into_raw()))
+}
+
+#[derive(Clone, Debug, clap::Args)]
+pub struct MetricsArgs {
+    /// The fused image.
+    pub fused: PathBuf,
+    /// The thermal source, registered to the fused image's geometry.
+    pub thermal: PathBuf,
+    /// The visible (RGB) source.
+    pub rgb: PathBuf,
+    /// Optional validity mask (non-zero = scored), same size.
+    #[arg(long)]
+    pub mask: Option<PathBuf>,
+}
+
+fn load_gray(path: &Path) -> Result<Gray8> {
+    let img = image::open(path).map_err(|e| Error::Decode {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    let rgb = img.into_rgb8();
+    let (w, h) = (rgb.width() as usize, rgb.height() as usize);
+    Ok(crate::cpu::gray::gray_of(&crate::image::Rgb8::from_vec(
+        w,
+        h,
+        rgb.into_raw(),
+    )))
+}
+
+/// `irfuse metrics FUSED THERMAL RGB`: prints the metrics as JSON.
+pub fn run_metrics(args: &MetricsArgs) -> Result<()> {
+    let f = load_gray(&args.fused)?;
+    let a = load_gray(&args.thermal)?;
+    let b = load_gray(&args.rgb)?;
+    let m = args.mask.as_deref().map(load_gray).transpose()?;
+    let r = crate::metrics::fusion_metrics_masked(&f, &a, &b, m.as_ref())?;
+    println!("{}", serde_json::to_string_pretty(&r).map_err(|e| Error::Processing(e.to_string()))?);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        t: TempsArgs,
+    }
+
+    const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/");
+
+    fn args(v: &[&str]) -> TempsArgs {
+        Cli::try_parse_from(std::iter::once("temps").chain(v.iter().copied()))
+            .unwrap()
+            .t
+    }
+
+    #[test]
+    fn temps_writes_csv_and_refuses_dji_temperatures_and_bare_counts() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("t.csv");
+        let o = out.to_str().unwrap();
+        run(&args(&[&format!("{DATA}flir/nda_ax8.jpg"), "-o", o])).unwrap();
+        let csv = std::fs::read_to_string(&out).unwrap();
+        assert_eq!(csv.lines().count(), 60);
+        assert_eq!(csv.lines().next().unwrap().split(',').count(), 80);
+        let first: f64 = csv.split([',', '\n']).next().unwrap().parse().unwrap();
+        assert!((20.0..30.0).contains(&first), "{first}");
+
+        let e = run(&args(&[&format!("{DATA}dji/M3T_0001_R.JPG"), "-o", o])).unwrap_err();
+        assert!(e.to_string().contains("Thermal SDK"), "{e}");
+        let tif = dir.path().join("raw.tiff");
+        run(&args(&[&format!("{DATA}dji/M3T_0001_R.JPG"), "-o", tif.to_str().unwrap(), "--raw"]))
+            .unwrap();
+
+        let e = run(&args(&[&format!("{DATA}flirpy/example_radiometric.tiff"), "-o", o]))
+            .unwrap_err();
+        assert!(e.to_string().contains("--planck-r1"), "{e}");
+        run(&args(&[
+            &format!("{DATA}flirpy/example_radiometric.tiff"),
+            "-o",
+            o,
+            "--units",
+            "centikelvin",
+        ]))
+        .unwrap();
+    }
+}
