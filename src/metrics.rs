@@ -72,7 +72,9 @@ pub fn fusion_metrics_masked(
         None => vec![true; w * h],
     };
     if !valid.iter().any(|&v| v) {
-        return Err(Error::InvalidInput("metrics: the mask selects no pixel".into()));
+        return Err(Error::InvalidInput(
+            "metrics: the mask selects no pixel".into(),
+        ));
     }
     let ssim_fa = ssim_masked(fused, thermal, &valid)?;
     let ssim_fb = ssim_masked(fused, visible, &valid)?;
@@ -127,7 +129,13 @@ pub fn std_dev(img: &Gray8) -> f64 {
 }
 
 fn std_dev_masked(img: &Gray8, valid: &[bool]) -> f64 {
-    let (m, v) = mean_var(img.data.iter().zip(valid).filter(|p| *p.1).map(|p| *p.0 as f64));
+    let (m, v) = mean_var(
+        img.data
+            .iter()
+            .zip(valid)
+            .filter(|p| *p.1)
+            .map(|p| *p.0 as f64),
+    );
     let _ = m;
     v.sqrt()
 }
@@ -397,8 +405,8 @@ fn ssim_masked(a: &Gray8, b: &Gray8, valid: &[bool]) -> Result<f64> {
         let va = aa[i] - ma * ma;
         let vb = bb[i] - mb * mb;
         let cov = ab[i] - ma * mb;
-        s += ((2.0 * ma * mb + c1) * (2.0 * cov + c2))
-            / ((ma * ma + mb * mb + c1) * (va + vb + c2));
+        s +=
+            ((2.0 * ma * mb + c1) * (2.0 * cov + c2)) / ((ma * ma + mb * mb + c1) * (va + vb + c2));
         n += 1;
     }
     if n == 0 {
@@ -481,7 +489,9 @@ mod tests {
 
     #[test]
     fn qabf_of_image_with_itself_is_the_unnormalised_maximum() {
-        let a = img(32, 32, |x, y| ((x * 7 + y * 3) % 256) as u8 ^ ((x * y) as u8));
+        let a = img(32, 32, |x, y| {
+            ((x * 7 + y * 3) % 256) as u8 ^ ((x * y) as u8)
+        });
         let q = qabf(&a, &a, &a);
         let max = 0.9994 / (1.0 + (-15.0f64 * 0.5).exp()) * 0.9879 / (1.0 + (-22.0f64 * 0.2).exp());
         assert!((q - max).abs() < 1e-12, "{q} vs {max}");
@@ -493,7 +503,9 @@ mod tests {
     fn scd_signs() {
         let a = noise(20, 20, 5);
         let b = noise(20, 20, 6);
-        let f = img(20, 20, |x, y| ((a.get(x, y) as u16 + b.get(x, y) as u16) / 2) as u8);
+        let f = img(20, 20, |x, y| {
+            ((a.get(x, y) as u16 + b.get(x, y) as u16) / 2) as u8
+        });
         let s = scd(&f, &a, &b);
         // the average keeps half of each source's independent part: both correlations ≈ 0.7
         assert!(s > 1.2 && s < 1.6, "{s}");
@@ -504,7 +516,10 @@ mod tests {
         let a = noise(20, 20, 1);
         let b = noise(21, 20, 2);
         let e = fusion_metrics(&a, &a, &b).unwrap_err();
-        assert!(matches!(&e, Error::InvalidInput(m) if m.contains("visible")), "{e}");
+        assert!(
+            matches!(&e, Error::InvalidInput(m) if m.contains("visible")),
+            "{e}"
+        );
         let full = fusion_metrics(&a, &a, &a).unwrap();
         let ones = img(20, 20, |_, _| 1);
         let m = fusion_metrics_masked(&a, &a, &a, Some(&ones)).unwrap();

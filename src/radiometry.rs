@@ -98,9 +98,24 @@ impl RadiometricParams {
             }
         }
         let checks = [
-            ("planck_r1", self.planck_r1, self.planck_r1 > 0.0, "must be > 0"),
-            ("planck_r2", self.planck_r2, self.planck_r2 > 0.0, "must be > 0"),
-            ("planck_b", self.planck_b, self.planck_b > 0.0, "must be > 0"),
+            (
+                "planck_r1",
+                self.planck_r1,
+                self.planck_r1 > 0.0,
+                "must be > 0",
+            ),
+            (
+                "planck_r2",
+                self.planck_r2,
+                self.planck_r2 > 0.0,
+                "must be > 0",
+            ),
+            (
+                "planck_b",
+                self.planck_b,
+                self.planck_b > 0.0,
+                "must be > 0",
+            ),
             (
                 "emissivity",
                 self.emissivity,
@@ -269,7 +284,9 @@ pub fn temp_stats(t: &Plane<f32>) -> Result<TempStats> {
         }
     }
     if n == 0 {
-        return Err(Error::Processing("no pixel has a finite temperature".into()));
+        return Err(Error::Processing(
+            "no pixel has a finite temperature".into(),
+        ));
     }
     Ok(TempStats {
         min_c: lo,
@@ -383,17 +400,38 @@ mod tests {
     fn lower_emissivity_reads_hotter_for_a_warm_object() {
         let p = ax8();
         let raw = p.planck_counts(60.0);
-        let t1 = RadiometricParams { emissivity: 1.0, ..p.clone() }.celsius(raw).unwrap();
-        let t2 = RadiometricParams { emissivity: 0.8, ..p }.celsius(raw).unwrap();
+        let t1 = RadiometricParams {
+            emissivity: 1.0,
+            ..p.clone()
+        }
+        .celsius(raw)
+        .unwrap();
+        let t2 = RadiometricParams {
+            emissivity: 0.8,
+            ..p
+        }
+        .celsius(raw)
+        .unwrap();
         assert!(t2 > t1 + 1.0, "{t1} {t2}");
     }
 
     #[test]
     fn transmission_is_one_at_zero_distance_and_falls_with_distance() {
-        let p = RadiometricParams { object_distance_m: 0.0, ..ax8() };
+        let p = RadiometricParams {
+            object_distance_m: 0.0,
+            ..ax8()
+        };
         assert!((p.atmospheric_transmission() - 1.0).abs() < 1e-12);
-        let near = RadiometricParams { object_distance_m: 5.0, ..ax8() }.atmospheric_transmission();
-        let far = RadiometricParams { object_distance_m: 100.0, ..ax8() }.atmospheric_transmission();
+        let near = RadiometricParams {
+            object_distance_m: 5.0,
+            ..ax8()
+        }
+        .atmospheric_transmission();
+        let far = RadiometricParams {
+            object_distance_m: 100.0,
+            ..ax8()
+        }
+        .atmospheric_transmission();
         assert!(far < near && near < 1.0, "{near} {far}");
     }
 
@@ -401,13 +439,55 @@ mod tests {
     fn absurd_constants_are_rejected_by_name() {
         let raw = Gray16::new(2, 2);
         let cases: Vec<(&str, RadiometricParams)> = vec![
-            ("planck_r1", RadiometricParams { planck_r1: 0.0, ..ax8() }),
-            ("planck_r1", RadiometricParams { planck_r1: -5.0, ..ax8() }),
-            ("planck_b", RadiometricParams { planck_b: 0.0, ..ax8() }),
-            ("planck_r2", RadiometricParams { planck_r2: f64::NAN, ..ax8() }),
-            ("emissivity", RadiometricParams { emissivity: 0.0, ..ax8() }),
-            ("emissivity", RadiometricParams { emissivity: 1.5, ..ax8() }),
-            ("planck_f", RadiometricParams { planck_f: f64::INFINITY, ..ax8() }),
+            (
+                "planck_r1",
+                RadiometricParams {
+                    planck_r1: 0.0,
+                    ..ax8()
+                },
+            ),
+            (
+                "planck_r1",
+                RadiometricParams {
+                    planck_r1: -5.0,
+                    ..ax8()
+                },
+            ),
+            (
+                "planck_b",
+                RadiometricParams {
+                    planck_b: 0.0,
+                    ..ax8()
+                },
+            ),
+            (
+                "planck_r2",
+                RadiometricParams {
+                    planck_r2: f64::NAN,
+                    ..ax8()
+                },
+            ),
+            (
+                "emissivity",
+                RadiometricParams {
+                    emissivity: 0.0,
+                    ..ax8()
+                },
+            ),
+            (
+                "emissivity",
+                RadiometricParams {
+                    emissivity: 1.5,
+                    ..ax8()
+                },
+            ),
+            (
+                "planck_f",
+                RadiometricParams {
+                    planck_f: f64::INFINITY,
+                    ..ax8()
+                },
+            ),
         ];
         for (name, p) in cases {
             match raw_to_celsius(&raw, &p) {

@@ -182,7 +182,10 @@ fn read_tiff16(path: &Path) -> Result<Gray16> {
     if img.color() != image::ColorType::L16 {
         return Err(Error::Decode {
             path: path.to_path_buf(),
-            reason: format!("expected a 16-bit single-channel TIFF, found {:?}", img.color()),
+            reason: format!(
+                "expected a 16-bit single-channel TIFF, found {:?}",
+                img.color()
+            ),
         });
     }
     let g = img.into_luma16();
@@ -224,7 +227,10 @@ pub fn run_metrics(args: &MetricsArgs) -> Result<()> {
     let b = load_gray(&args.rgb)?;
     let m = args.mask.as_deref().map(load_gray).transpose()?;
     let r = crate::metrics::fusion_metrics_masked(&f, &a, &b, m.as_ref())?;
-    println!("{}", serde_json::to_string_pretty(&r).map_err(|e| Error::Processing(e.to_string()))?);
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&r).map_err(|e| Error::Processing(e.to_string()))?
+    );
     Ok(())
 }
 
@@ -262,11 +268,20 @@ mod tests {
         let e = run(&args(&[&format!("{DATA}dji/M3T_0001_R.JPG"), "-o", o])).unwrap_err();
         assert!(e.to_string().contains("Thermal SDK"), "{e}");
         let tif = dir.path().join("raw.tiff");
-        run(&args(&[&format!("{DATA}dji/M3T_0001_R.JPG"), "-o", tif.to_str().unwrap(), "--raw"]))
-            .unwrap();
+        run(&args(&[
+            &format!("{DATA}dji/M3T_0001_R.JPG"),
+            "-o",
+            tif.to_str().unwrap(),
+            "--raw",
+        ]))
+        .unwrap();
 
-        let e = run(&args(&[&format!("{DATA}flirpy/example_radiometric.tiff"), "-o", o]))
-            .unwrap_err();
+        let e = run(&args(&[
+            &format!("{DATA}flirpy/example_radiometric.tiff"),
+            "-o",
+            o,
+        ]))
+        .unwrap_err();
         assert!(e.to_string().contains("--planck-r1"), "{e}");
         run(&args(&[
             &format!("{DATA}flirpy/example_radiometric.tiff"),

@@ -29,7 +29,11 @@ fn temperatures_match_independent_raw2temp_within_0_1_c() {
         let rmin = *f.raw.data.iter().min().unwrap() as f64;
         let rmax = *f.raw.data.iter().max().unwrap() as f64;
         let rc = f.raw.get(f.raw.width / 2, f.raw.height / 2) as f64;
-        assert_eq!((rmin, rmax, rc), (g("raw_min"), g("raw_max"), g("raw_centre")), "{name}");
+        assert_eq!(
+            (rmin, rmax, rc),
+            (g("raw_min"), g("raw_max"), g("raw_centre")),
+            "{name}"
+        );
 
         let p = RadiometricParams::from_camera(&f.camera);
         let t = raw_to_celsius(&f.raw, &p).unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -64,7 +68,10 @@ fn mug_file_has_visible_image_and_pip() {
     let h = f.alignment_homography((240, 320), (480, 640));
     // thermal centre pixel lands on the visible centre shifted by the offsets
     let c = h * nalgebra::Vector3::new(119.5, 159.5, 1.0);
-    assert!((c.x - 253.5).abs() < 1e-9 && (c.y - 305.5).abs() < 1e-9, "{c:?}");
+    assert!(
+        (c.x - 253.5).abs() < 1e-9 && (c.y - 305.5).abs() < 1e-9,
+        "{c:?}"
+    );
 }
 
 #[test]
@@ -73,21 +80,36 @@ fn t640_and_ax8_metadata() {
     let p = f.pip.expect("PiP");
     assert!((p.real2ir - 3.496).abs() < 1e-3);
     assert_eq!((p.offset_x, p.offset_y), (-144, -27));
-    assert_eq!((p.pip_x1, p.pip_x2, p.pip_y1, p.pip_y2), (160, 479, 120, 359));
+    assert_eq!(
+        (p.pip_x1, p.pip_x2, p.pip_y1, p.pip_y2),
+        (160, 479, 120, 359)
+    );
     let v = f.visible.expect("visible");
     assert_eq!((v.width, v.height), (2592, 1944));
-    assert!(f.camera.camera_model.contains("T640"), "{}", f.camera.camera_model);
+    assert!(
+        f.camera.camera_model.contains("T640"),
+        "{}",
+        f.camera.camera_model
+    );
 
     let a = parse_flir_jpeg(&read("flir/nda_ax8.jpg")).unwrap();
     assert_eq!((a.raw.width, a.raw.height), (80, 60));
     assert!((a.pip.unwrap().real2ir - 1.162).abs() < 1e-3);
     assert_eq!(a.visible.map(|v| (v.width, v.height)), Some((640, 480)));
-    assert!(a.camera.camera_model.contains("AX8"), "{}", a.camera.camera_model);
+    assert!(
+        a.camera.camera_model.contains("AX8"),
+        "{}",
+        a.camera.camera_model
+    );
 }
 
 #[test]
 fn zenmuse_and_fff_frames_have_no_visible() {
-    for name in ["flir/nda_zenmuse_xtr.jpg", "flir/tp_DJI_XT2.jpg", "flirpy/frame_000000.fff"] {
+    for name in [
+        "flir/nda_zenmuse_xtr.jpg",
+        "flir/tp_DJI_XT2.jpg",
+        "flirpy/frame_000000.fff",
+    ] {
         let f = read_flir(format!("{DATA}{name}")).unwrap();
         assert_eq!((f.raw.width, f.raw.height), (640, 512), "{name}");
         assert!(f.visible.is_none() && f.pip.is_none(), "{name}");
@@ -96,9 +118,13 @@ fn zenmuse_and_fff_frames_have_no_visible() {
 
 #[test]
 fn no_thermal_data_wrong_magic_and_missing_file() {
-    let e = parse_flir_jpeg(&read("flirpy/baboons.jpg")).unwrap_err().to_string();
+    let e = parse_flir_jpeg(&read("flirpy/baboons.jpg"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("no APP1 \"FLIR\" segments"), "{e}");
-    let e = parse_flir_jpeg(b"GIF89a not a jpeg").unwrap_err().to_string();
+    let e = parse_flir_jpeg(b"GIF89a not a jpeg")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("not a JPEG"), "{e}");
     let mut fff = extract_fff(&read("flir/nda_ax8.jpg")).unwrap();
     fff[0] = b'X';
@@ -110,7 +136,10 @@ fn no_thermal_data_wrong_magic_and_missing_file() {
     }
     match read_flir(format!("{DATA}flirpy/baboons.jpg")) {
         Err(Error::Decode { path, reason }) => {
-            assert!(path.ends_with("baboons.jpg") && reason.contains("FLIR"), "{reason}")
+            assert!(
+                path.ends_with("baboons.jpg") && reason.contains("FLIR"),
+                "{reason}"
+            )
         }
         other => panic!("{other:?}"),
     }
@@ -124,7 +153,10 @@ fn absurd_planck_constant_in_file_is_named() {
     let f = parse_fff(&fff).unwrap();
     assert_eq!(f.camera.planck_r1, -1.0);
     let e = raw_to_celsius(&f.raw, &RadiometricParams::from_camera(&f.camera)).unwrap_err();
-    assert!(matches!(&e, Error::InvalidInput(m) if m.contains("planck_r1")), "{e}");
+    assert!(
+        matches!(&e, Error::InvalidInput(m) if m.contains("planck_r1")),
+        "{e}"
+    );
 }
 
 #[test]
@@ -186,7 +218,7 @@ fn every_truncation_of_the_jpeg_header_fails_cleanly() {
 /// xorshift64*: a fixed, dependency-free RNG so failures replay.
 pub struct Rng(u64);
 impl Rng {
-    pub fn next(&mut self) -> u64 {
+    pub fn next_u64(&mut self) -> u64 {
         self.0 ^= self.0 >> 12;
         self.0 ^= self.0 << 25;
         self.0 ^= self.0 >> 27;
@@ -198,13 +230,13 @@ impl Rng {
 fn mutate_and_parse(base: &[u8], rng: &mut Rng, buf: &mut Vec<u8>) -> bool {
     buf.clear();
     buf.extend_from_slice(base);
-    let flips = 1 + rng.next() % 8;
+    let flips = 1 + rng.next_u64() % 8;
     for _ in 0..flips {
-        let i = (rng.next() % buf.len() as u64) as usize;
-        buf[i] = rng.next() as u8;
+        let i = (rng.next_u64() % buf.len() as u64) as usize;
+        buf[i] = rng.next_u64() as u8;
     }
-    if rng.next() % 4 == 0 {
-        let cut = (rng.next() % buf.len() as u64) as usize;
+    if rng.next_u64() % 4 == 0 {
+        let cut = (rng.next_u64() % buf.len() as u64) as usize;
         buf.truncate(cut);
     }
     parse_flir_jpeg(buf).is_ok()
@@ -241,7 +273,10 @@ fn fuzz_loop() {
         .unwrap_or(1_000_000);
     // Seeds without big embedded JPEGs, so the time goes into the parser, not the decoders:
     // AX8 (big-endian header, LE records, PNG raw, PiP) and E40 (bare LE raw frame, text).
-    let bases = [fuzz_seed(), extract_fff(&read("flir/tp_FLIR_E40.jpg")).unwrap()];
+    let bases = [
+        fuzz_seed(),
+        extract_fff(&read("flir/tp_FLIR_E40.jpg")).unwrap(),
+    ];
     let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
     let mut buf = Vec::new();
     let mut ok = 0u64;
@@ -266,11 +301,16 @@ fn dji_rjpeg_raw_frames() {
         let d = parse_dji_rjpeg(&b).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!((d.raw.width, d.raw.height), (w, h), "{name}");
         // a real scene, not zeros or a constant
-        let (lo, hi) = (d.raw.data.iter().min().unwrap(), d.raw.data.iter().max().unwrap());
+        let (lo, hi) = (
+            d.raw.data.iter().min().unwrap(),
+            d.raw.data.iter().max().unwrap(),
+        );
         assert!(hi > lo, "{name}");
     }
     assert!(!looks_like_dji(&read("flir/tp_DJI_XT2.jpg")));
-    let e = parse_dji_rjpeg(&read("flirpy/baboons.jpg")).unwrap_err().to_string();
+    let e = parse_dji_rjpeg(&read("flirpy/baboons.jpg"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("no APP3"), "{e}");
     let b = read("dji/M3T_0001_R.JPG");
     for len in (0..700_000).step_by(997) {

@@ -43,11 +43,13 @@ pub fn parse_dji_rjpeg(bytes: &[u8]) -> Result<DjiRaw> {
         data.extend_from_slice(s.payload);
     }
     if data.is_empty() {
-        return Err(bad("no APP3 segments: this JPEG carries no DJI thermal data".into()));
+        return Err(bad(
+            "no APP3 segments: this JPEG carries no DJI thermal data".into(),
+        ));
     }
     let sof = segs
         .iter()
-        .find(|s| matches!(s.marker, 0xC0 | 0xC1 | 0xC2))
+        .find(|s| matches!(s.marker, 0xC0..=0xC2))
         .ok_or_else(|| bad("no SOF marker: cannot tell the image's aspect ratio".into()))?;
     if sof.payload.len() < 5 {
         return Err(bad("SOF segment truncated".into()));
@@ -63,7 +65,7 @@ pub fn parse_dji_rjpeg(bytes: &[u8]) -> Result<DjiRaw> {
     let n = data.len() / 2;
     // Same aspect as the preview: h = sqrt(n · ph / pw).
     let h = ((n as f64) * ph as f64 / pw as f64).sqrt().round() as usize;
-    let w = if h > 0 { n / h } else { 0 };
+    let w = n.checked_div(h).unwrap_or(0);
     if h == 0 || w * h != n || w * ph != h * pw {
         return Err(bad(format!(
             "APP3 holds {n} samples, which is no frame of the preview's {pw}:{ph} aspect"

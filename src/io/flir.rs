@@ -172,7 +172,10 @@ impl<'a> Rec<'a> {
     }
 
     fn string(&self, off: usize, len: usize) -> String {
-        let s = self.b.get(off..(off + len).min(self.b.len())).unwrap_or(&[]);
+        let s = self
+            .b
+            .get(off..(off + len).min(self.b.len()))
+            .unwrap_or(&[]);
         let end = s.iter().position(|&c| c == 0).unwrap_or(s.len());
         String::from_utf8_lossy(&s[..end]).trim().to_string()
     }
@@ -276,7 +279,11 @@ pub(crate) fn jpeg_segments(b: &[u8]) -> Result<Vec<Segment<'_>>> {
         }
         let len = match b.get(j + 1..j + 3) {
             Some(s) => u16::from_be_bytes([s[0], s[1]]) as usize,
-            None => return Err(bad(format!("JPEG segment 0x{m:02X} header cut at byte {j}"))),
+            None => {
+                return Err(bad(format!(
+                    "JPEG segment 0x{m:02X} header cut at byte {j}"
+                )))
+            }
         };
         if len < 2 {
             return Err(bad(format!("JPEG segment 0x{m:02X} has length {len}")));
@@ -325,7 +332,9 @@ pub fn parse_fff(f: &[u8]) -> Result<FlirFile> {
         )));
     }
     if &f[..4] != b"FFF\0" && &f[..4] != b"AFF\0" {
-        return Err(bad("FFF magic \"FFF\\0\" missing at the start of the payload"));
+        return Err(bad(
+            "FFF magic \"FFF\\0\" missing at the start of the payload",
+        ));
     }
     let mut hdr = Rec {
         b: &f[..0x40],
@@ -446,7 +455,11 @@ fn limits() -> image::Limits {
     l
 }
 
-fn decode_embedded(data: &[u8], fmt: image::ImageFormat, what: &str) -> Result<image::DynamicImage> {
+fn decode_embedded(
+    data: &[u8],
+    fmt: image::ImageFormat,
+    what: &str,
+) -> Result<image::DynamicImage> {
     let mut r = image::ImageReader::with_format(Cursor::new(data), fmt);
     r.limits(limits());
     r.decode()
@@ -469,7 +482,9 @@ fn parse_raw(b: &[u8]) -> Result<Gray16> {
     let r = Rec::with_marker(b, WHAT)?;
     let w = r.u16(2, "width")? as usize;
     let h = r.u16(4, "height")? as usize;
-    let data = b.get(0x20..).ok_or_else(|| trunc(WHAT, "image data", 0x20, b.len()))?;
+    let data = b
+        .get(0x20..)
+        .ok_or_else(|| trunc(WHAT, "image data", 0x20, b.len()))?;
     if is_png(data) {
         let img = decode_embedded(data, image::ImageFormat::Png, WHAT)?;
         if img.color() != image::ColorType::L16 {
@@ -538,9 +553,14 @@ fn parse_camera_info(b: &[u8]) -> Result<CameraInfo> {
 /// PNG variant holds Y, Cb, Cr in its three channels.
 fn parse_embedded_image(b: &[u8]) -> Result<Rgb8> {
     const WHAT: &str = "embedded image record (type 14)";
-    let data = b.get(0x20..).ok_or_else(|| trunc(WHAT, "image data", 0x20, b.len()))?;
+    let data = b
+        .get(0x20..)
+        .ok_or_else(|| trunc(WHAT, "image data", 0x20, b.len()))?;
     let (img, ycc) = if is_jpeg(data) {
-        (decode_embedded(data, image::ImageFormat::Jpeg, WHAT)?, false)
+        (
+            decode_embedded(data, image::ImageFormat::Jpeg, WHAT)?,
+            false,
+        )
     } else if is_png(data) {
         (decode_embedded(data, image::ImageFormat::Png, WHAT)?, true)
     } else {
@@ -589,7 +609,9 @@ fn parse_pip(b: &[u8]) -> Result<PipInfo> {
             pip_y2: r.i16(14, "PiPY2")? as i32,
         });
     }
-    Err(bad(format!("{WHAT}: Real2IR is not a plausible scale in either byte order")))
+    Err(bad(format!(
+        "{WHAT}: Real2IR is not a plausible scale in either byte order"
+    )))
 }
 
 impl FlirFile {
