@@ -11,6 +11,9 @@ pub mod image;
 pub mod io;
 pub mod marks;
 pub mod matching;
+pub mod metrics;
+pub mod radiometry;
+pub mod radiometry_cli;
 
 pub use error::{Error, Result};
 pub mod backend;
