@@ -25,6 +25,10 @@ pub enum Command {
     Demo(DemoArgs),
     /// Score registration on a set of pairs with known homographies (TRUTH.json).
     EvalRegister(EvalArgs),
+    /// Export the temperature map of a radiometric file (°C) as TIFF or CSV.
+    Temps(irfuse::radiometry_cli::TempsArgs),
+    /// Score a fused image against its thermal and RGB sources (EN, SD, SF, MI, SCD, Qabf, SSIM).
+    Metrics(irfuse::radiometry_cli::MetricsArgs),
     /// Time the pipeline per stage over N frame pairs on one or more backends.
     Bench(BenchArgs),
     /// Write synthetic pairs (real photos moved by random homographies) and their TRUTH.json.
