@@ -28,7 +28,7 @@ def tno_pair(num, name, angle_deg, shift):
     scale = np.diag([s, s, 1.0])
     rgb_to_th = scale @ rot
     thermal = cv2.warpPerspective(ir, rgb_to_th, (tw, th), flags=cv2.INTER_AREA, borderMode=cv2.BORDER_REPLICATE)
-    out = os.path.join(root, "assets/pairs", name)
+    out = os.path.join(root, "assets/crossmodal", name)
     os.makedirs(out, exist_ok=True)
     cv2.imwrite(os.path.join(out, "thermal.png"), thermal)
     cv2.imwrite(os.path.join(out, "rgb.png"), vi)

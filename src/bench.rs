@@ -1,9 +1,9 @@
 //! `irfuse bench`: the whole pipeline over N frame pairs, per-stage medians and pairs/s.
 //! Decoding is outside the timed region so backends are compared on the engine's own work.
 use crate::eval::{random_homography, SynthOptions};
-use crate::rng::SplitMix64;
 use crate::image::{Gray8, Rgb8};
 use crate::pipeline::{ComposeOptions, Pipeline, RegisterOptions};
+use crate::rng::SplitMix64;
 use crate::{Error, Result};
 use std::time::Instant;
 

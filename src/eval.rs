@@ -1,8 +1,8 @@
 //! Registration accuracy: synthetic pairs with a known homography, and the scores of
 //! `irfuse eval-register` (correct@1/3/5 px, median corner error, false-success rate).
-use crate::rng::SplitMix64;
 use crate::geometry::{Homography, Point};
 use crate::image::{Gray8, Rgb8};
+use crate::rng::SplitMix64;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -252,7 +252,6 @@ pub fn synth_pair(
     }
     Ok(out)
 }
-
 
 /// Writes `count` synthetic pairs drawn from `images` into `out_dir` with their TRUTH.json.
 pub fn write_synth_set(

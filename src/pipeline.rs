@@ -288,6 +288,7 @@ impl Pipeline {
             },
             timings_ms: reg.timings.clone(),
             inputs: Default::default(),
+            temperature: None,
             options: opts,
         }
     }

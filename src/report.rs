@@ -19,6 +19,9 @@ pub struct Report {
     pub backend: BackendReport,
     pub timings_ms: Timings,
     pub inputs: Inputs,
+    /// Temperatures of the thermal frame, when the input is radiometric.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub temperature: Option<crate::io::thermal::TemperatureSummary>,
     pub options: serde_json::Value,
 }
 
@@ -71,6 +74,11 @@ pub struct Timings {
 pub struct Inputs {
     pub src: String,
     pub dst: String,
+    /// Which thermal reader was used (flir, dji, image16, image8); empty for `register`.
+    #[serde(skip_serializing_if = "String::is_empty", default)]
+    pub src_kind: String,
+    #[serde(skip_serializing_if = "Vec::is_empty", default)]
+    pub notes: Vec<String>,
     pub src_size: [usize; 2],
     pub dst_size: [usize; 2],
 }

@@ -3,8 +3,8 @@
 mod common;
 
 use irfuse::eval::{corner_error, random_homography, synth_pair, ErrorUnit, SynthOptions};
-use irfuse::rng::SplitMix64;
 use irfuse::pipeline::{Pipeline, RegisterOptions};
+use irfuse::rng::SplitMix64;
 use irfuse::BackendChoice;
 
 #[test]

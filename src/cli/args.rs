@@ -77,9 +77,10 @@ pub struct MethodArgs {
     /// A prior homography (JSON with a "homography" 3×3 field, thermal px -> RGB px).
     #[arg(long)]
     pub prior: Option<PathBuf>,
-    /// What to do when features fail: `none` (exit 1) or `prior` (use --prior and say so).
-    #[arg(long, value_enum, default_value_t = Fallback::None)]
-    pub fallback: Fallback,
+    /// What to do when features fail: `none` (exit 1) or `prior` (use the prior and say so).
+    /// Default: `prior` when the prior is the camera's own alignment (FLIR), else `none`.
+    #[arg(long, value_enum)]
+    pub fallback: Option<Fallback>,
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -104,10 +105,12 @@ pub struct ComposeArgs {
 
 #[derive(Args, Debug)]
 pub struct FuseArgs {
-    /// The RGB (visible) frame: the composite is in its geometry.
+    /// The RGB (visible) frame: the composite is in its geometry. Optional when THERMAL is a FLIR
+    /// file with an embedded visible photo: that photo is used, with the camera's alignment as
+    /// the prior.
     #[arg(long)]
-    pub rgb: PathBuf,
-    /// The thermal frame (8- or 16-bit PNG/TIFF, or JPEG).
+    pub rgb: Option<PathBuf>,
+    /// The thermal frame: FLIR radiometric JPEG/FFF, DJI R-JPEG, 8- or 16-bit PNG/TIFF, or JPEG.
     #[arg(long)]
     pub thermal: PathBuf,
     /// Output composite (.png, .jpg or .tif).

@@ -50,7 +50,7 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
     if let Some(p) = &m.prior {
         o.prior = Some(load_prior(p)?);
     }
-    o.fallback_prior = m.fallback == Fallback::Prior;
+    o.fallback_prior = m.fallback == Some(Fallback::Prior);
     if o.fallback_prior && o.prior.is_none() {
         return Err(Error::InvalidInput(
             "--fallback prior needs a prior (--prior FILE)".into(),
@@ -142,20 +142,44 @@ fn split(
 
 fn fuse(a: &FuseArgs) -> Result<i32> {
     let t_total = Instant::now();
-    let inputs = [a.rgb.as_path(), a.thermal.as_path()];
+    let mut inputs = vec![a.thermal.as_path()];
+    inputs.extend(a.rgb.as_deref());
     for out in [Some(&a.output), a.report.as_ref(), a.matches.as_ref()]
         .into_iter()
         .flatten()
     {
         write::ensure_distinct(out, &inputs)?;
     }
-    let reg_opts = register_options(&a.method)?;
+    let mut reg_opts = register_options(&a.method)?;
     let comp_opts = compose_options(&a.compose)?;
     let pipeline = Pipeline::new(a.backend)?;
 
     let t = Instant::now();
-    let rgb = read::load_rgb(&a.rgb)?;
-    let thermal = read::load_thermal(&a.thermal)?;
+    let thermal = irfuse::io::thermal::load_thermal_input(&a.thermal)?;
+    let (rgb, rgb_name) = match &a.rgb {
+        Some(p) => (read::load_rgb(p)?, p.display().to_string()),
+        None => {
+            let Some(v) = thermal.visible.clone() else {
+                return Err(Error::InvalidInput(format!(
+                    "{}: no --rgb given and the file has no embedded visible image",
+                    a.thermal.display()
+                )));
+            };
+            if reg_opts.prior.is_none() {
+                if let Some(h) = thermal.alignment {
+                    reg_opts.prior = Some(Prior {
+                        homography: h,
+                        source: "camera alignment (FLIR Real2IR/OffsetX/OffsetY)".into(),
+                    });
+                    reg_opts.fallback_prior = a.method.fallback != Some(Fallback::None);
+                }
+            }
+            (
+                v,
+                format!("{} (embedded visible image)", a.thermal.display()),
+            )
+        }
+    };
     let decode_ms = t.elapsed().as_secs_f64() * 1e3;
     let rgb_gray = irfuse::cpu::gray::gray_of(&rgb);
 
@@ -168,10 +192,16 @@ fn fuse(a: &FuseArgs) -> Result<i32> {
     report.timings_ms.decode = decode_ms;
     report.inputs = Inputs {
         src: a.thermal.display().to_string(),
-        dst: a.rgb.display().to_string(),
+        dst: rgb_name.clone(),
+        src_kind: thermal.kind.to_string(),
+        notes: thermal.notes.clone(),
         src_size: [thermal.gray.width, thermal.gray.height],
         dst_size: [rgb.width, rgb.height],
     };
+    report.temperature = thermal
+        .celsius
+        .as_ref()
+        .and_then(|t| irfuse::io::thermal::summarise_temperatures(t, 16));
     if let Some(m) = &a.matches {
         write_matches(m, &Rgb8::from_gray(&thermal.gray), &rgb, &reg)?;
     }
@@ -181,9 +211,8 @@ fn fuse(a: &FuseArgs) -> Result<i32> {
             write_report(r, &report)?;
         }
         return Err(Error::RegistrationFailed(format!(
-            "{} onto {}: {reason}",
-            a.thermal.display(),
-            a.rgb.display()
+            "{} onto {rgb_name}: {reason}",
+            a.thermal.display()
         )));
     }
     let t = Instant::now();
@@ -204,6 +233,9 @@ fn fuse(a: &FuseArgs) -> Result<i32> {
         report.reprojection_error_px.rms,
         a.output.display()
     );
+    if let Some(n) = &report.registration_note {
+        eprintln!("irfuse: {n}");
+    }
     Ok(0)
 }
 
@@ -232,6 +264,8 @@ fn register(a: &RegisterArgs) -> Result<i32> {
     report.inputs = Inputs {
         src: a.src.display().to_string(),
         dst: a.dst.display().to_string(),
+        src_kind: String::new(),
+        notes: Vec::new(),
         src_size: [src.width, src.height],
         dst_size: [dst.width, dst.height],
     };
@@ -290,21 +324,18 @@ fn demo(a: &DemoArgs) -> Result<i32> {
             .and_then(|s| s.to_str())
             .unwrap_or("pair")
             .to_string();
-        let (Some(thermal), Some(rgb)) = (find_with_stem(d, "thermal"), find_with_stem(d, "rgb"))
-        else {
-            eprintln!(
-                "irfuse demo: {}: missing thermal.* or rgb.*, skipped",
-                d.display()
-            );
+        let Some(thermal) = find_with_stem(d, "thermal") else {
+            eprintln!("irfuse demo: {}: missing thermal.*, skipped", d.display());
             failures += 1;
             continue;
         };
+        let rgb = find_with_stem(d, "rgb");
         let prior = d.join("prior.json");
         let out_dir = a.out.join(&name);
         let mut method = default_method();
         if prior.exists() {
             method.prior = Some(prior);
-            method.fallback = Fallback::Prior;
+            method.fallback = Some(Fallback::Prior);
         }
         let args = FuseArgs {
             rgb,

@@ -264,7 +264,10 @@ pub fn choose_weights(
             // A flat image carries no detail to balance against: equal variance would hand it
             // all the weight (σ = 0 on one side gives α = 0 or 1) and erase the other image.
             if stats.std_warped > 0.0 && stats.std_rgb > 0.0 {
-                (stats.std_rgb / (stats.std_warped + stats.std_rgb), "equal-variance")
+                (
+                    stats.std_rgb / (stats.std_warped + stats.std_rgb),
+                    "equal-variance",
+                )
             } else {
                 (0.5, "equal-split (a source is flat)")
             }

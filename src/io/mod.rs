@@ -3,4 +3,5 @@
 pub mod dji;
 pub mod flir;
 pub mod read;
+pub mod thermal;
 pub mod write;

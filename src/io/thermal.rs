@@ -1,0 +1,197 @@
+//! One entry point for thermal inputs of every supported kind: FLIR radiometric JPEG / FFF (raw
+//! counts, temperatures, embedded visible photo, the camera's own alignment), DJI R-JPEG (raw
+//! counts), 16-bit and 8-bit PNG/TIFF/JPEG frames.
+use crate::geometry::Homography;
+use crate::image::{Gray8, Plane, Rgb8};
+use crate::io::{dji, flir, read};
+use crate::radiometry::{raw_to_celsius, RadiometricParams};
+use crate::{Error, Result};
+use std::path::Path;
+
+pub struct ThermalInput {
+    /// The frame the engine registers and colours (8-bit, percentile-stretched when 16-bit).
+    pub gray: Gray8,
+    /// Which reader was used: "flir", "dji", "image16" or "image8".
+    pub kind: &'static str,
+    /// Temperatures in °C where the file carries what is needed to compute them.
+    pub celsius: Option<Plane<f32>>,
+    /// The embedded visible photo (FLIR cameras with a visible sensor).
+    pub visible: Option<Rgb8>,
+    /// The camera's own thermal→visible mapping for [`ThermalInput::visible`]-sized images.
+    pub alignment: Option<Homography>,
+    /// Why temperatures or the alignment are missing, when they are.
+    pub notes: Vec<String>,
+}
+
+fn is_flir(bytes: &[u8]) -> bool {
+    bytes.starts_with(b"FFF\0")
+        || (bytes.starts_with(&[0xFF, 0xD8]) && flir::extract_fff(bytes).is_ok())
+}
+
+pub fn load_thermal_input(path: &Path) -> Result<ThermalInput> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let named = |e: Error| match e {
+        Error::InvalidInput(m) => Error::InvalidInput(format!("{}: {m}", path.display())),
+        other => other,
+    };
+    if is_flir(&bytes) {
+        let f = flir::parse_flir_jpeg(&bytes).map_err(named)?;
+        let (gray, _) = read::stretch16(&f.raw, 0.01, 0.99);
+        let mut notes = f.warnings.clone();
+        let params = RadiometricParams::from_camera(&f.camera);
+        let celsius = match params
+            .validate()
+            .and_then(|_| raw_to_celsius(&f.raw, &params))
+        {
+            Ok(t) => Some(t),
+            Err(e) => {
+                notes.push(format!("no temperatures: {e}"));
+                None
+            }
+        };
+        let alignment = f
+            .visible
+            .as_ref()
+            .map(|v| f.alignment_homography((f.raw.width, f.raw.height), (v.width, v.height)));
+        if f.visible.is_some() && f.pip.is_none() {
+            notes.push(
+                "no picture-in-picture record: the alignment assumes equal fields of view".into(),
+            );
+        }
+        return Ok(ThermalInput {
+            gray,
+            kind: "flir",
+            celsius,
+            visible: f.visible,
+            alignment,
+            notes,
+        });
+    }
+    if bytes.starts_with(&[0xFF, 0xD8]) && dji::looks_like_dji(&bytes) {
+        let d = dji::parse_dji_rjpeg(&bytes).map_err(named)?;
+        let (gray, _) = read::stretch16(&d.raw, 0.01, 0.99);
+        return Ok(ThermalInput {
+            gray,
+            kind: "dji",
+            celsius: None,
+            visible: None,
+            alignment: None,
+            notes: vec!["DJI R-JPEG: raw counts only; temperatures need DJI's Thermal SDK".into()],
+        });
+    }
+    let t = read::load_thermal(path)?;
+    Ok(ThermalInput {
+        gray: t.gray,
+        kind: if t.raw16.is_some() {
+            "image16"
+        } else {
+            "image8"
+        },
+        celsius: None,
+        visible: None,
+        alignment: None,
+        notes: Vec::new(),
+    })
+}
+
+/// Temperatures of a frame for the report: extremes, mean, and the hottest `win`×`win` window
+/// (the spot an inspector looks at first).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TemperatureSummary {
+    pub min_c: f64,
+    pub max_c: f64,
+    pub mean_c: f64,
+    pub hottest_region: HotRegion,
+}
+
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct HotRegion {
+    /// Top-left corner and size in thermal pixels.
+    pub x: usize,
+    pub y: usize,
+    pub size: usize,
+    pub mean_c: f64,
+    pub max_c: f64,
+}
+
+pub fn summarise_temperatures(t: &Plane<f32>, win: usize) -> Option<TemperatureSummary> {
+    let (w, h) = (t.width, t.height);
+    let finite: Vec<f64> = t
+        .data
+        .iter()
+        .filter(|v| v.is_finite())
+        .map(|&v| v as f64)
+        .collect();
+    if finite.is_empty() || w == 0 || h == 0 {
+        return None;
+    }
+    let min_c = finite.iter().copied().fold(f64::INFINITY, f64::min);
+    let max_c = finite.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let mean_c = finite.iter().sum::<f64>() / finite.len() as f64;
+    // Summed-area table over finite values (non-finite count as the frame minimum).
+    let win = win.clamp(1, w.min(h));
+    let mut sat = vec![0f64; (w + 1) * (h + 1)];
+    for y in 0..h {
+        let mut row = 0.0;
+        for x in 0..w {
+            let v = t.data[y * w + x];
+            row += if v.is_finite() { v as f64 } else { min_c };
+            sat[(y + 1) * (w + 1) + x + 1] = sat[y * (w + 1) + x + 1] + row;
+        }
+    }
+    let mut best = (0, 0, f64::NEG_INFINITY);
+    for y in 0..=h - win {
+        for x in 0..=w - win {
+            let s = sat[(y + win) * (w + 1) + x + win]
+                - sat[y * (w + 1) + x + win]
+                - sat[(y + win) * (w + 1) + x]
+                + sat[y * (w + 1) + x];
+            if s > best.2 {
+                best = (x, y, s);
+            }
+        }
+    }
+    let (bx, by) = (best.0, best.1);
+    let mut region_max = f64::NEG_INFINITY;
+    for y in by..by + win {
+        for x in bx..bx + win {
+            let v = t.data[y * w + x];
+            if v.is_finite() {
+                region_max = region_max.max(v as f64);
+            }
+        }
+    }
+    Some(TemperatureSummary {
+        min_c,
+        max_c,
+        mean_c,
+        hottest_region: HotRegion {
+            x: bx,
+            y: by,
+            size: win,
+            mean_c: best.2 / (win * win) as f64,
+            max_c: region_max,
+        },
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hottest_window_is_found() {
+        let mut t = Plane::<f32>::from_vec(20, 10, vec![20.0; 200]);
+        for y in 6..9 {
+            for x in 14..17 {
+                t.set(x, y, 80.0);
+            }
+        }
+        t.set(0, 0, f32::NAN);
+        let s = summarise_temperatures(&t, 3).unwrap();
+        assert_eq!((s.hottest_region.x, s.hottest_region.y), (14, 6));
+        assert_eq!(s.hottest_region.mean_c, 80.0);
+        assert_eq!(s.max_c, 80.0);
+        assert_eq!(s.min_c, 20.0);
+    }
+}
