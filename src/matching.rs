@@ -34,30 +34,83 @@ pub fn hamming(a: &Descriptor, b: &Descriptor) -> u32 {
     a.iter().zip(b).map(|(x, y)| (x ^ y).count_ones()).sum()
 }
 
-/// (best index, best distance, second-best distance); ties keep the lower index.
-fn nearest(q: &Descriptor, set: &[Descriptor]) -> Option<(usize, u32, u32)> {
-    let mut best = (usize::MAX, u32::MAX, u32::MAX);
-    for (i, d) in set.iter().enumerate() {
-        let h = hamming(q, d);
-        if h < best.1 {
-            best = (i, h, best.1);
-        } else if h < best.2 {
-            best.2 = h;
+/// Hamming distances from `q` to every descriptor of `set`.
+fn row_distances(q: &Descriptor, set: &[Descriptor], out: &mut [u16]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("popcnt") {
+            // SAFETY: the CPU supports POPCNT (checked just above).
+            unsafe { row_distances_popcnt(q, set, out) };
+            return;
         }
     }
-    (best.0 != usize::MAX).then_some(best)
+    row_distances_plain(q, set, out);
 }
 
-/// Matches `src` against `dst`, in src order.
+#[inline(always)]
+fn row_distances_plain(q: &Descriptor, set: &[Descriptor], out: &mut [u16]) {
+    for (o, d) in out.iter_mut().zip(set) {
+        *o = hamming(q, d) as u16;
+    }
+}
+
+/// The same loop compiled with the POPCNT instruction; the portable x86-64 baseline would
+/// count bits in software, several times slower.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "popcnt")]
+unsafe fn row_distances_popcnt(q: &Descriptor, set: &[Descriptor], out: &mut [u16]) {
+    row_distances_plain(q, set, out)
+}
+
+/// Matches `src` against `dst`, in src order. Nearest neighbours break ties by the lower index,
+/// so the result does not depend on thread count.
 pub fn match_descriptors(
     src: &[Descriptor],
     dst: &[Descriptor],
     opts: &MatchOptions,
 ) -> Vec<Match> {
-    let forward: Vec<Option<(usize, u32, u32)>> = src.par_iter().map(|q| nearest(q, dst)).collect();
+    let (n, m) = (src.len(), dst.len());
+    if n == 0 || m == 0 {
+        return Vec::new();
+    }
+    // One distance matrix serves both directions of the mutual check.
+    let mut dist = vec![0u16; n * m];
+    dist.par_chunks_mut(m)
+        .zip(src.par_iter())
+        .for_each(|(row, q)| row_distances(q, dst, row));
+    let forward: Vec<(usize, u32, u32)> = dist
+        .par_chunks(m)
+        .map(|row| {
+            let mut best = (usize::MAX, u32::MAX, u32::MAX);
+            for (j, &d) in row.iter().enumerate() {
+                let d = d as u32;
+                if d < best.1 {
+                    best = (j, d, best.1);
+                } else if d < best.2 {
+                    best.2 = d;
+                }
+            }
+            best
+        })
+        .collect();
     let backward: Vec<usize> = if opts.mutual {
-        dst.par_iter()
-            .map(|q| nearest(q, src).map_or(usize::MAX, |b| b.0))
+        let chunk = m.div_ceil(rayon::current_num_threads().max(1) * 4).max(64);
+        let cols: Vec<(usize, usize)> = (0..m)
+            .step_by(chunk)
+            .map(|c| (c, (c + chunk).min(m)))
+            .collect();
+        cols.par_iter()
+            .flat_map_iter(|&(c0, c1)| {
+                let mut best = vec![(u16::MAX, usize::MAX); c1 - c0];
+                for (i, row) in dist.chunks(m).enumerate() {
+                    for (b, &d) in best.iter_mut().zip(&row[c0..c1]) {
+                        if d < b.0 {
+                            *b = (d, i);
+                        }
+                    }
+                }
+                best.into_iter().map(|b| b.1)
+            })
             .collect()
     } else {
         Vec::new()
@@ -65,9 +118,8 @@ pub fn match_descriptors(
     forward
         .into_iter()
         .enumerate()
-        .filter_map(|(i, f)| {
-            let (j, d1, d2) = f?;
-            if d1 > opts.max_distance {
+        .filter_map(|(i, (j, d1, d2))| {
+            if j == usize::MAX || d1 > opts.max_distance {
                 return None;
             }
             if d2 != u32::MAX && (d1 as f32) >= opts.ratio * d2 as f32 {

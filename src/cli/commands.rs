@@ -489,12 +489,12 @@ fn bench(a: &BenchArgs) -> Result<i32> {
     let mut pairs = Vec::with_capacity(a.pairs);
     for i in 0..a.pairs {
         let photo = read::load_rgb(&photos[i % photos.len()])?;
-        pairs.push(irfuse::bench::generated_pair(
-            &photo,
-            ts,
-            rs,
-            1000 + i as u64,
-        )?);
+        let pair = irfuse::bench::generated_pair(&photo, ts, rs, 1000 + i as u64)?;
+        if let Some(d) = &a.dump {
+            write::write_gray_atomic(&d.join(format!("{i:03}_thermal.png")), &pair.thermal)?;
+            write::write_image_atomic(&d.join(format!("{i:03}_rgb.png")), &pair.rgb)?;
+        }
+        pairs.push(pair);
     }
     let ropts = register_options(&a.method)?;
     let copts = ComposeOptions::default();

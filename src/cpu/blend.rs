@@ -48,64 +48,53 @@ pub fn blend(
     if rgb.is_empty() {
         return out;
     }
-    let terms = Terms::new(lut, p);
+    let table = BlendTable::new(lut, p);
     out.data
         .par_chunks_mut(w * 3)
         .zip(warped.data.par_chunks(w))
         .zip(valid.par_chunks(w))
-        .for_each(|((orow, wrow), vrow)| blend_row(orow, wrow, vrow, &terms));
+        .for_each(|((orow, wrow), vrow)| blend_row(orow, wrow, vrow, &table));
     out
 }
 
-/// The two weighted terms depend on one 8-bit input each, so they are evaluated once per
-/// possible value, with exactly the f32 operations of the module documentation; the per-pixel
-/// work is then two lookups, two additions and the rounding, and the result is unchanged.
-struct Terms {
-    /// `a[t][c] = alpha * (lut[t][c] - offset_w)`
-    a: [[f32; 3]; 256],
-    /// `b[v] = beta * (v - offset_2)`
-    b: [f32; 256],
-    gamma: f32,
+/// Every output value the formula can produce: for each thermal level t and channel c, the row
+/// `round_clamp((α·(C_c(t) − o_w) + β·(v − o_2)) + γ)` over the 256 RGB values v. Built with the
+/// same f32 operations as the per-pixel formula, so a lookup equals evaluating it.
+struct BlendTable {
+    rows: Vec<[[u8; 256]; 3]>,
 }
 
-impl Terms {
+impl BlendTable {
     fn new(lut: &[[u8; 3]; 256], p: &BlendParams) -> Self {
-        let mut a = [[0f32; 3]; 256];
-        for (row, c) in a.iter_mut().zip(lut) {
-            for (x, &cw) in row.iter_mut().zip(c) {
-                *x = p.alpha * (cw as f32 - p.offset_w);
-            }
-        }
-        let mut b = [0f32; 256];
-        for (v, x) in b.iter_mut().enumerate() {
-            *x = p.beta * (v as f32 - p.offset_2);
-        }
-        Terms {
-            a,
-            b,
-            gamma: p.gamma,
-        }
+        let b: Vec<f32> = (0..256).map(|v| p.beta * (v as f32 - p.offset_2)).collect();
+        let rows = lut
+            .iter()
+            .map(|c| {
+                let mut row = [[0u8; 256]; 3];
+                for (ch, out) in row.iter_mut().enumerate() {
+                    let a = p.alpha * (c[ch] as f32 - p.offset_w);
+                    for (o, &bv) in out.iter_mut().zip(&b) {
+                        *o = round_clamp((a + bv) + p.gamma);
+                    }
+                }
+                row
+            })
+            .collect();
+        BlendTable { rows }
     }
 }
 
-/// `orow` holds the RGB row on entry and the composite on exit.
-fn blend_row(orow: &mut [u8], wrow: &[u8], vrow: &[u8], t: &Terms) {
+fn blend_row(orow: &mut [u8], wrow: &[u8], vrow: &[u8], t: &BlendTable) {
     for ((px, &tv), &m) in orow.chunks_exact_mut(3).zip(wrow).zip(vrow) {
-        if m == 0 {
-            continue;
-        }
-        let a = &t.a[tv as usize];
-        for (o, &ac) in px.iter_mut().zip(a) {
-            let v = (ac + t.b[*o as usize]) + t.gamma;
-            *o = round_clamp(v);
+        if m != 0 {
+            let r = &t.rows[tv as usize];
+            px[0] = r[0][px[0] as usize];
+            px[1] = r[1][px[1] as usize];
+            px[2] = r[2][px[2] as usize];
         }
     }
 }
 
-/// clamp(round_half_away_from_zero(v), 0, 255), NaN -> 0. Clamping first is equivalent because
-/// the bounds are integers, and leaves a non-negative value whose rounding is "truncate, then add
-/// one if the exact fraction is at least 0.5". `f32::round` would give the same result but is a
-/// libm call per channel on baseline x86-64; `floor(v + 0.5)` would be wrong just below 0.5.
 #[inline]
 fn round_clamp(v: f32) -> u8 {
     let c = v.clamp(0.0, 255.0);

@@ -97,7 +97,7 @@ impl std::str::FromStr for CircleRule {
 }
 
 /// True when the 16-bit ring mask `m` has a run of at least `n` set bits, wrapping around.
-#[inline]
+#[inline(always)]
 pub fn has_arc(m: u32, n: u32) -> bool {
     // Doubling the ring turns a wrapped run into a plain one; each AND-shift shortens runs by one.
     let mut run = m | (m << 16);
@@ -139,6 +139,9 @@ pub fn score_at(img: &Gray8, x: usize, y: usize, threshold: u8, rule: CircleRule
 }
 
 /// Score map of the whole image; pixels within `border` (at least 3) of an edge score 0.
+///
+/// Evaluated a row at a time, ring pixel by ring pixel, so the inner loops run over contiguous
+/// lanes and vectorise; the result equals [`score_at`] at every pixel (a test checks this).
 pub fn score_map(img: &Gray8, threshold: u8, rule: CircleRule, border: usize) -> Vec<u16> {
     use rayon::prelude::*;
     let (w, h) = (img.width, img.height);
@@ -147,16 +150,88 @@ pub fn score_map(img: &Gray8, threshold: u8, rule: CircleRule, border: usize) ->
     if w <= 2 * border || h <= 2 * border {
         return out;
     }
+    let n = w - 2 * border;
     out.par_chunks_mut(w)
         .enumerate()
         .skip(border)
         .take(h - 2 * border)
-        .for_each(|(y, row)| {
-            for (x, o) in row.iter_mut().enumerate().skip(border).take(w - 2 * border) {
-                *o = score_at(img, x, y, threshold, rule);
-            }
-        });
+        .for_each_init(
+            || RowScratch::new(n),
+            |scratch, (y, row)| {
+                score_row(
+                    img,
+                    y,
+                    border,
+                    threshold,
+                    rule,
+                    scratch,
+                    &mut row[border..border + n],
+                )
+            },
+        );
     out
+}
+
+struct RowScratch {
+    bright: Vec<u16>,
+    dark: Vec<u16>,
+    sb: Vec<u16>,
+    sd: Vec<u16>,
+}
+
+impl RowScratch {
+    fn new(n: usize) -> Self {
+        RowScratch {
+            bright: vec![0; n],
+            dark: vec![0; n],
+            sb: vec![0; n],
+            sd: vec![0; n],
+        }
+    }
+}
+
+crate::dispatch!(fn score_row => score_row_body(img: &Gray8, y: usize, x0: usize, threshold: u8, rule: CircleRule, s: &mut RowScratch, out: &mut [u16]));
+
+#[inline(always)]
+fn score_row_body(
+    img: &Gray8,
+    y: usize,
+    x0: usize,
+    threshold: u8,
+    rule: CircleRule,
+    s: &mut RowScratch,
+    out: &mut [u16],
+) {
+    let w = img.width;
+    let n = out.len();
+    let t = threshold as i16;
+    let centre = &img.data[y * w + x0..y * w + x0 + n];
+    s.bright.iter_mut().for_each(|v| *v = 0);
+    s.dark.iter_mut().for_each(|v| *v = 0);
+    s.sb.iter_mut().for_each(|v| *v = 0);
+    s.sd.iter_mut().for_each(|v| *v = 0);
+    for (k, &(dx, dy)) in RING.iter().enumerate() {
+        let start = ((y as isize + dy as isize) * w as isize + x0 as isize + dx as isize) as usize;
+        let ring = &img.data[start..start + n];
+        let bit = 1u16 << k;
+        for i in 0..n {
+            let d = ring[i] as i16 - centre[i] as i16;
+            let up = d - t;
+            let down = -d - t;
+            s.bright[i] |= if up > 0 { bit } else { 0 };
+            s.dark[i] |= if down > 0 { bit } else { 0 };
+            s.sb[i] += up.max(0) as u16;
+            s.sd[i] += down.max(0) as u16;
+        }
+    }
+    for i in 0..n {
+        let (b, d) = (s.bright[i] as u32, s.dark[i] as u32);
+        let pass = match rule {
+            CircleRule::Count(m) => (b | d).count_ones() >= m as u32,
+            CircleRule::Arc(m) => has_arc(b, m as u32) || has_arc(d, m as u32),
+        };
+        out[i] = if pass { s.sb[i].max(s.sd[i]) + 1 } else { 0 };
+    }
 }
 
 #[cfg(test)]
@@ -228,6 +303,36 @@ mod tests {
         let img = ring_image(v, 100);
         assert!(score_at(&img, 3, 3, 20, CircleRule::Count(7)) > 0);
         assert_eq!(score_at(&img, 3, 3, 20, CircleRule::Arc(9)), 0);
+    }
+
+    #[test]
+    fn row_evaluation_equals_the_pixel_definition() {
+        let mut rng = crate::rng::SplitMix64::new(5);
+        for &(w, h) in &[(7, 7), (17, 33), (64, 40)] {
+            let img = Gray8::from_vec(
+                w,
+                h,
+                (0..w * h).map(|_| (rng.next_u64() % 256) as u8).collect(),
+            );
+            for rule in [
+                CircleRule::Count(7),
+                CircleRule::Arc(9),
+                CircleRule::Arc(12),
+            ] {
+                let map = score_map(&img, 25, rule, 3);
+                for y in 0..h {
+                    for x in 0..w {
+                        let inside = x >= 3 && y >= 3 && x + 3 < w && y + 3 < h;
+                        let want = if inside {
+                            score_at(&img, x, y, 25, rule)
+                        } else {
+                            0
+                        };
+                        assert_eq!(map[y * w + x], want, "{w}x{h} {rule} ({x},{y})");
+                    }
+                }
+            }
+        }
     }
 
     #[test]

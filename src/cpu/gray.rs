@@ -8,7 +8,18 @@ pub fn luma(r: u8, g: u8, b: u8) -> u8 {
 
 /// Converts interleaved RGB (`rgb.len() == 3 * out.len()`) to luma.
 pub fn rgb_to_gray(rgb: &[u8], out: &mut [u8]) {
+    use rayon::prelude::*;
     assert_eq!(rgb.len(), out.len() * 3);
+    const CHUNK: usize = 16384;
+    out.par_chunks_mut(CHUNK)
+        .zip(rgb.par_chunks(CHUNK * 3))
+        .for_each(|(o, p)| gray_chunk(p, o));
+}
+
+crate::dispatch!(fn gray_chunk => gray_chunk_body(rgb: &[u8], out: &mut [u8]));
+
+#[inline(always)]
+fn gray_chunk_body(rgb: &[u8], out: &mut [u8]) {
     for (o, p) in out.iter_mut().zip(rgb.chunks_exact(3)) {
         *o = luma(p[0], p[1], p[2]);
     }

@@ -8,5 +8,6 @@ pub mod gray;
 pub mod nms;
 pub mod orient;
 pub mod resize;
+pub mod simd;
 pub mod smooth;
 pub mod warp;

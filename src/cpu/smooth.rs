@@ -7,7 +7,10 @@ use crate::image::Gray8;
 
 pub const KERNEL: [u32; 9] = [1, 8, 28, 56, 70, 56, 28, 8, 1];
 
-pub fn smooth(src: &Gray8) -> Gray8 {
+crate::dispatch!(pub fn smooth => smooth_body(src: &Gray8) -> Gray8);
+
+#[inline(always)]
+fn smooth_body(src: &Gray8) -> Gray8 {
     let (w, h) = (src.width, src.height);
     let mut out = Gray8::new(w, h);
     if w == 0 || h == 0 {
@@ -17,19 +20,32 @@ pub fn smooth(src: &Gray8) -> Gray8 {
     for y in 0..h {
         let row = &src.data[y * w..(y + 1) * w];
         let trow = &mut tmp[y * w..(y + 1) * w];
-        for x in 0..w {
+        let edge = |x: usize| {
             let mut s = 0u32;
-            if x >= 4 && x + 4 < w {
-                for (k, &c) in KERNEL.iter().enumerate() {
-                    s += c * row[x + k - 4] as u32;
-                }
-            } else {
-                for (k, &c) in KERNEL.iter().enumerate() {
-                    let xi = (x as isize + k as isize - 4).clamp(0, w as isize - 1) as usize;
-                    s += c * row[xi] as u32;
+            for (k, &c) in KERNEL.iter().enumerate() {
+                let xi = (x as isize + k as isize - 4).clamp(0, w as isize - 1) as usize;
+                s += c * row[xi] as u32;
+            }
+            s as u16
+        };
+        if w > 8 {
+            for x in (0..4).chain(w - 4..w) {
+                trow[x] = edge(x);
+            }
+            // Interior: nine shifted slices, so the loop runs over contiguous lanes.
+            let n = w - 8;
+            let out = &mut trow[4..4 + n];
+            out.iter_mut().for_each(|v| *v = 0);
+            for (k, &c) in KERNEL.iter().enumerate() {
+                let c = c as u16;
+                for (o, &p) in out.iter_mut().zip(&row[k..k + n]) {
+                    *o += c * p as u16;
                 }
             }
-            trow[x] = s as u16;
+        } else {
+            for (x, t) in trow.iter_mut().enumerate() {
+                *t = edge(x);
+            }
         }
     }
     let mut acc = vec![0u32; w];

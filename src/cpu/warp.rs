@@ -56,51 +56,61 @@ pub fn warp_bilinear(
     (out, mask)
 }
 
-fn warp_row(src: &Gray8, h: &[f32; 9], y: usize, row: &mut [u8], mrow: &mut [u8]) {
+crate::dispatch!(fn warp_row => warp_row_body(src: &Gray8, h: &[f32; 9], y: usize, row: &mut [u8], mrow: &mut [u8]));
+
+#[inline(always)]
+fn warp_row_body(src: &Gray8, h: &[f32; 9], y: usize, row: &mut [u8], mrow: &mut [u8]) {
     let sw = src.width;
     let sh = src.height;
-    // Exact in f32 for any width or height below 2^24, far beyond the decoder's size limit.
     let umax = (sw - 1) as f32;
     let vmax = (sh - 1) as f32;
     let yf = y as f32;
     let data = &src.data;
-    for (x, (o, m)) in row.iter_mut().zip(mrow.iter_mut()).enumerate() {
-        let xf = x as f32;
-        let xs = h[0] * xf + h[1] * yf + h[2];
-        let ys = h[3] * xf + h[4] * yf + h[5];
-        let w = h[6] * xf + h[7] * yf + h[8];
-        let u = xs / w;
-        let v = ys / w;
-        // One positive test, so that NaN anywhere falls through to "invalid".
-        let ok = w > 0.0 && u >= 0.0 && u <= umax && v >= 0.0 && v <= vmax;
-        // Invalid pixels sample the (always present) top-left pixel and discard the result:
-        // branch-free, which is measurably faster on ragged field-of-view borders.
-        let (u, v) = if ok { (u, v) } else { (0.0, 0.0) };
-        // u, v >= 0 here, so truncation is floor; it avoids a libm call per pixel on targets
-        // without SSE4.1 and gives the same value.
-        let x0 = u as u32 as usize;
-        let y0 = v as u32 as usize;
-        let fx = u - x0 as f32;
-        let fy = v - y0 as f32;
-        let x1 = (x0 + 1).min(sw - 1);
-        let y1 = (y0 + 1).min(sh - 1);
-        let r0 = y0 * sw;
-        let r1 = y1 * sw;
-        let p00 = data[r0 + x0] as f32;
-        let p10 = data[r0 + x1] as f32;
-        let p01 = data[r1 + x0] as f32;
-        let p11 = data[r1 + x1] as f32;
-        let top = p00 + fx * (p10 - p00);
-        let bot = p01 + fx * (p11 - p01);
-        let val = top + fy * (bot - top);
-        // val is a convex combination of u8 values: non-negative, so truncating val + 0.5 is
-        // floor(val + 0.5), and only the upper bound needs a guard.
-        *o = if ok {
-            ((val + 0.5) as u32).min(255) as u8
-        } else {
-            0
-        };
-        *m = ok as u8;
+    // Terms that depend on y only; the same products the per-pixel formula forms.
+    let (hy0, hy1, hy2) = (h[1] * yf, h[4] * yf, h[7] * yf);
+    // Blocks of 64: the coordinate pass has no gathers, so it runs in vector lanes.
+    const B: usize = 64;
+    let mut us = [0f32; B];
+    let mut vs = [0f32; B];
+    for (bi, (orow, mblk)) in row.chunks_mut(B).zip(mrow.chunks_mut(B)).enumerate() {
+        let n = orow.len();
+        let x0 = bi * B;
+        for i in 0..n {
+            let xf = (x0 + i) as f32;
+            let xs = h[0] * xf + hy0 + h[2];
+            let ys = h[3] * xf + hy1 + h[5];
+            let w = h[6] * xf + hy2 + h[8];
+            let u = xs / w;
+            let v = ys / w;
+            let ok = w > 0.0 && u >= 0.0 && u <= umax && v >= 0.0 && v <= vmax;
+            us[i] = if ok { u } else { -1.0 };
+            vs[i] = if ok { v } else { 0.0 };
+        }
+        for i in 0..n {
+            let (u, v) = (us[i], vs[i]);
+            if u < 0.0 {
+                orow[i] = 0;
+                mblk[i] = 0;
+                continue;
+            }
+            let x0 = u as u32 as usize;
+            let y0 = v as u32 as usize;
+            let fx = u - x0 as f32;
+            let fy = v - y0 as f32;
+            let x1 = (x0 + 1).min(sw - 1);
+            let y1 = (y0 + 1).min(sh - 1);
+            let r0 = y0 * sw;
+            let r1 = y1 * sw;
+            let p00 = data[r0 + x0] as f32;
+            let p10 = data[r0 + x1] as f32;
+            let p01 = data[r1 + x0] as f32;
+            let p11 = data[r1 + x1] as f32;
+            let top = p00 + fx * (p10 - p00);
+            let bot = p01 + fx * (p11 - p01);
+            let val = top + fy * (bot - top);
+            orow[i] = ((val + 0.5) as u32).min(255) as u8;
+            mblk[i] = 1;
+        }
     }
 }
 
