@@ -2,6 +2,7 @@
 //! inspection, after Svystun et al., "Thermal and RGB Images Work Better Together in Wind Turbine
 //! Damage Detection". See `README.md` for the method and the command line.
 
+pub mod calib;
 pub mod compose;
 pub mod cpu;
 pub mod error;
