@@ -96,3 +96,85 @@ fn real_photo_corners_match_opencv() {
         compare_camera(&ours, &cv[side], side);
     }
 }
+
+fn shared(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data").join(rel)
+}
+
+use irfuse::calib::chessboard::{detect_chessboard, load_gray, BoardSize, DetectOptions};
+
+const BOARD: BoardSize = BoardSize { cols: 9, rows: 6 };
+
+/// Our detector on the real photos against OpenCV's corners (findChessboardCorners +
+/// cornerSubPix with a 7-pixel half-window, in the fixture): found in the same views, each
+/// corner within a fraction of a pixel of OpenCV's nearest one. (Against OpenCV's usual
+/// 11-pixel window the outer rows of left02/right02 differ by up to 6 px: that window reaches
+/// the board's edge; see docs/CALIBRATION.md.)
+#[test]
+fn detector_matches_opencv_corners_on_real_photos() {
+    let obs = Observations::load(&fixture("real_obs_win7.json")).unwrap();
+    let mut worst: f64 = 0.0;
+    let mut sum = 0.0;
+    let mut n = 0;
+    for (cam, side) in [(0, "left"), (1, "right")] {
+        for v in &obs.views {
+            let img = load_gray(&shared(&format!("opencv/{side}{}.jpg", v.name))).unwrap();
+            let ours = detect_chessboard(&img, BOARD, &DetectOptions::default());
+            let cv = v.image_points[cam].as_ref();
+            assert_eq!(ours.is_some(), cv.is_some(), "{side}{}: found by us {} / by OpenCV {}", v.name, ours.is_some(), cv.is_some());
+            let (Some(ours), Some(cv)) = (ours, cv) else { continue };
+            assert_eq!(ours.len(), 54);
+            for p in &ours {
+                let d = cv.iter().map(|q| ((p.x - q[0]).powi(2) + (p.y - q[1]).powi(2)).sqrt()).fold(f64::MAX, f64::min);
+                if d > 0.5 { eprintln!("{side}{} corner at {p} is {d:.3} px from OpenCV", v.name); }
+                worst = worst.max(d);
+                sum += d;
+                n += 1;
+            }
+        }
+    }
+    let mean = sum / n as f64;
+    eprintln!("corner distance to OpenCV: mean {mean:.4} px, worst {worst:.4} px over {n} corners");
+    assert!(mean < 0.1 && worst < 0.5, "mean {mean}, worst {worst}");
+}
+
+/// Our detector + our calibration on the real left photos against OpenCV's detector + OpenCV's
+/// calibration (the fixture): same views found, RMS within a few per cent, fx within 1 %.
+#[test]
+fn real_photos_detect_and_calibrate_like_opencv() {
+    let cv = json("real_opencv.json");
+    let square = f(&cv["square"]);
+    let mut views = Vec::new();
+    let mut names = std::fs::read_dir(shared("opencv"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.starts_with("left") && n.len() == "left01.jpg".len())
+        .collect::<Vec<_>>();
+    names.sort();
+    let t0 = std::time::Instant::now();
+    for n in &names {
+        let img = load_gray(&shared(&format!("opencv/{n}"))).unwrap();
+        if let Some(pts) = detect_chessboard(&img, BOARD, &DetectOptions::default()) {
+            views.push(irfuse::calib::View { name: n.clone(), object_points: BOARD.object_points(square), image_points: pts });
+        }
+    }
+    let t_detect = t0.elapsed();
+    let ours = calibrate_camera("left", &views, (640, 480), &CalibOptions::default()).unwrap();
+    let left = &cv["left"];
+    eprintln!(
+        "ours: {} views, rms {:.4} fx {:.2} fy {:.2} cx {:.2} cy {:.2} k1 {:.4} (detect {:?}, calibrate {:.1} ms); OpenCV rms {:.4} fx {:.2} fy {:.2} cx {:.2} cy {:.2} k1 {:.4}",
+        views.len(), ours.rms_px, ours.camera.fx, ours.camera.fy, ours.camera.cx, ours.camera.cy, ours.camera.k1, t_detect, ours.solver.time_ms,
+        f(&left["rms_px"]), f(&left["fx"]), f(&left["fy"]), f(&left["cx"]), f(&left["cy"]), f(&left["dist"][0])
+    );
+    assert_eq!(views.len(), left["views"].as_array().unwrap().len());
+    // Same corner window as ours (7 px): RMS within 5 %, fx, fy within 0.3 %.
+    let w7 = &cv["left_win7"];
+    let rms7 = f(&w7["rms_px"]);
+    assert!((ours.rms_px - rms7).abs() < 0.05 * rms7, "rms {} vs OpenCV (window 7) {rms7}", ours.rms_px);
+    assert!((ours.camera.fx - f(&w7["fx"])).abs() < 0.003 * f(&w7["fx"]), "fx vs window 7");
+    assert!((ours.camera.fy - f(&w7["fy"])).abs() < 0.003 * f(&w7["fy"]), "fy vs window 7");
+    // OpenCV's usual window 11 (the quoted 0.409 px): fx within 1 %, and our corners fit better.
+    assert!(ours.rms_px < f(&left["rms_px"]), "rms {} not below OpenCV window-11 {}", ours.rms_px, f(&left["rms_px"]));
+    assert!((ours.camera.fx - f(&left["fx"])).abs() < 0.01 * f(&left["fx"]), "fx vs window 11");
+    assert!((ours.camera.fy - f(&left["fy"])).abs() < 0.01 * f(&left["fy"]), "fy vs window 11");
+}

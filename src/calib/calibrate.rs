@@ -8,7 +8,7 @@
 //! Residuals (formula 2, as the x and y components): projected − observed, per view, per camera.
 
 use super::camera::{Camera, Pose};
-use super::solver::{self, LmConfig, LmReport, Problem, Termination};
+use crate::geometry::lm::{self as solver, LmConfig, LmReport, Problem, Termination};
 use super::zhang;
 use crate::{Error, Result};
 use nalgebra::{DMatrix, Matrix3, Point2, Point3, Vector3};
@@ -95,7 +95,7 @@ pub struct CameraStd {
 pub struct SolverSummary {
     pub termination: Termination,
     pub iterations: usize,
-    /// Σ e² (px²) before and after LM.
+    /// Σ e² (px², not the solver's ½Σe²) before and after LM.
     pub initial_cost: f64,
     pub final_cost: f64,
     pub evaluations: usize,
@@ -424,7 +424,7 @@ fn initial_guess(
     let mut hs = Vec::new();
     for ((o, i), n) in obj.iter().zip(img).zip(names) {
         let src: Vec<_> = o.iter().map(|p| Point2::new(p.x, p.y)).collect();
-        let h = zhang::homography_dlt(&src, i)
+        let h = crate::geometry::dlt(&src, i)
             .ok_or_else(|| Error::InvalidInput(format!("view {n:?}: degenerate target-to-image homography")))?;
         hs.push(h);
     }
@@ -471,7 +471,8 @@ fn run_lm(model: &Model, opts: &CalibOptions) -> Result<Solved> {
     if m > n {
         let mut jac = DMatrix::zeros(m, n);
         model.jacobian(&report.theta, &mut jac);
-        let sigma2 = report.final_cost / (m - n) as f64;
+        // The solver's cost is ½Σe².
+        let sigma2 = 2.0 * report.final_cost / (m - n) as f64;
         if let Some(inv) = jac.tr_mul(&jac).try_inverse() {
             for (k, &i) in model.free.iter().enumerate() {
                 std[i] = (sigma2 * inv[(k, k)]).max(0.0).sqrt();
@@ -500,8 +501,8 @@ fn summary(s: &Solved) -> SolverSummary {
     SolverSummary {
         termination: s.report.termination,
         iterations: s.report.iterations,
-        initial_cost: s.report.initial_cost,
-        final_cost: s.report.final_cost,
+        initial_cost: 2.0 * s.report.initial_cost,
+        final_cost: 2.0 * s.report.final_cost,
         evaluations: s.report.evaluations,
         time_ms: s.time_ms,
     }

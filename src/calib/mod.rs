@@ -16,7 +16,6 @@ pub mod cli;
 pub mod export;
 pub mod observations;
 pub mod prior;
-pub mod solver;
 pub mod zhang;
 
 pub use calibrate::{calibrate_camera, calibrate_rig, CalibOptions, CameraCalibration, Rig, RigView, View};

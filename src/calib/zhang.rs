@@ -1,22 +1,10 @@
-//! Closed-form initial guess for a planar target (Zhang 2000): a homography per view, the
+//! Closed-form initial guess for a planar target (Zhang 2000): a homography per view
+//! (`crate::geometry::dlt`, Hartley-normalised), the
 //! intrinsics from the image of the absolute conic B = K⁻ᵀK⁻¹, then each view's pose.
 //! Distortion starts at zero; LM (calibrate.rs) estimates it.
 
 use super::camera::{Camera, Pose};
-use nalgebra::{DMatrix, Matrix3, Point2, Vector3};
-
-/// Hartley normalisation: centroid to the origin, mean distance √2. None when all points coincide.
-fn normalizer(pts: &[Point2<f64>]) -> Option<Matrix3<f64>> {
-    let n = pts.len() as f64;
-    let (mx, my) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.x, a.1 + p.y));
-    let (mx, my) = (mx / n, my / n);
-    let d = pts.iter().map(|p| ((p.x - mx).powi(2) + (p.y - my).powi(2)).sqrt()).sum::<f64>() / n;
-    if !(d > 1e-12) || !d.is_finite() {
-        return None;
-    }
-    let s = std::f64::consts::SQRT_2 / d;
-    Some(Matrix3::new(s, 0.0, -s * mx, 0.0, s, -s * my, 0.0, 0.0, 1.0))
-}
+use nalgebra::{DMatrix, Matrix3, Point2};
 
 /// Smallest singular value over largest of the centred 2-D point cloud: 0 for collinear points.
 pub fn spread_ratio(pts: &[Point2<f64>]) -> f64 {
@@ -41,41 +29,6 @@ pub fn spread_ratio(pts: &[Point2<f64>]) -> f64 {
     } else {
         (l2.max(0.0) / l1).sqrt()
     }
-}
-
-/// Normalised DLT homography src → dst (a local copy: `crate::geometry::dlt` is not available on
-/// this branch). None for fewer than 4 points or a degenerate configuration.
-pub fn homography_dlt(src: &[Point2<f64>], dst: &[Point2<f64>]) -> Option<Matrix3<f64>> {
-    if src.len() < 4 || src.len() != dst.len() {
-        return None;
-    }
-    if spread_ratio(src) < 1e-6 || spread_ratio(dst) < 1e-6 {
-        return None;
-    }
-    let ts = normalizer(src)?;
-    let td = normalizer(dst)?;
-    let n = src.len();
-    let mut a = DMatrix::zeros(2 * n, 9);
-    for (i, (s, d)) in src.iter().zip(dst).enumerate() {
-        let s = ts * Vector3::new(s.x, s.y, 1.0);
-        let d = td * Vector3::new(d.x, d.y, 1.0);
-        let (x, y, u, v) = (s.x / s.z, s.y / s.z, d.x / d.z, d.y / d.z);
-        let r0 = [-x, -y, -1.0, 0.0, 0.0, 0.0, u * x, u * y, u];
-        let r1 = [0.0, 0.0, 0.0, -x, -y, -1.0, v * x, v * y, v];
-        for j in 0..9 {
-            a[(2 * i, j)] = r0[j];
-            a[(2 * i + 1, j)] = r1[j];
-        }
-    }
-    let h = null_vector(&a)?;
-    let hn = Matrix3::from_row_slice(h.as_slice());
-    let h = td.try_inverse()? * hn * ts;
-    let s = h[(2, 2)];
-    if !s.is_finite() || s.abs() < 1e-15 {
-        return None;
-    }
-    let h = h / s;
-    h.iter().all(|v| v.is_finite()).then_some(h)
 }
 
 /// Right singular vector of the smallest singular value (via the eigen-decomposition of AᵀA,
@@ -227,23 +180,6 @@ mod tests {
     use nalgebra::Point3;
 
     #[test]
-    fn dlt_recovers_an_exact_homography() {
-        let h = Matrix3::new(1.2, 0.1, 30.0, -0.05, 0.9, 12.0, 1e-4, -2e-4, 1.0);
-        let src: Vec<_> = (0..20).map(|i| Point2::new((i % 5) as f64 * 10.0, (i / 5) as f64 * 7.0)).collect();
-        let dst: Vec<_> = src
-            .iter()
-            .map(|p| {
-                let q = h * Vector3::new(p.x, p.y, 1.0);
-                Point2::new(q.x / q.z, q.y / q.z)
-            })
-            .collect();
-        let e = homography_dlt(&src, &dst).unwrap();
-        assert!((e - h).norm() < 1e-8, "{e}");
-        let line: Vec<_> = (0..6).map(|i| Point2::new(i as f64, 2.0 * i as f64)).collect();
-        assert!(homography_dlt(&line, &line).is_none());
-    }
-
-    #[test]
     fn zhang_recovers_a_pinhole_camera() {
         let cam = Camera::pinhole(700.0, 690.0, 330.0, 250.0);
         let poses = [
@@ -257,7 +193,7 @@ mod tests {
             .iter()
             .map(|p| {
                 let dst: Vec<_> = obj.iter().map(|x| cam.project(p, x).unwrap()).collect();
-                homography_dlt(&src, &dst).unwrap()
+                crate::geometry::dlt(&src, &dst).unwrap()
             })
             .collect();
         let c = intrinsics_from_homographies(&hs, (640, 480)).unwrap();
