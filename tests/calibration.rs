@@ -178,3 +178,133 @@ fn real_photos_detect_and_calibrate_like_opencv() {
     assert!((ours.camera.fx - f(&left["fx"])).abs() < 0.01 * f(&left["fx"]), "fx vs window 11");
     assert!((ours.camera.fy - f(&left["fy"])).abs() < 0.01 * f(&left["fy"]), "fy vs window 11");
 }
+
+/// Rig calibration on OpenCV's own corners of the stereo photos against cv2.stereoCalibrate.
+#[test]
+fn real_stereo_on_opencv_corners_matches_stereo_calibrate() {
+    let obs = Observations::load(&fixture("real_obs.json")).unwrap();
+    let cv = json("real_opencv.json");
+    let st = &cv["stereo"];
+    let (views, skipped) = obs.rig_views(0, 1);
+    assert!(skipped.is_empty());
+    let rig = calibrate_rig(&views, [obs.image_size(0), obs.image_size(1)], &CalibOptions::default()).unwrap();
+    let rms_cv = f(&st["rms_px"]);
+    assert!((rig.rms_px - rms_cv).abs() < 0.01 * rms_cv, "rig rms {} vs OpenCV {rms_cv}", rig.rms_px);
+    for i in 0..3 {
+        let d = (rig.t[i] - f(&st["T"][i])).abs();
+        assert!(d < 3.0 * rig.t_std[i] + 1e-5, "T[{i}] {} vs OpenCV {} (σ {})", rig.t[i], f(&st["T"][i]), rig.t_std[i]);
+    }
+}
+
+mod cli {
+    use super::*;
+    use clap::Parser;
+    use irfuse::calib::{CalibrateArgs, Rig};
+
+    #[derive(Parser)]
+    struct Cmd {
+        #[command(flatten)]
+        args: CalibrateArgs,
+    }
+
+    fn args(v: &[&str]) -> CalibrateArgs {
+        let mut all = vec!["calibrate"];
+        all.extend_from_slice(v);
+        Cmd::try_parse_from(all).unwrap().args
+    }
+
+    /// The stereo photos as a stand-in rig (left = "rgb", right = "thermal"), from images to
+    /// rig.json and YAML, against cv2.stereoCalibrate on corners with the same window size.
+    #[test]
+    fn rig_from_images_writes_rig_json_and_yaml() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("rig.json");
+        let yml = dir.path().join("rig.yml");
+        let base = shared("opencv");
+        let pick = |side: &str| {
+            let mut v: Vec<String> = std::fs::read_dir(&base)
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .filter(|p| {
+                    let n = p.file_name().unwrap().to_string_lossy().into_owned();
+                    n.starts_with(side) && n.len() == side.len() + 6
+                })
+                .map(|p| p.to_string_lossy().into_owned())
+                .collect();
+            v.sort();
+            v
+        };
+        let (l, r) = (pick("left"), pick("right"));
+        let mut v = vec!["--rgb"];
+        v.extend(l.iter().map(|s| s.as_str()));
+        v.push("--thermal");
+        v.extend(r.iter().map(|s| s.as_str()));
+        let (o, y) = (out.to_string_lossy().into_owned(), yml.to_string_lossy().into_owned());
+        v.extend(["--board", "9x6", "--square", "0.025", "-o", &o, "--yaml", &y]);
+        irfuse::calib::run(&args(&v)).unwrap();
+        let rig: Rig = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        assert_eq!(rig.schema, "irfuse.rig/1");
+        assert_eq!(rig.views_used.len(), 13);
+        let st = &json("real_opencv.json")["stereo_win7"];
+        let rms7 = f(&st["rms_px"]);
+        assert!((rig.rms_px - rms7).abs() < 0.05 * rms7, "rig rms {} vs OpenCV {rms7}", rig.rms_px);
+        for i in 0..3 {
+            assert!((rig.t[i] - f(&st["T"][i])).abs() < 0.002, "T {:?} vs OpenCV {}", rig.t, st["T"]);
+        }
+        let text = std::fs::read_to_string(&yml).unwrap();
+        assert!(text.starts_with("%YAML:1.0"));
+        for key in ["camera_matrix_1: !!opencv-matrix", "distortion_coefficients_2: !!opencv-matrix", "R: !!opencv-matrix", "T: !!opencv-matrix"] {
+            assert!(text.contains(key), "YAML lacks {key}");
+        }
+    }
+
+    /// One camera from an observations file: a view without points is skipped and listed.
+    #[test]
+    fn camera_from_observations_lists_skipped_views() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut obs = Observations::load(&fixture("real_obs.json")).unwrap();
+        obs.cameras.truncate(1);
+        for v in &mut obs.views {
+            v.image_points.truncate(1);
+        }
+        obs.views[3].image_points[0] = None;
+        let p = dir.path().join("obs.json");
+        obs.save(&p).unwrap();
+        let out = dir.path().join("camera.json");
+        let yml = dir.path().join("camera.yml");
+        let (ps, o, y) = (p.to_string_lossy().into_owned(), out.to_string_lossy().into_owned(), yml.to_string_lossy().into_owned());
+        irfuse::calib::run(&args(&["--observations", &ps, "-o", &o, "--yaml", &y])).unwrap();
+        let cal: irfuse::calib::CameraCalibration = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        assert_eq!(cal.views_used.len(), 12);
+        assert_eq!(cal.views_skipped.len(), 1);
+        assert_eq!(cal.views_skipped[0].name, obs.views[3].name);
+        assert_eq!(cal.per_view.len(), 12);
+        assert!(cal.rms_px > 0.1 && cal.rms_px < 1.0);
+        assert!(std::fs::read_to_string(&yml).unwrap().contains("camera_matrix: !!opencv-matrix"));
+    }
+
+    #[test]
+    fn bad_cli_input_gives_clear_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let o = dir.path().join("x.json").to_string_lossy().into_owned();
+        let l1 = shared("opencv/left01.jpg").to_string_lossy().into_owned();
+        let l2 = shared("opencv/left02.jpg").to_string_lossy().into_owned();
+        let r1 = shared("opencv/right01.jpg").to_string_lossy().into_owned();
+        let e = irfuse::calib::run(&args(&["--rgb", &l1, &l2, "--thermal", &r1, "-o", &o])).unwrap_err();
+        assert!(matches!(e, irfuse::Error::InvalidInput(ref m) if m.contains("paired")), "{e}");
+        let e = irfuse::calib::run(&args(&["-o", &o])).unwrap_err();
+        assert!(matches!(e, irfuse::Error::InvalidInput(_)), "{e}");
+        let e = irfuse::calib::run(&args(&["--images", "/nonexistent/dir", "-o", &o])).unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/dir"), "{e}");
+        let e = irfuse::calib::run(&args(&["--images", &l1, "--board", "9by6", "-o", &o])).unwrap_err();
+        assert!(matches!(e, irfuse::Error::InvalidInput(_)), "{e}");
+        // One image: the board is found, but one view is too few.
+        let e = irfuse::calib::run(&args(&["--images", &l1, "--square", "0.025", "-o", &o])).unwrap_err();
+        assert!(matches!(e, irfuse::Error::InvalidInput(ref m) if m.contains("at least 2")), "{e}");
+        // An observations file that is not one.
+        let bad = dir.path().join("bad.json");
+        std::fs::write(&bad, "{\"cameras\": 3}").unwrap();
+        let e = irfuse::calib::run(&args(&["--observations", &bad.to_string_lossy(), "-o", &o])).unwrap_err();
+        assert!(matches!(e, irfuse::Error::InvalidInput(ref m) if m.contains("bad.json")), "{e}");
+    }
+}

@@ -147,7 +147,62 @@ pub struct Rig {
     pub solver: SolverSummary,
 }
 
+impl CameraCalibration {
+    /// A calibration record for a camera known from elsewhere (no views, zero errors).
+    pub fn from_camera(name: &str, camera: Camera, image_size: (usize, usize)) -> Self {
+        CameraCalibration {
+            schema: CAMERA_SCHEMA.into(),
+            name: name.into(),
+            image_size: [image_size.0, image_size.1],
+            camera,
+            rms_px: 0.0,
+            error_sum_px: 0.0,
+            points: 0,
+            std: CameraStd::default(),
+            per_view: Vec::new(),
+            views_used: Vec::new(),
+            views_skipped: Vec::new(),
+            outlier_views: Vec::new(),
+            solver: SolverSummary {
+                termination: Termination::SmallStep,
+                iterations: 0,
+                initial_cost: 0.0,
+                final_cost: 0.0,
+                evaluations: 0,
+                time_ms: 0.0,
+            },
+        }
+    }
+}
+
 impl Rig {
+    /// A rig from known parts: X_thermal = r X_rgb + t.
+    pub fn from_parts(
+        rgb: CameraCalibration,
+        thermal: CameraCalibration,
+        r: &Matrix3<f64>,
+        t: &Vector3<f64>,
+    ) -> Self {
+        let solver = rgb.solver.clone();
+        Rig {
+            schema: RIG_SCHEMA.into(),
+            rgb,
+            thermal,
+            r: [
+                [r[(0, 0)], r[(0, 1)], r[(0, 2)]],
+                [r[(1, 0)], r[(1, 1)], r[(1, 2)]],
+                [r[(2, 0)], r[(2, 1)], r[(2, 2)]],
+            ],
+            t: [t.x, t.y, t.z],
+            t_std: [0.0; 3],
+            r_std: [0.0; 3],
+            rms_px: 0.0,
+            views_used: Vec::new(),
+            views_skipped: Vec::new(),
+            solver,
+        }
+    }
+
     pub fn rotation(&self) -> Matrix3<f64> {
         Matrix3::from_fn(|i, j| self.r[i][j])
     }

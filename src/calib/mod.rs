@@ -20,6 +20,6 @@ pub mod zhang;
 
 pub use calibrate::{calibrate_camera, calibrate_rig, CalibOptions, CameraCalibration, Rig, RigView, View};
 pub use camera::{undistort_gray, Camera, Pose};
-// cli later
+pub use cli::{run, CalibrateArgs};
 pub use observations::Observations;
 pub use prior::{prior_homography, undistort_thermal};

@@ -62,3 +62,73 @@ pub fn undistort_thermal(rig: &Rig, thermal: &Gray8) -> Gray8 {
 pub fn undistort_rgb(rig: &Rig, rgb: &Gray8) -> Gray8 {
     undistort_gray(rgb, &rig.rgb.camera)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calib::calibrate::CameraCalibration;
+    use crate::calib::camera::Pose;
+    use nalgebra::{Point2, Point3};
+
+    fn rig(distorted: bool) -> (Rig, Camera, Camera, Pose) {
+        let mut rgb = Camera::pinhole(1500.0, 1490.0, 960.0, 540.0);
+        let mut th = Camera::pinhole(800.0, 805.0, 320.0, 256.0);
+        if distorted {
+            rgb.k1 = -0.12;
+            th.k1 = -0.25;
+            th.k2 = 0.08;
+            th.p1 = 5e-4;
+        }
+        // X_thermal = R X_rgb + T: thermal 6 cm to the right of the RGB camera, slightly turned.
+        let rel = Pose { rvec: [0.01, -0.02, 0.005], tvec: [-0.06, 0.01, 0.003] };
+        let r = Rig::from_parts(
+            CameraCalibration::from_camera("rgb", rgb, (1920, 1080)),
+            CameraCalibration::from_camera("thermal", th, (640, 512)),
+            &rel.rotation(),
+            &rel.translation(),
+        );
+        (r, rgb, th, rel)
+    }
+
+    /// Points of the plane Z = d in the thermal frame, projected by both cameras, must be
+    /// related by H(d), on undistorted pixels.
+    #[test]
+    fn prior_maps_plane_points_between_the_cameras() {
+        for distorted in [false, true] {
+            let (rig, rgb, th, rel) = rig(distorted);
+            let (r_tr, t_tr) = rig.thermal_to_rgb();
+            for d in [2.0, 10.0, 40.0] {
+                let h = prior_homography(&rig, d);
+                assert!((h[(2, 2)] - 1.0).abs() < 1e-12);
+                let mut worst: f64 = 0.0;
+                for &(x, y) in &[(-0.5, -0.4), (0.3, 0.2), (0.0, 0.0), (0.6, -0.3)] {
+                    let xt = Point3::new(x * d, y * d, d);
+                    let xr = Point3::from(r_tr * xt.coords + t_tr);
+                    // Consistency of the two conventions.
+                    let back = rel.apply(&xr);
+                    assert!((back - xt).norm() < 1e-9);
+                    let pt = th.undistort_point(&th.project_camera(&xt).unwrap());
+                    let pr = rgb.undistort_point(&rgb.project_camera(&xr).unwrap());
+                    let q = h * nalgebra::Vector3::new(pt.x, pt.y, 1.0);
+                    let q = Point2::new(q.x / q.z, q.y / q.z);
+                    worst = worst.max((q - pr).norm());
+                }
+                assert!(worst < 1e-6, "d {d}: H(d) misses by {worst} px");
+            }
+        }
+    }
+
+    #[test]
+    fn prior_rejects_bad_distances_and_tends_to_infinite_homography() {
+        let (rig, ..) = rig(false);
+        assert!(prior_homography_checked(&rig, 0.0).is_err());
+        assert!(prior_homography_checked(&rig, -3.0).is_err());
+        assert!(prior_homography_checked(&rig, f64::NAN).is_err());
+        // Far away the translation stops mattering: H → K_rgb R' K_th⁻¹.
+        let far = prior_homography_checked(&rig, 1e9).unwrap();
+        let (r, _) = rig.thermal_to_rgb();
+        let inf = rig.rgb.camera.k() * r * rig.thermal.camera.k().try_inverse().unwrap();
+        let inf = inf / inf[(2, 2)];
+        assert!((far - inf).norm() < 1e-6);
+    }
+}
