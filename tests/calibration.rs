@@ -6,7 +6,9 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 
 fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/calib").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/calib")
+        .join(name)
 }
 
 fn json(name: &str) -> Value {
@@ -37,7 +39,10 @@ fn compare_camera(ours: &irfuse::calib::CameraCalibration, cv: &Value, what: &st
         ("k1", c.k1, f(&cv["dist"][0]), f(&std["dist"][0])),
         ("k2", c.k2, f(&cv["dist"][1]), f(&std["dist"][1])),
     ] {
-        assert!((a - b).abs() <= 3.0 * s + 1e-6, "{what}: {name} {a} vs OpenCV {b} (σ {s})");
+        assert!(
+            (a - b).abs() <= 3.0 * s + 1e-6,
+            "{what}: {name} {a} vs OpenCV {b} (σ {s})"
+        );
     }
 }
 
@@ -48,8 +53,13 @@ fn synthetic_single_cameras_match_opencv() {
     for cam in 0..2 {
         let (views, skipped) = obs.mono_views(cam);
         assert!(skipped.is_empty());
-        let ours = calibrate_camera("c", &views, obs.image_size(cam), &CalibOptions::default()).unwrap();
-        compare_camera(&ours, &cv[format!("cam{cam}")], &format!("synthetic cam{cam}"));
+        let ours =
+            calibrate_camera("c", &views, obs.image_size(cam), &CalibOptions::default()).unwrap();
+        compare_camera(
+            &ours,
+            &cv[format!("cam{cam}")],
+            &format!("synthetic cam{cam}"),
+        );
     }
 }
 
@@ -59,29 +69,63 @@ fn synthetic_rig_matches_opencv_and_truth() {
     let cv = json("synthetic_opencv.json");
     let truth = json("synthetic_truth.json");
     let (views, _) = obs.rig_views(0, 1);
-    let rig = calibrate_rig(&views, [obs.image_size(0), obs.image_size(1)], &CalibOptions::default()).unwrap();
+    let rig = calibrate_rig(
+        &views,
+        [obs.image_size(0), obs.image_size(1)],
+        &CalibOptions::default(),
+    )
+    .unwrap();
     let st = &cv["stereo"];
     let rms_cv = f(&st["rms_px"]);
-    assert!((rig.rms_px - rms_cv).abs() <= 0.01 * rms_cv, "rig rms {} vs OpenCV {}", rig.rms_px, rms_cv);
+    assert!(
+        (rig.rms_px - rms_cv).abs() <= 0.01 * rms_cv,
+        "rig rms {} vs OpenCV {}",
+        rig.rms_px,
+        rms_cv
+    );
     for i in 0..3 {
         let t_cv = f(&st["T"][i]);
         let t_true = f(&truth["T"][i]);
-        assert!((rig.t[i] - t_cv).abs() < 1e-4, "T[{i}] {} vs OpenCV {t_cv}", rig.t[i]);
-        assert!((rig.t[i] - t_true).abs() < 5.0 * rig.t_std[i] + 1e-4, "T[{i}] {} vs truth {t_true}", rig.t[i]);
+        assert!(
+            (rig.t[i] - t_cv).abs() < 1e-4,
+            "T[{i}] {} vs OpenCV {t_cv}",
+            rig.t[i]
+        );
+        assert!(
+            (rig.t[i] - t_true).abs() < 5.0 * rig.t_std[i] + 1e-4,
+            "T[{i}] {} vs truth {t_true}",
+            rig.t[i]
+        );
         for j in 0..3 {
-            assert!((rig.r[i][j] - f(&st["R"][i][j])).abs() < 1e-4, "R[{i}][{j}]");
+            assert!(
+                (rig.r[i][j] - f(&st["R"][i][j])).abs() < 1e-4,
+                "R[{i}][{j}]"
+            );
         }
     }
     // Gaussian noise σ per coordinate gives a per-point RMS of σ√2 (less a little for the
     // degrees of freedom the fit absorbs).
     let expect = f(&truth["noise_px"]) * std::f64::consts::SQRT_2;
-    assert!((rig.rms_px - expect).abs() < 0.1 * expect, "rms {} vs σ√2 = {expect}", rig.rms_px);
+    assert!(
+        (rig.rms_px - expect).abs() < 0.1 * expect,
+        "rms {} vs σ√2 = {expect}",
+        rig.rms_px
+    );
     for (cam, ours) in [(0, &rig.rgb), (1, &rig.thermal)] {
         let t = &truth["cameras"][cam];
-        assert!((ours.camera.fx - f(&t["fx"])).abs() < 5.0 * ours.std.fx, "cam{cam} fx");
-        assert!((ours.camera.cx - f(&t["cx"])).abs() < 5.0 * ours.std.cx, "cam{cam} cx");
+        assert!(
+            (ours.camera.fx - f(&t["fx"])).abs() < 5.0 * ours.std.fx,
+            "cam{cam} fx"
+        );
+        assert!(
+            (ours.camera.cx - f(&t["cx"])).abs() < 5.0 * ours.std.cx,
+            "cam{cam} cx"
+        );
         let c_cv = &st[format!("cam{cam}")];
-        assert!((ours.camera.fx - f(&c_cv["fx"])).abs() < 0.05, "cam{cam} fx vs OpenCV stereo");
+        assert!(
+            (ours.camera.fx - f(&c_cv["fx"])).abs() < 0.05,
+            "cam{cam} fx vs OpenCV stereo"
+        );
     }
 }
 
@@ -92,13 +136,16 @@ fn real_photo_corners_match_opencv() {
     let cv = json("real_opencv.json");
     for (cam, side) in [(0, "left"), (1, "right")] {
         let (views, _) = obs.mono_views(cam);
-        let ours = calibrate_camera(side, &views, obs.image_size(cam), &CalibOptions::default()).unwrap();
+        let ours =
+            calibrate_camera(side, &views, obs.image_size(cam), &CalibOptions::default()).unwrap();
         compare_camera(&ours, &cv[side], side);
     }
 }
 
 fn shared(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data").join(rel)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data")
+        .join(rel)
 }
 
 use irfuse::calib::chessboard::{detect_chessboard, load_gray, BoardSize, DetectOptions};
@@ -121,12 +168,26 @@ fn detector_matches_opencv_corners_on_real_photos() {
             let img = load_gray(&shared(&format!("opencv/{side}{}.jpg", v.name))).unwrap();
             let ours = detect_chessboard(&img, BOARD, &DetectOptions::default());
             let cv = v.image_points[cam].as_ref();
-            assert_eq!(ours.is_some(), cv.is_some(), "{side}{}: found by us {} / by OpenCV {}", v.name, ours.is_some(), cv.is_some());
-            let (Some(ours), Some(cv)) = (ours, cv) else { continue };
+            assert_eq!(
+                ours.is_some(),
+                cv.is_some(),
+                "{side}{}: found by us {} / by OpenCV {}",
+                v.name,
+                ours.is_some(),
+                cv.is_some()
+            );
+            let (Some(ours), Some(cv)) = (ours, cv) else {
+                continue;
+            };
             assert_eq!(ours.len(), 54);
             for p in &ours {
-                let d = cv.iter().map(|q| ((p.x - q[0]).powi(2) + (p.y - q[1]).powi(2)).sqrt()).fold(f64::MAX, f64::min);
-                if d > 0.5 { eprintln!("{side}{} corner at {p} is {d:.3} px from OpenCV", v.name); }
+                let d = cv
+                    .iter()
+                    .map(|q| ((p.x - q[0]).powi(2) + (p.y - q[1]).powi(2)).sqrt())
+                    .fold(f64::MAX, f64::min);
+                if d > 0.5 {
+                    eprintln!("{side}{} corner at {p} is {d:.3} px from OpenCV", v.name);
+                }
                 worst = worst.max(d);
                 sum += d;
                 n += 1;
@@ -155,7 +216,11 @@ fn real_photos_detect_and_calibrate_like_opencv() {
     for n in &names {
         let img = load_gray(&shared(&format!("opencv/{n}"))).unwrap();
         if let Some(pts) = detect_chessboard(&img, BOARD, &DetectOptions::default()) {
-            views.push(irfuse::calib::View { name: n.clone(), object_points: BOARD.object_points(square), image_points: pts });
+            views.push(irfuse::calib::View {
+                name: n.clone(),
+                object_points: BOARD.object_points(square),
+                image_points: pts,
+            });
         }
     }
     let t_detect = t0.elapsed();
@@ -170,13 +235,34 @@ fn real_photos_detect_and_calibrate_like_opencv() {
     // Same corner window as ours (7 px): RMS within 5 %, fx, fy within 0.3 %.
     let w7 = &cv["left_win7"];
     let rms7 = f(&w7["rms_px"]);
-    assert!((ours.rms_px - rms7).abs() < 0.05 * rms7, "rms {} vs OpenCV (window 7) {rms7}", ours.rms_px);
-    assert!((ours.camera.fx - f(&w7["fx"])).abs() < 0.003 * f(&w7["fx"]), "fx vs window 7");
-    assert!((ours.camera.fy - f(&w7["fy"])).abs() < 0.003 * f(&w7["fy"]), "fy vs window 7");
+    assert!(
+        (ours.rms_px - rms7).abs() < 0.05 * rms7,
+        "rms {} vs OpenCV (window 7) {rms7}",
+        ours.rms_px
+    );
+    assert!(
+        (ours.camera.fx - f(&w7["fx"])).abs() < 0.003 * f(&w7["fx"]),
+        "fx vs window 7"
+    );
+    assert!(
+        (ours.camera.fy - f(&w7["fy"])).abs() < 0.003 * f(&w7["fy"]),
+        "fy vs window 7"
+    );
     // OpenCV's usual window 11 (the quoted 0.409 px): fx within 1 %, and our corners fit better.
-    assert!(ours.rms_px < f(&left["rms_px"]), "rms {} not below OpenCV window-11 {}", ours.rms_px, f(&left["rms_px"]));
-    assert!((ours.camera.fx - f(&left["fx"])).abs() < 0.01 * f(&left["fx"]), "fx vs window 11");
-    assert!((ours.camera.fy - f(&left["fy"])).abs() < 0.01 * f(&left["fy"]), "fy vs window 11");
+    assert!(
+        ours.rms_px < f(&left["rms_px"]),
+        "rms {} not below OpenCV window-11 {}",
+        ours.rms_px,
+        f(&left["rms_px"])
+    );
+    assert!(
+        (ours.camera.fx - f(&left["fx"])).abs() < 0.01 * f(&left["fx"]),
+        "fx vs window 11"
+    );
+    assert!(
+        (ours.camera.fy - f(&left["fy"])).abs() < 0.01 * f(&left["fy"]),
+        "fy vs window 11"
+    );
 }
 
 /// Rig calibration on OpenCV's own corners of the stereo photos against cv2.stereoCalibrate.
@@ -187,12 +273,27 @@ fn real_stereo_on_opencv_corners_matches_stereo_calibrate() {
     let st = &cv["stereo"];
     let (views, skipped) = obs.rig_views(0, 1);
     assert!(skipped.is_empty());
-    let rig = calibrate_rig(&views, [obs.image_size(0), obs.image_size(1)], &CalibOptions::default()).unwrap();
+    let rig = calibrate_rig(
+        &views,
+        [obs.image_size(0), obs.image_size(1)],
+        &CalibOptions::default(),
+    )
+    .unwrap();
     let rms_cv = f(&st["rms_px"]);
-    assert!((rig.rms_px - rms_cv).abs() < 0.01 * rms_cv, "rig rms {} vs OpenCV {rms_cv}", rig.rms_px);
+    assert!(
+        (rig.rms_px - rms_cv).abs() < 0.01 * rms_cv,
+        "rig rms {} vs OpenCV {rms_cv}",
+        rig.rms_px
+    );
     for i in 0..3 {
         let d = (rig.t[i] - f(&st["T"][i])).abs();
-        assert!(d < 3.0 * rig.t_std[i] + 1e-5, "T[{i}] {} vs OpenCV {} (σ {})", rig.t[i], f(&st["T"][i]), rig.t_std[i]);
+        assert!(
+            d < 3.0 * rig.t_std[i] + 1e-5,
+            "T[{i}] {} vs OpenCV {} (σ {})",
+            rig.t[i],
+            f(&st["T"][i]),
+            rig.t_std[i]
+        );
     }
 }
 
@@ -239,21 +340,40 @@ mod cli {
         v.extend(l.iter().map(|s| s.as_str()));
         v.push("--thermal");
         v.extend(r.iter().map(|s| s.as_str()));
-        let (o, y) = (out.to_string_lossy().into_owned(), yml.to_string_lossy().into_owned());
-        v.extend(["--board", "9x6", "--square", "0.025", "-o", &o, "--yaml", &y]);
+        let (o, y) = (
+            out.to_string_lossy().into_owned(),
+            yml.to_string_lossy().into_owned(),
+        );
+        v.extend([
+            "--board", "9x6", "--square", "0.025", "-o", &o, "--yaml", &y,
+        ]);
         irfuse::calib::run(&args(&v)).unwrap();
         let rig: Rig = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
         assert_eq!(rig.schema, "irfuse.rig/1");
         assert_eq!(rig.views_used.len(), 13);
         let st = &json("real_opencv.json")["stereo_win7"];
         let rms7 = f(&st["rms_px"]);
-        assert!((rig.rms_px - rms7).abs() < 0.05 * rms7, "rig rms {} vs OpenCV {rms7}", rig.rms_px);
+        assert!(
+            (rig.rms_px - rms7).abs() < 0.05 * rms7,
+            "rig rms {} vs OpenCV {rms7}",
+            rig.rms_px
+        );
         for i in 0..3 {
-            assert!((rig.t[i] - f(&st["T"][i])).abs() < 0.002, "T {:?} vs OpenCV {}", rig.t, st["T"]);
+            assert!(
+                (rig.t[i] - f(&st["T"][i])).abs() < 0.002,
+                "T {:?} vs OpenCV {}",
+                rig.t,
+                st["T"]
+            );
         }
         let text = std::fs::read_to_string(&yml).unwrap();
         assert!(text.starts_with("%YAML:1.0"));
-        for key in ["camera_matrix_1: !!opencv-matrix", "distortion_coefficients_2: !!opencv-matrix", "R: !!opencv-matrix", "T: !!opencv-matrix"] {
+        for key in [
+            "camera_matrix_1: !!opencv-matrix",
+            "distortion_coefficients_2: !!opencv-matrix",
+            "R: !!opencv-matrix",
+            "T: !!opencv-matrix",
+        ] {
             assert!(text.contains(key), "YAML lacks {key}");
         }
     }
@@ -272,15 +392,22 @@ mod cli {
         obs.save(&p).unwrap();
         let out = dir.path().join("camera.json");
         let yml = dir.path().join("camera.yml");
-        let (ps, o, y) = (p.to_string_lossy().into_owned(), out.to_string_lossy().into_owned(), yml.to_string_lossy().into_owned());
+        let (ps, o, y) = (
+            p.to_string_lossy().into_owned(),
+            out.to_string_lossy().into_owned(),
+            yml.to_string_lossy().into_owned(),
+        );
         irfuse::calib::run(&args(&["--observations", &ps, "-o", &o, "--yaml", &y])).unwrap();
-        let cal: irfuse::calib::CameraCalibration = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        let cal: irfuse::calib::CameraCalibration =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
         assert_eq!(cal.views_used.len(), 12);
         assert_eq!(cal.views_skipped.len(), 1);
         assert_eq!(cal.views_skipped[0].name, obs.views[3].name);
         assert_eq!(cal.per_view.len(), 12);
         assert!(cal.rms_px > 0.1 && cal.rms_px < 1.0);
-        assert!(std::fs::read_to_string(&yml).unwrap().contains("camera_matrix: !!opencv-matrix"));
+        assert!(std::fs::read_to_string(&yml)
+            .unwrap()
+            .contains("camera_matrix: !!opencv-matrix"));
     }
 
     #[test]
@@ -290,21 +417,34 @@ mod cli {
         let l1 = shared("opencv/left01.jpg").to_string_lossy().into_owned();
         let l2 = shared("opencv/left02.jpg").to_string_lossy().into_owned();
         let r1 = shared("opencv/right01.jpg").to_string_lossy().into_owned();
-        let e = irfuse::calib::run(&args(&["--rgb", &l1, &l2, "--thermal", &r1, "-o", &o])).unwrap_err();
-        assert!(matches!(e, irfuse::Error::InvalidInput(ref m) if m.contains("paired")), "{e}");
+        let e = irfuse::calib::run(&args(&["--rgb", &l1, &l2, "--thermal", &r1, "-o", &o]))
+            .unwrap_err();
+        assert!(
+            matches!(e, irfuse::Error::InvalidInput(ref m) if m.contains("paired")),
+            "{e}"
+        );
         let e = irfuse::calib::run(&args(&["-o", &o])).unwrap_err();
         assert!(matches!(e, irfuse::Error::InvalidInput(_)), "{e}");
         let e = irfuse::calib::run(&args(&["--images", "/nonexistent/dir", "-o", &o])).unwrap_err();
         assert!(e.to_string().contains("/nonexistent/dir"), "{e}");
-        let e = irfuse::calib::run(&args(&["--images", &l1, "--board", "9by6", "-o", &o])).unwrap_err();
+        let e =
+            irfuse::calib::run(&args(&["--images", &l1, "--board", "9by6", "-o", &o])).unwrap_err();
         assert!(matches!(e, irfuse::Error::InvalidInput(_)), "{e}");
         // One image: the board is found, but one view is too few.
-        let e = irfuse::calib::run(&args(&["--images", &l1, "--square", "0.025", "-o", &o])).unwrap_err();
-        assert!(matches!(e, irfuse::Error::InvalidInput(ref m) if m.contains("at least 2")), "{e}");
+        let e = irfuse::calib::run(&args(&["--images", &l1, "--square", "0.025", "-o", &o]))
+            .unwrap_err();
+        assert!(
+            matches!(e, irfuse::Error::InvalidInput(ref m) if m.contains("at least 2")),
+            "{e}"
+        );
         // An observations file that is not one.
         let bad = dir.path().join("bad.json");
         std::fs::write(&bad, "{\"cameras\": 3}").unwrap();
-        let e = irfuse::calib::run(&args(&["--observations", &bad.to_string_lossy(), "-o", &o])).unwrap_err();
-        assert!(matches!(e, irfuse::Error::InvalidInput(ref m) if m.contains("bad.json")), "{e}");
+        let e = irfuse::calib::run(&args(&["--observations", &bad.to_string_lossy(), "-o", &o]))
+            .unwrap_err();
+        assert!(
+            matches!(e, irfuse::Error::InvalidInput(ref m) if m.contains("bad.json")),
+            "{e}"
+        );
     }
 }

@@ -8,8 +8,8 @@
 //! Residuals (formula 2, as the x and y components): projected − observed, per view, per camera.
 
 use super::camera::{Camera, Pose};
-use crate::geometry::lm::{self as solver, LmConfig, LmReport, Problem, Termination};
 use super::zhang;
+use crate::geometry::lm::{self as solver, LmConfig, LmReport, Problem, Termination};
 use crate::{Error, Result};
 use nalgebra::{DMatrix, Matrix3, Point2, Point3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -222,10 +222,17 @@ impl Rig {
 fn check_view(name: &str, obj: &[Point3<f64>], img: &[Point2<f64>]) -> Result<()> {
     let bad = |why: String| Err(Error::InvalidInput(format!("view {name:?}: {why}")));
     if obj.len() != img.len() {
-        return bad(format!("{} target points but {} image points", obj.len(), img.len()));
+        return bad(format!(
+            "{} target points but {} image points",
+            obj.len(),
+            img.len()
+        ));
     }
     if obj.len() < 6 {
-        return bad(format!("{} points; at least 6 are needed per view", obj.len()));
+        return bad(format!(
+            "{} points; at least 6 are needed per view",
+            obj.len()
+        ));
     }
     if !obj.iter().all(|p| p.coords.iter().all(|v| v.is_finite())) {
         return bad("non-finite target point".into());
@@ -233,7 +240,11 @@ fn check_view(name: &str, obj: &[Point3<f64>], img: &[Point2<f64>]) -> Result<()
     if !img.iter().all(|p| p.coords.iter().all(|v| v.is_finite())) {
         return bad("non-finite image point".into());
     }
-    let scale = obj.iter().map(|p| p.coords.amax()).fold(0.0, f64::max).max(1e-300);
+    let scale = obj
+        .iter()
+        .map(|p| p.coords.amax())
+        .fold(0.0, f64::max)
+        .max(1e-300);
     if obj.iter().any(|p| p.z.abs() > 1e-9 * scale) {
         return bad("target points must lie on the plane Z = 0".into());
     }
@@ -249,7 +260,10 @@ fn check_view(name: &str, obj: &[Point3<f64>], img: &[Point2<f64>]) -> Result<()
 
 fn check_size(size: (usize, usize)) -> Result<()> {
     if size.0 == 0 || size.1 == 0 {
-        return Err(Error::InvalidInput(format!("image size {}x{} is empty", size.0, size.1)));
+        return Err(Error::InvalidInput(format!(
+            "image size {}x{} is empty",
+            size.0, size.1
+        )));
     }
     Ok(())
 }
@@ -308,7 +322,16 @@ impl<'a> Model<'a> {
             }
             offsets.push(row);
         }
-        Model { ncam, obj, img, full0, free, same_focal: opts.same_focal, offsets, nres }
+        Model {
+            ncam,
+            obj,
+            img,
+            full0,
+            free,
+            same_focal: opts.same_focal,
+            offsets,
+            nres,
+        }
     }
 
     fn rel_base(&self) -> usize {
@@ -479,12 +502,14 @@ fn initial_guess(
     let mut hs = Vec::new();
     for ((o, i), n) in obj.iter().zip(img).zip(names) {
         let src: Vec<_> = o.iter().map(|p| Point2::new(p.x, p.y)).collect();
-        let h = crate::geometry::dlt(&src, i)
-            .ok_or_else(|| Error::InvalidInput(format!("view {n:?}: degenerate target-to-image homography")))?;
+        let h = crate::geometry::dlt(&src, i).ok_or_else(|| {
+            Error::InvalidInput(format!("view {n:?}: degenerate target-to-image homography"))
+        })?;
         hs.push(h);
     }
-    let mut cam = zhang::intrinsics_from_homographies(&hs, size)
-        .ok_or_else(|| Error::Processing("closed-form intrinsics failed (views too similar?)".into()))?;
+    let mut cam = zhang::intrinsics_from_homographies(&hs, size).ok_or_else(|| {
+        Error::Processing("closed-form intrinsics failed (views too similar?)".into())
+    })?;
     if same_focal {
         let f = 0.5 * (cam.fx + cam.fy);
         cam.fx = f;
@@ -493,10 +518,9 @@ fn initial_guess(
     let k = cam.k();
     let mut poses = Vec::new();
     for (h, n) in hs.iter().zip(names) {
-        poses.push(
-            zhang::pose_from_homography(h, &k)
-                .ok_or_else(|| Error::Processing(format!("view {n:?}: no pose from the homography")))?,
-        );
+        poses.push(zhang::pose_from_homography(h, &k).ok_or_else(|| {
+            Error::Processing(format!("view {n:?}: no pose from the homography"))
+        })?);
     }
     Ok((cam, poses))
 }
@@ -517,7 +541,9 @@ fn run_lm(model: &Model, opts: &CalibOptions) -> Result<Solved> {
     let theta0: Vec<f64> = model.free.iter().map(|&i| model.full0[i]).collect();
     let report = solver::solve(model, &theta0, &opts.lm);
     if report.termination == Termination::NonFinite || !report.final_cost.is_finite() {
-        return Err(Error::Processing("calibration diverged: non-finite reprojection error".into()));
+        return Err(Error::Processing(
+            "calibration diverged: non-finite reprojection error".into(),
+        ));
     }
     let full = model.expand(&report.theta);
     // Covariance σ²(JᵀJ)⁻¹ with σ² the residual variance per component.
@@ -535,9 +561,20 @@ fn run_lm(model: &Model, opts: &CalibOptions) -> Result<Solved> {
         }
     }
     let cams = (0..model.ncam).map(|c| model.camera(&full, c)).collect();
-    let rel = (1..model.ncam).map(|c| Model::pose_at(&full, model.rel_base() + 6 * (c - 1))).collect();
-    let poses = (0..model.obj.len()).map(|v| Model::pose_at(&full, model.view_base() + 6 * v)).collect();
-    Ok(Solved { cams, rel, poses, report, std, time_ms: start.elapsed().as_secs_f64() * 1e3 })
+    let rel = (1..model.ncam)
+        .map(|c| Model::pose_at(&full, model.rel_base() + 6 * (c - 1)))
+        .collect();
+    let poses = (0..model.obj.len())
+        .map(|v| Model::pose_at(&full, model.view_base() + 6 * v))
+        .collect();
+    Ok(Solved {
+        cams,
+        rel,
+        poses,
+        report,
+        std,
+        time_ms: start.elapsed().as_secs_f64() * 1e3,
+    })
 }
 
 fn median(v: &[f64]) -> f64 {
@@ -564,21 +601,32 @@ fn summary(s: &Solved) -> SolverSummary {
 }
 
 /// Per-camera report (formula 6 and RMS, per view and overall) of camera c in a solved model.
-fn camera_report(model: &Model, s: &Solved, c: usize, name: &str, size: (usize, usize), views: &[&str], opts: &CalibOptions) -> CameraCalibration {
+fn camera_report(
+    model: &Model,
+    s: &Solved,
+    c: usize,
+    name: &str,
+    size: (usize, usize),
+    views: &[&str],
+    opts: &CalibOptions,
+) -> CameraCalibration {
     let full = model.expand(&s.report.theta);
     let mut per_view = Vec::new();
     let (mut sum_sq, mut sum, mut npts) = (0.0, 0.0, 0);
-    for v in 0..model.obj.len() {
+    for (v, name) in views.iter().enumerate() {
         let n = model.obj[v].len();
         let mut r = vec![0.0; 2 * n];
         model.block(&full, v, c, &mut r);
         let sq: f64 = r.iter().map(|x| x * x).sum();
-        let e: f64 = r.chunks(2).map(|p| (p[0] * p[0] + p[1] * p[1]).sqrt()).sum();
+        let e: f64 = r
+            .chunks(2)
+            .map(|p| (p[0] * p[0] + p[1] * p[1]).sqrt())
+            .sum();
         sum_sq += sq;
         sum += e;
         npts += n;
         per_view.push(ViewError {
-            name: views[v].to_string(),
+            name: name.to_string(),
             points: n,
             rms_px: (sq / n as f64).sqrt(),
             error_sum_px: e,
@@ -643,7 +691,12 @@ fn calibrate_one(
 ) -> Result<(CameraCalibration, Vec<Pose>)> {
     let (cam, poses) = initial_guess(obj, img, names, size, opts.same_focal)?;
     let full0 = full_vector(&[cam], &[], &poses);
-    let model = Model::new(obj.to_vec(), img.iter().map(|i| vec![*i]).collect(), full0, opts);
+    let model = Model::new(
+        obj.to_vec(),
+        img.iter().map(|i| vec![*i]).collect(),
+        full0,
+        opts,
+    );
     let s = run_lm(&model, opts)?;
     let rep = camera_report(&model, &s, 0, name, size, names, opts);
     Ok((rep, s.poses))
@@ -651,7 +704,12 @@ fn calibrate_one(
 
 /// Calibrates one camera from views of a planar target (Z = 0): Zhang's closed form, then LM
 /// over the intrinsics, distortion and every view's pose.
-pub fn calibrate_camera(name: &str, views: &[View], image_size: (usize, usize), opts: &CalibOptions) -> Result<CameraCalibration> {
+pub fn calibrate_camera(
+    name: &str,
+    views: &[View],
+    image_size: (usize, usize),
+    opts: &CalibOptions,
+) -> Result<CameraCalibration> {
     check_size(image_size)?;
     if views.len() < 2 {
         return Err(Error::InvalidInput(format!(
@@ -690,7 +748,11 @@ fn mean_rotation(rs: &[Matrix3<f64>]) -> Matrix3<f64> {
 /// Calibrates a thermal–RGB rig: each camera alone first, the relative pose from the per-view
 /// pose pairs, then one joint LM over both cameras' intrinsics and distortion, the relative pose
 /// and the target poses (in the RGB camera's frame).
-pub fn calibrate_rig(views: &[RigView], sizes: [(usize, usize); 2], opts: &CalibOptions) -> Result<Rig> {
+pub fn calibrate_rig(
+    views: &[RigView],
+    sizes: [(usize, usize); 2],
+    opts: &CalibOptions,
+) -> Result<Rig> {
     check_size(sizes[0])?;
     check_size(sizes[1])?;
     if views.len() < 2 {
@@ -711,7 +773,11 @@ pub fn calibrate_rig(views: &[RigView], sizes: [(usize, usize); 2], opts: &Calib
         single.push(calibrate_one(cam_name, &obj, &img, &names, sizes[c], opts)?);
     }
     let (p0, p1) = (&single[0].1, &single[1].1);
-    let rs: Vec<_> = p0.iter().zip(p1).map(|(a, b)| b.rotation() * a.rotation().transpose()).collect();
+    let rs: Vec<_> = p0
+        .iter()
+        .zip(p1)
+        .map(|(a, b)| b.rotation() * a.rotation().transpose())
+        .collect();
     let r = mean_rotation(&rs);
     let t = p0
         .iter()
@@ -722,8 +788,10 @@ pub fn calibrate_rig(views: &[RigView], sizes: [(usize, usize); 2], opts: &Calib
     let rel = Pose::from_rt(&r, &t);
     let cams = [single[0].0.camera, single[1].0.camera];
     let full0 = full_vector(&cams, &[rel], p0);
-    let img: Vec<Vec<&[Point2<f64>]>> =
-        views.iter().map(|v| vec![v.image_points[0].as_slice(), v.image_points[1].as_slice()]).collect();
+    let img: Vec<Vec<&[Point2<f64>]>> = views
+        .iter()
+        .map(|v| vec![v.image_points[0].as_slice(), v.image_points[1].as_slice()])
+        .collect();
     let model = Model::new(obj, img, full0, opts);
     let s = run_lm(&model, opts)?;
     let rgb = camera_report(&model, &s, 0, "rgb", sizes[0], &names, opts);
@@ -732,7 +800,10 @@ pub fn calibrate_rig(views: &[RigView], sizes: [(usize, usize); 2], opts: &Calib
     let rm = rel.rotation();
     let sd = &s.std[model.rel_base()..model.rel_base() + 6];
     let pts = (rgb.points + thermal.points).max(1) as f64;
-    let rms = ((rgb.rms_px.powi(2) * rgb.points as f64 + thermal.rms_px.powi(2) * thermal.points as f64) / pts).sqrt();
+    let rms = ((rgb.rms_px.powi(2) * rgb.points as f64
+        + thermal.rms_px.powi(2) * thermal.points as f64)
+        / pts)
+        .sqrt();
     Ok(Rig {
         schema: RIG_SCHEMA.into(),
         rgb,
@@ -794,22 +865,39 @@ pub(crate) mod tests {
     }
 
     pub(crate) fn board(cols: usize, rows: usize, s: f64) -> Vec<Point3<f64>> {
-        (0..rows).flat_map(|j| (0..cols).map(move |i| Point3::new(i as f64 * s, j as f64 * s, 0.0))).collect()
+        (0..rows)
+            .flat_map(|j| (0..cols).map(move |i| Point3::new(i as f64 * s, j as f64 * s, 0.0)))
+            .collect()
     }
 
     /// Random board poses in front of the camera, all points inside the image.
-    pub(crate) fn random_poses(rng: &mut Rng, cams: &[(Camera, Pose)], obj: &[Point3<f64>], size: (usize, usize), n: usize) -> Vec<Pose> {
+    pub(crate) fn random_poses(
+        rng: &mut Rng,
+        cams: &[(Camera, Pose)],
+        obj: &[Point3<f64>],
+        size: (usize, usize),
+        n: usize,
+    ) -> Vec<Pose> {
         let c = obj.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / obj.len() as f64;
         let mut out = Vec::new();
         while out.len() < n {
             let rv = Vector3::new(rng.gauss() * 0.35, rng.gauss() * 0.35, rng.gauss() * 0.35);
             let r = nalgebra::Rotation3::from_scaled_axis(rv).into_inner();
-            let t = Vector3::new(rng.uniform(-0.08, 0.08), rng.uniform(-0.06, 0.06), rng.uniform(0.5, 0.9)) - r * c;
+            let t = Vector3::new(
+                rng.uniform(-0.08, 0.08),
+                rng.uniform(-0.06, 0.06),
+                rng.uniform(0.5, 0.9),
+            ) - r * c;
             let pose = Pose::from_rt(&r, &t);
             let inside = cams.iter().all(|(cam, rel)| {
                 let p = rel.compose(&pose);
                 obj.iter().all(|x| {
-                    cam.project(&p, x).is_some_and(|q| q.x > 5.0 && q.y > 5.0 && q.x < size.0 as f64 - 5.0 && q.y < size.1 as f64 - 5.0)
+                    cam.project(&p, x).is_some_and(|q| {
+                        q.x > 5.0
+                            && q.y > 5.0
+                            && q.x < size.0 as f64 - 5.0
+                            && q.y < size.1 as f64 - 5.0
+                    })
                 })
             });
             if inside {
@@ -819,7 +907,13 @@ pub(crate) mod tests {
         out
     }
 
-    fn observe(rng: &mut Rng, cam: &Camera, pose: &Pose, obj: &[Point3<f64>], noise: f64) -> Vec<Point2<f64>> {
+    fn observe(
+        rng: &mut Rng,
+        cam: &Camera,
+        pose: &Pose,
+        obj: &[Point3<f64>],
+        noise: f64,
+    ) -> Vec<Point2<f64>> {
         obj.iter()
             .map(|x| {
                 let p = cam.project(pose, x).unwrap();
@@ -839,19 +933,36 @@ pub(crate) mod tests {
             let views: Vec<View> = poses
                 .iter()
                 .enumerate()
-                .map(|(i, p)| View { name: format!("v{i}"), object_points: obj.clone(), image_points: observe(&mut rng, &cam, p, &obj, noise) })
+                .map(|(i, p)| View {
+                    name: format!("v{i}"),
+                    object_points: obj.clone(),
+                    image_points: observe(&mut rng, &cam, p, &obj, noise),
+                })
                 .collect();
             let cal = calibrate_camera("c", &views, size, &CalibOptions::default()).unwrap();
             let c = &cal.camera;
             // Per-point RMS of isotropic noise σ per axis is σ√2.
             let expect = noise * std::f64::consts::SQRT_2;
-            assert!((cal.rms_px - expect).abs() < 0.1 * expect, "seed {seed}: rms {} vs {expect}", cal.rms_px);
+            assert!(
+                (cal.rms_px - expect).abs() < 0.1 * expect,
+                "seed {seed}: rms {} vs {expect}",
+                cal.rms_px
+            );
             // Tolerances scale with the noise: 1.5 px of focal length and 1.5 px of principal
             // point per 0.1 px of noise (the reported σ is about a fifth of that here).
             let tol = 15.0 * noise;
-            assert!((c.fx - cam.fx).abs() < tol && (c.fy - cam.fy).abs() < tol, "seed {seed}: f {c:?} vs {cam:?}");
-            assert!((c.cx - cam.cx).abs() < tol && (c.cy - cam.cy).abs() < tol, "seed {seed}: c {c:?} vs {cam:?}");
-            assert!((c.fx - cam.fx).abs() < 5.0 * cal.std.fx, "seed {seed}: fx outside 5σ");
+            assert!(
+                (c.fx - cam.fx).abs() < tol && (c.fy - cam.fy).abs() < tol,
+                "seed {seed}: f {c:?} vs {cam:?}"
+            );
+            assert!(
+                (c.cx - cam.cx).abs() < tol && (c.cy - cam.cy).abs() < tol,
+                "seed {seed}: c {c:?} vs {cam:?}"
+            );
+            assert!(
+                (c.fx - cam.fx).abs() < 5.0 * cal.std.fx,
+                "seed {seed}: fx outside 5σ"
+            );
             // Distortion: compare the effect, not the (correlated) coefficients: the estimated
             // model must reproduce the noise-free projections far better than the noise.
             let mut sq = 0.0;
@@ -866,7 +977,10 @@ pub(crate) mod tests {
             // A least-squares fit keeps a fraction √(params/residuals) of the noise.
             let (np, nr) = ((9 + 6 * nviews) as f64, (2 * nviews * obj.len()) as f64);
             let bound = 2.0 * expect * (np / nr).sqrt();
-            assert!(model_err < bound, "seed {seed}: model error {model_err} px, bound {bound}");
+            assert!(
+                model_err < bound,
+                "seed {seed}: model error {model_err} px, bound {bound}"
+            );
             assert!(cal.outlier_views.is_empty());
             assert_eq!(cal.views_used.len(), nviews);
         }
@@ -879,8 +993,17 @@ pub(crate) mod tests {
         let mut rng = Rng::new(7);
         let c0 = random_camera(&mut rng, size);
         let c1 = random_camera(&mut rng, size);
-        let rel = Pose { rvec: [0.02, -0.03, 0.01], tvec: [-0.05, 0.004, 0.002] };
-        let poses = random_poses(&mut rng, &[(c0, Pose::identity()), (c1, rel)], &obj, size, 14);
+        let rel = Pose {
+            rvec: [0.02, -0.03, 0.01],
+            tvec: [-0.05, 0.004, 0.002],
+        };
+        let poses = random_poses(
+            &mut rng,
+            &[(c0, Pose::identity()), (c1, rel)],
+            &obj,
+            size,
+            14,
+        );
         let noise = 0.2;
         let views: Vec<RigView> = poses
             .iter()
@@ -888,24 +1011,41 @@ pub(crate) mod tests {
             .map(|(i, p)| RigView {
                 name: format!("v{i}"),
                 object_points: obj.clone(),
-                image_points: [observe(&mut rng, &c0, p, &obj, noise), observe(&mut rng, &c1, &rel.compose(p), &obj, noise)],
+                image_points: [
+                    observe(&mut rng, &c0, p, &obj, noise),
+                    observe(&mut rng, &c1, &rel.compose(p), &obj, noise),
+                ],
             })
             .collect();
         let rig = calibrate_rig(&views, [size, size], &CalibOptions::default()).unwrap();
         for i in 0..3 {
-            assert!((rig.t[i] - rel.tvec[i]).abs() < 2e-3, "T {:?} vs {:?}", rig.t, rel.tvec);
-            assert!((rig.t[i] - rel.tvec[i]).abs() < 5.0 * rig.t_std[i], "T outside 5σ");
+            assert!(
+                (rig.t[i] - rel.tvec[i]).abs() < 2e-3,
+                "T {:?} vs {:?}",
+                rig.t,
+                rel.tvec
+            );
+            assert!(
+                (rig.t[i] - rel.tvec[i]).abs() < 5.0 * rig.t_std[i],
+                "T outside 5σ"
+            );
         }
         let dr = rig.rotation() * rel.rotation().transpose();
         let angle = nalgebra::Rotation3::from_matrix(&dr).angle();
         assert!(angle < 2e-3, "rotation off by {angle} rad");
         let expect = noise * std::f64::consts::SQRT_2;
         assert!((rig.rms_px - expect).abs() < 0.1 * expect);
-        assert!((rig.rgb.camera.fx - c0.fx).abs() < 3.0 && (rig.thermal.camera.fx - c1.fx).abs() < 3.0);
+        assert!(
+            (rig.rgb.camera.fx - c0.fx).abs() < 3.0 && (rig.thermal.camera.fx - c1.fx).abs() < 3.0
+        );
         let json = serde_json::to_string(&rig).unwrap();
         let back: Rig = serde_json::from_str(&json).unwrap();
         assert!((0..3).all(|i| (back.t[i] - rig.t[i]).abs() < 1e-15));
-        assert!(json.contains("\"R\"") && json.contains("\"rms_px\"") && json.contains("\"views_used\""));
+        assert!(
+            json.contains("\"R\"")
+                && json.contains("\"rms_px\"")
+                && json.contains("\"views_used\"")
+        );
     }
 
     #[test]
@@ -922,11 +1062,20 @@ pub(crate) mod tests {
         let mut views: Vec<View> = poses
             .iter()
             .enumerate()
-            .map(|(i, p)| View { name: format!("v{i}"), object_points: obj.clone(), image_points: observe(&mut rng, &cam, p, &obj, 0.2) })
+            .map(|(i, p)| View {
+                name: format!("v{i}"),
+                object_points: obj.clone(),
+                image_points: observe(&mut rng, &cam, p, &obj, 0.2),
+            })
             .collect();
         // One view with 3 px noise: its RMS is ~15× the others'.
         views[4].image_points = observe(&mut rng, &cam, &poses[4], &obj, 3.0);
-        let opts = CalibOptions { same_focal: true, fix_k3: true, fix_tangential: true, ..Default::default() };
+        let opts = CalibOptions {
+            same_focal: true,
+            fix_k3: true,
+            fix_tangential: true,
+            ..Default::default()
+        };
         let cal = calibrate_camera("c", &views, size, &opts).unwrap();
         assert_eq!(cal.outlier_views, vec!["v4".to_string()]);
         assert!(cal.per_view[4].outlier && !cal.per_view[3].outlier);
@@ -948,15 +1097,24 @@ pub(crate) mod tests {
         let views = poses
             .iter()
             .enumerate()
-            .map(|(i, p)| View { name: format!("v{i}"), object_points: obj.clone(), image_points: observe(&mut rng, &cam, p, &obj, 0.1) })
+            .map(|(i, p)| View {
+                name: format!("v{i}"),
+                object_points: obj.clone(),
+                image_points: observe(&mut rng, &cam, p, &obj, 0.1),
+            })
             .collect();
         (views, size)
     }
 
     fn invalid(r: Result<CameraCalibration>, needle: &str) {
         match r {
-            Err(Error::InvalidInput(m)) => assert!(m.contains(needle), "message {m:?} lacks {needle:?}"),
-            other => panic!("expected InvalidInput({needle}), got {:?}", other.map(|c| c.rms_px)),
+            Err(Error::InvalidInput(m)) => {
+                assert!(m.contains(needle), "message {m:?} lacks {needle:?}")
+            }
+            other => panic!(
+                "expected InvalidInput({needle}), got {:?}",
+                other.map(|c| c.rms_px)
+            ),
         }
     }
 
@@ -973,10 +1131,16 @@ pub(crate) mod tests {
         invalid(calibrate_camera("c", &v, size, &o), "53 image points");
         let mut v = views.clone();
         v[1].image_points[7].x = f64::NAN;
-        invalid(calibrate_camera("c", &v, size, &o), "non-finite image point");
+        invalid(
+            calibrate_camera("c", &v, size, &o),
+            "non-finite image point",
+        );
         let mut v = views.clone();
         v[1].object_points[3].y = f64::INFINITY;
-        invalid(calibrate_camera("c", &v, size, &o), "non-finite target point");
+        invalid(
+            calibrate_camera("c", &v, size, &o),
+            "non-finite target point",
+        );
         let mut v = views.clone();
         for (k, p) in v[0].object_points.iter_mut().enumerate() {
             *p = Point3::new(k as f64 * 0.01, 0.0, 0.0);
@@ -997,10 +1161,20 @@ pub(crate) mod tests {
         // Rig: mismatched counts between the cameras of one view.
         let rv: Vec<RigView> = views
             .iter()
-            .map(|v| RigView { name: v.name.clone(), object_points: v.object_points.clone(), image_points: [v.image_points.clone(), v.image_points[..50].to_vec()] })
+            .map(|v| RigView {
+                name: v.name.clone(),
+                object_points: v.object_points.clone(),
+                image_points: [v.image_points.clone(), v.image_points[..50].to_vec()],
+            })
             .collect();
-        assert!(matches!(calibrate_rig(&rv, [size, size], &o), Err(Error::InvalidInput(_))));
-        assert!(matches!(calibrate_rig(&rv[..1], [size, size], &o), Err(Error::InvalidInput(_))));
+        assert!(matches!(
+            calibrate_rig(&rv, [size, size], &o),
+            Err(Error::InvalidInput(_))
+        ));
+        assert!(matches!(
+            calibrate_rig(&rv[..1], [size, size], &o),
+            Err(Error::InvalidInput(_))
+        ));
         // Garbage that passes the checks (random points) must fail cleanly or converge, never panic.
         let mut rng = Rng::new(99);
         let mut v = views.clone();

@@ -155,7 +155,12 @@ impl Camera {
             let h = 1e-7;
             let (ax, ay) = self.distort_normalized(x + h, y);
             let (bx, by) = self.distort_normalized(x, y + h);
-            let (j11, j21, j12, j22) = ((ax - fx0) / h, (ay - fy0) / h, (bx - fx0) / h, (by - fy0) / h);
+            let (j11, j21, j12, j22) = (
+                (ax - fx0) / h,
+                (ay - fy0) / h,
+                (bx - fx0) / h,
+                (by - fy0) / h,
+            );
             let det = j11 * j22 - j12 * j21;
             if det.abs() < 1e-12 {
                 break;
@@ -169,7 +174,8 @@ impl Camera {
     /// Removes the distortion from a pixel: returns the pixel the same ray would hit in the
     /// distortion-free camera with the same K.
     pub fn undistort_point(&self, p: &Point2<f64>) -> Point2<f64> {
-        let (x, y) = self.undistort_normalized((p.x - self.cx) / self.fx, (p.y - self.cy) / self.fy);
+        let (x, y) =
+            self.undistort_normalized((p.x - self.cx) / self.fx, (p.y - self.cy) / self.fy);
         Point2::new(self.fx * x + self.cx, self.fy * y + self.cy)
     }
 

@@ -37,7 +37,11 @@ impl std::str::FromStr for BoardSize {
     type Err = crate::Error;
     /// "9x6" → cols 9, rows 6.
     fn from_str(s: &str) -> crate::Result<Self> {
-        let bad = || crate::Error::InvalidInput(format!("board size {s:?}: expected COLSxROWS of inner corners, e.g. 9x6"));
+        let bad = || {
+            crate::Error::InvalidInput(format!(
+                "board size {s:?}: expected COLSxROWS of inner corners, e.g. 9x6"
+            ))
+        };
         let lower = s.to_ascii_lowercase();
         let (a, b) = lower.split_once('x').ok_or_else(bad)?;
         let cols: usize = a.trim().parse().map_err(|_| bad())?;
@@ -53,7 +57,9 @@ impl BoardSize {
     /// Target points (i·square, j·square, 0) in the detector's corner order.
     pub fn object_points(&self, square: f64) -> Vec<Point3<f64>> {
         (0..self.rows)
-            .flat_map(|j| (0..self.cols).map(move |i| Point3::new(i as f64 * square, j as f64 * square, 0.0)))
+            .flat_map(|j| {
+                (0..self.cols).map(move |i| Point3::new(i as f64 * square, j as f64 * square, 0.0))
+            })
             .collect()
     }
 }
@@ -72,7 +78,12 @@ pub struct DetectOptions {
 
 impl Default for DetectOptions {
     fn default() -> Self {
-        DetectOptions { invert: false, max_dim: 1024, subpix_half_window: None, max_seeds: 60 }
+        DetectOptions {
+            invert: false,
+            max_dim: 1024,
+            subpix_half_window: None,
+            max_seeds: 60,
+        }
     }
 }
 
@@ -85,7 +96,11 @@ struct Img {
 
 impl Img {
     fn from_gray(g: &Gray8) -> Img {
-        Img { w: g.width, h: g.height, d: g.data.iter().map(|&v| v as f32).collect() }
+        Img {
+            w: g.width,
+            h: g.height,
+            d: g.data.iter().map(|&v| v as f32).collect(),
+        }
     }
     #[inline]
     fn at(&self, x: usize, y: usize) -> f32 {
@@ -97,14 +112,19 @@ impl Img {
         for y in 0..h {
             for x in 0..w {
                 d[y * w + x] = 0.25
-                    * (self.at(2 * x, 2 * y) + self.at(2 * x + 1, 2 * y) + self.at(2 * x, 2 * y + 1) + self.at(2 * x + 1, 2 * y + 1));
+                    * (self.at(2 * x, 2 * y)
+                        + self.at(2 * x + 1, 2 * y)
+                        + self.at(2 * x, 2 * y + 1)
+                        + self.at(2 * x + 1, 2 * y + 1));
             }
         }
         Img { w, h, d }
     }
     fn blur(&self, sigma: f32) -> Img {
         let r = (3.0 * sigma).ceil() as isize;
-        let k: Vec<f32> = (-r..=r).map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp()).collect();
+        let k: Vec<f32> = (-r..=r)
+            .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp())
+            .collect();
         let s: f32 = k.iter().sum();
         let k: Vec<f32> = k.iter().map(|v| v / s).collect();
         let (w, h) = (self.w as isize, self.h as isize);
@@ -130,7 +150,11 @@ impl Img {
                 out[(y * w + x) as usize] = acc;
             }
         }
-        Img { w: self.w, h: self.h, d: out }
+        Img {
+            w: self.w,
+            h: self.h,
+            d: out,
+        }
     }
     /// Bilinear sample; None outside.
     fn sample(&self, x: f64, y: f64) -> Option<f64> {
@@ -163,7 +187,9 @@ fn saddle_candidates(b: &Img) -> Vec<Cand> {
             let c = b.at(x, y);
             let ixx = b.at(x + 1, y) - 2.0 * c + b.at(x - 1, y);
             let iyy = b.at(x, y + 1) - 2.0 * c + b.at(x, y - 1);
-            let ixy = 0.25 * (b.at(x + 1, y + 1) - b.at(x + 1, y - 1) - b.at(x - 1, y + 1) + b.at(x - 1, y - 1));
+            let ixy = 0.25
+                * (b.at(x + 1, y + 1) - b.at(x + 1, y - 1) - b.at(x - 1, y + 1)
+                    + b.at(x - 1, y - 1));
             let r = ixy * ixy - ixx * iyy;
             resp[y * w + x] = r.max(0.0);
             hess[y * w + x] = [ixx, ixy, iyy];
@@ -198,10 +224,15 @@ fn saddle_candidates(b: &Img) -> Vec<Cand> {
             if is_max {
                 // Quadratic peak interpolation for a better starting point.
                 let f = |xx: usize, yy: usize| resp[yy * w + xx] as f64;
-                let dx = 0.5 * (f(x + 1, y) - f(x - 1, y)) / (2.0 * f(x, y) - f(x + 1, y) - f(x - 1, y)).max(1e-9);
-                let dy = 0.5 * (f(x, y + 1) - f(x, y - 1)) / (2.0 * f(x, y) - f(x, y + 1) - f(x, y - 1)).max(1e-9);
+                let dx = 0.5 * (f(x + 1, y) - f(x - 1, y))
+                    / (2.0 * f(x, y) - f(x + 1, y) - f(x - 1, y)).max(1e-9);
+                let dy = 0.5 * (f(x, y + 1) - f(x, y - 1))
+                    / (2.0 * f(x, y) - f(x, y + 1) - f(x, y - 1)).max(1e-9);
                 out.push(Cand {
-                    p: Point2::new(x as f64 + dx.clamp(-0.5, 0.5), y as f64 + dy.clamp(-0.5, 0.5)),
+                    p: Point2::new(
+                        x as f64 + dx.clamp(-0.5, 0.5),
+                        y as f64 + dy.clamp(-0.5, 0.5),
+                    ),
                     r,
                     hess: hess[y * w + x],
                 });
@@ -225,7 +256,9 @@ fn ring_is_x_junction(b: &Img, p: &Point2<f64>, radius: f64) -> bool {
         }
     }
     let mean = v.iter().sum::<f64>() / N as f64;
-    let (lo, hi) = v.iter().fold((f64::MAX, f64::MIN), |a, &x| (a.0.min(x), a.1.max(x)));
+    let (lo, hi) = v
+        .iter()
+        .fold((f64::MAX, f64::MIN), |a, &x| (a.0.min(x), a.1.max(x)));
     if hi - lo < 10.0 {
         return false;
     }
@@ -236,7 +269,9 @@ fn ring_is_x_junction(b: &Img, p: &Point2<f64>, radius: f64) -> bool {
     }
     // Each of the four arcs should span a real sector, not a one-sample blip.
     let mut run = 0;
-    let start = (0..N).find(|&k| above[k] != above[(k + N - 1) % N]).unwrap_or(0);
+    let start = (0..N)
+        .find(|&k| above[k] != above[(k + N - 1) % N])
+        .unwrap_or(0);
     let mut min_run = N;
     for k in 0..N {
         let i = (start + k) % N;
@@ -259,14 +294,23 @@ impl Index {
     fn new(c: &[Cand], cell: f64) -> Self {
         let mut buckets: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
         for (i, k) in c.iter().enumerate() {
-            buckets.entry(((k.p.x / cell).floor() as i64, (k.p.y / cell).floor() as i64)).or_default().push(i);
+            buckets
+                .entry(((k.p.x / cell).floor() as i64, (k.p.y / cell).floor() as i64))
+                .or_default()
+                .push(i);
         }
         Index { cell, buckets }
     }
     fn within(&self, p: &Point2<f64>, r: f64, c: &[Cand], out: &mut Vec<usize>) {
         out.clear();
-        let (x0, x1) = (((p.x - r) / self.cell).floor() as i64, ((p.x + r) / self.cell).floor() as i64);
-        let (y0, y1) = (((p.y - r) / self.cell).floor() as i64, ((p.y + r) / self.cell).floor() as i64);
+        let (x0, x1) = (
+            ((p.x - r) / self.cell).floor() as i64,
+            ((p.x + r) / self.cell).floor() as i64,
+        );
+        let (y0, y1) = (
+            ((p.y - r) / self.cell).floor() as i64,
+            ((p.y + r) / self.cell).floor() as i64,
+        );
         for by in y0..=y1 {
             for bx in x0..=x1 {
                 if let Some(v) = self.buckets.get(&(bx, by)) {
@@ -284,7 +328,15 @@ fn hess_dot(a: &[f32; 3], b: &[f32; 3]) -> f32 {
 type Grid = HashMap<(i32, i32), usize>;
 
 /// Grows a lattice from `seed` with initial steps `a` (along i) and `b` (along j).
-fn grow(b: &Img, c: &[Cand], idx: &Index, seed: usize, a: Point2<f64>, bv: Point2<f64>, limit: usize) -> Grid {
+fn grow(
+    b: &Img,
+    c: &[Cand],
+    idx: &Index,
+    seed: usize,
+    a: Point2<f64>,
+    bv: Point2<f64>,
+    limit: usize,
+) -> Grid {
     let mut grid: Grid = HashMap::new();
     let mut used = vec![false; c.len()];
     grid.insert((0, 0), seed);
@@ -308,7 +360,10 @@ fn grow(b: &Img, c: &[Cand], idx: &Index, seed: usize, a: Point2<f64>, bv: Point
             } else {
                 let mut s = None;
                 for &(pi, pj) in &[(dj, di), (-dj, -di)] {
-                    if let (Some(&q0), Some(&q1)) = (grid.get(&(i + pi, j + pj)), grid.get(&(i + pi + di, j + pj + dj))) {
+                    if let (Some(&q0), Some(&q1)) = (
+                        grid.get(&(i + pi, j + pj)),
+                        grid.get(&(i + pi + di, j + pj + dj)),
+                    ) {
                         s = Some(c[q1].p - c[q0].p);
                         break;
                     }
@@ -353,12 +408,19 @@ fn full_rects(grid: &Grid, board: BoardSize) -> Vec<(i32, i32, bool)> {
         j1 = j1.max(j);
     }
     let mut out = Vec::new();
-    let shapes: &[(usize, usize, bool)] =
-        if board.cols == board.rows { &[(board.cols, board.rows, false)] } else { &[(board.cols, board.rows, false), (board.rows, board.cols, true)] };
+    let shapes: &[(usize, usize, bool)] = if board.cols == board.rows {
+        &[(board.cols, board.rows, false)]
+    } else {
+        &[
+            (board.cols, board.rows, false),
+            (board.rows, board.cols, true),
+        ]
+    };
     for &(w, h, t) in shapes {
         for sj in j0..=j1 - h as i32 + 1 {
             for si in i0..=i1 - w as i32 + 1 {
-                let full = (0..h as i32).all(|dj| (0..w as i32).all(|di| grid.contains_key(&(si + di, sj + dj))));
+                let full = (0..h as i32)
+                    .all(|dj| (0..w as i32).all(|di| grid.contains_key(&(si + di, sj + dj))));
                 if full {
                     out.push((si, sj, t));
                 }
@@ -385,7 +447,11 @@ fn cell_mean(b: &Img, g: &[Vec<Point2<f64>>], r: usize, c: usize) -> Option<f64>
 
 /// Detects a `board` chessboard in `img`; the inner corners in the documented order with
 /// sub-pixel positions in `img`'s pixel coordinates, or None when no such board is found.
-pub fn detect_chessboard(img: &Gray8, board: BoardSize, opts: &DetectOptions) -> Option<Vec<Point2<f64>>> {
+pub fn detect_chessboard(
+    img: &Gray8,
+    board: BoardSize,
+    opts: &DetectOptions,
+) -> Option<Vec<Point2<f64>>> {
     if img.width < 16 || img.height < 16 || board.cols < 2 || board.rows < 2 {
         return None;
     }
@@ -401,7 +467,9 @@ pub fn detect_chessboard(img: &Gray8, board: BoardSize, opts: &DetectOptions) ->
     // only points that look like X-junctions at close range.
     let cands: Vec<Cand> = saddle_candidates(&blurred)
         .into_iter()
-        .filter(|c| ring_is_x_junction(&blurred, &c.p, 3.0) && ring_is_x_junction(&blurred, &c.p, 4.5))
+        .filter(|c| {
+            ring_is_x_junction(&blurred, &c.p, 3.0) && ring_is_x_junction(&blurred, &c.p, 4.5)
+        })
         .collect();
     if cands.len() < board.cols * board.rows {
         return None;
@@ -417,7 +485,11 @@ pub fn detect_chessboard(img: &Gray8, board: BoardSize, opts: &DetectOptions) ->
         let s = cands[seed].p;
         // Nearest neighbours that pass the lattice tests, for the initial basis.
         idx.within(&s, 80.0, &cands, &mut near);
-        let mut nb: Vec<usize> = near.iter().copied().filter(|&k| k != seed && hess_dot(&cands[seed].hess, &cands[k].hess) < 0.0).collect();
+        let mut nb: Vec<usize> = near
+            .iter()
+            .copied()
+            .filter(|&k| k != seed && hess_dot(&cands[seed].hess, &cands[k].hess) < 0.0)
+            .collect();
         nb.sort_by(|&x, &y| (cands[x].p - s).norm().total_cmp(&(cands[y].p - s).norm()));
         nb.truncate(6);
         if nb.len() < 2 {
@@ -437,7 +509,15 @@ pub fn detect_chessboard(img: &Gray8, board: BoardSize, opts: &DetectOptions) ->
             continue;
         };
         let bv = cands[bk].p - s;
-        let grid = grow(&blurred, &cands, &idx, seed, Point2::from(a), Point2::from(bv), limit);
+        let grid = grow(
+            &blurred,
+            &cands,
+            &idx,
+            seed,
+            Point2::from(a),
+            Point2::from(bv),
+            limit,
+        );
         if grid.len() < board.cols * board.rows {
             continue;
         }
@@ -450,8 +530,20 @@ pub fn detect_chessboard(img: &Gray8, board: BoardSize, opts: &DetectOptions) ->
             continue;
         }
         let (si, sj, transposed) = rects[0];
-        if let Some(corners) = order_and_verify(&blurred, &cands, &grid, board, si, sj, transposed, opts.invert) {
-            let mut pts: Vec<Point2<f64>> = corners.iter().map(|p| Point2::new((p.x + 0.5) * scale - 0.5, (p.y + 0.5) * scale - 0.5)).collect();
+        if let Some(corners) = order_and_verify(
+            &blurred,
+            &cands,
+            &grid,
+            board,
+            si,
+            sj,
+            transposed,
+            opts.invert,
+        ) {
+            let mut pts: Vec<Point2<f64>> = corners
+                .iter()
+                .map(|p| Point2::new((p.x + 0.5) * scale - 0.5, (p.y + 0.5) * scale - 0.5))
+                .collect();
             let halves = subpix_windows(&pts, board, opts.subpix_half_window);
             // A small window first: the saddle maximum can sit a few pixels off a corner next to
             // the board's edge, and from there the large window can settle on the edge instead.
@@ -481,7 +573,11 @@ fn order_and_verify(
     let mut g = vec![vec![Point2::origin(); cols]; rows];
     for (r, row) in g.iter_mut().enumerate() {
         for (col, p) in row.iter_mut().enumerate() {
-            let key = if transposed { (si + r as i32, sj + col as i32) } else { (si + col as i32, sj + r as i32) };
+            let key = if transposed {
+                (si + r as i32, sj + col as i32)
+            } else {
+                (si + col as i32, sj + r as i32)
+            };
             *p = c[*grid.get(&key)?].p;
         }
     }
@@ -494,10 +590,10 @@ fn order_and_verify(
     // Colour check: the cells alternate, with a clear contrast.
     let mut m = vec![vec![0.0; cols - 1]; rows - 1];
     let (mut s0, mut n0, mut s1, mut n1) = (0.0, 0, 0.0, 0);
-    for r in 0..rows - 1 {
-        for col in 0..cols - 1 {
+    for (r, mrow) in m.iter_mut().enumerate() {
+        for (col, mv) in mrow.iter_mut().enumerate() {
             let v = cell_mean(b, &g, r, col)?;
-            m[r][col] = v;
+            *mv = v;
             if (r + col) % 2 == 0 {
                 s0 += v;
                 n0 += 1;
@@ -591,9 +687,12 @@ fn corner_subpix(img: &Img, pts: &mut [Point2<f64>], halves: &[usize], max_iter:
             for dy in -hw..=hw {
                 for dx in -hw..=hw {
                     let (x, y) = (q.x + dx as f64, q.y + dy as f64);
-                    let (Some(l), Some(r), Some(t), Some(bo)) =
-                        (img.sample(x - 1.0, y), img.sample(x + 1.0, y), img.sample(x, y - 1.0), img.sample(x, y + 1.0))
-                    else {
+                    let (Some(l), Some(r), Some(t), Some(bo)) = (
+                        img.sample(x - 1.0, y),
+                        img.sample(x + 1.0, y),
+                        img.sample(x, y - 1.0),
+                        img.sample(x, y + 1.0),
+                    ) else {
                         continue;
                     };
                     let (gx, gy) = (0.5 * (r - l), 0.5 * (bo - t));
@@ -635,13 +734,21 @@ pub fn refine_corners(img: &Gray8, pts: &mut [Point2<f64>], half_window: usize) 
 pub fn load_gray(path: &std::path::Path) -> crate::Result<Gray8> {
     let img = image::open(path).map_err(|e| match e {
         image::ImageError::IoError(io) => crate::Error::io(path, io),
-        other => crate::Error::Decode { path: path.to_path_buf(), reason: other.to_string() },
+        other => crate::Error::Decode {
+            path: path.to_path_buf(),
+            reason: other.to_string(),
+        },
     })?;
     let gray = match img {
         image::DynamicImage::ImageLuma16(ref g) => {
-            let (lo, hi) = g.pixels().fold((u16::MAX, 0u16), |a, p| (a.0.min(p.0[0]), a.1.max(p.0[0])));
+            let (lo, hi) = g
+                .pixels()
+                .fold((u16::MAX, 0u16), |a, p| (a.0.min(p.0[0]), a.1.max(p.0[0])));
             let span = (hi.saturating_sub(lo)).max(1) as f32;
-            let data = g.pixels().map(|p| ((p.0[0] - lo) as f32 * 255.0 / span + 0.5) as u8).collect();
+            let data = g
+                .pixels()
+                .map(|p| ((p.0[0] - lo) as f32 * 255.0 / span + 0.5) as u8)
+                .collect();
             Gray8::from_vec(g.width() as usize, g.height() as usize, data)
         }
         other => {
@@ -653,7 +760,6 @@ pub fn load_gray(path: &std::path::Path) -> crate::Result<Gray8> {
     Ok(gray)
 }
 
-
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
@@ -662,7 +768,15 @@ pub(crate) mod tests {
     /// Renders a board (`cols`×`rows` inner corners, one square of white margin, grey beyond) seen
     /// through `h` (board units → pixels, one unit = one square, corner (i, j) at (i, j)),
     /// 4×4 supersampled. The square diagonally outside corner (0, 0) is dark.
-    pub(crate) fn render(w: usize, hgt: usize, cols: usize, rows: usize, h: &Matrix3<f64>, dark: u8, light: u8) -> Gray8 {
+    pub(crate) fn render(
+        w: usize,
+        hgt: usize,
+        cols: usize,
+        rows: usize,
+        h: &Matrix3<f64>,
+        dark: u8,
+        light: u8,
+    ) -> Gray8 {
         let hinv = h.try_inverse().unwrap();
         let mut img = Gray8::new(w, hgt);
         for y in 0..hgt {
@@ -670,12 +784,26 @@ pub(crate) mod tests {
                 let mut acc = 0.0;
                 for sy in 0..4 {
                     for sx in 0..4 {
-                        let p = hinv * Vector3::new(x as f64 + (sx as f64 + 0.5) / 4.0 - 0.5, y as f64 + (sy as f64 + 0.5) / 4.0 - 0.5, 1.0);
+                        let p = hinv
+                            * Vector3::new(
+                                x as f64 + (sx as f64 + 0.5) / 4.0 - 0.5,
+                                y as f64 + (sy as f64 + 0.5) / 4.0 - 0.5,
+                                1.0,
+                            );
                         let (bx, by) = (p.x / p.z, p.y / p.z);
-                        let v = if bx >= -1.0 && by >= -1.0 && bx < cols as f64 && by < rows as f64 {
+                        let v = if bx >= -1.0 && by >= -1.0 && bx < cols as f64 && by < rows as f64
+                        {
                             let (a, b) = (bx.floor() as i64, by.floor() as i64);
-                            if (a + b).rem_euclid(2) == 0 { dark } else { light }
-                        } else if bx >= -2.0 && by >= -2.0 && bx < cols as f64 + 1.0 && by < rows as f64 + 1.0 {
+                            if (a + b).rem_euclid(2) == 0 {
+                                dark
+                            } else {
+                                light
+                            }
+                        } else if bx >= -2.0
+                            && by >= -2.0
+                            && bx < cols as f64 + 1.0
+                            && by < rows as f64 + 1.0
+                        {
                             light
                         } else {
                             128
@@ -702,7 +830,17 @@ pub(crate) mod tests {
     fn view_h(angle: f64) -> Matrix3<f64> {
         // 30 px squares, rotated, with some perspective, centred in 640×480.
         let (c, s) = (angle.cos(), angle.sin());
-        let m = Matrix3::new(30.0 * c, -30.0 * s, 0.0, 30.0 * s, 30.0 * c, 0.0, 0.0, 0.0, 1.0);
+        let m = Matrix3::new(
+            30.0 * c,
+            -30.0 * s,
+            0.0,
+            30.0 * s,
+            30.0 * c,
+            0.0,
+            0.0,
+            0.0,
+            1.0,
+        );
         let centre = Matrix3::new(1.0, 0.0, -4.0, 0.0, 1.0, -2.5, 0.0, 0.0, 1.0);
         let persp = Matrix3::new(1.0, 0.05, 320.0, 0.02, 1.0, 240.0, 2e-4, 3e-4, 1.0);
         persp * m * centre
@@ -711,7 +849,10 @@ pub(crate) mod tests {
     const B: BoardSize = BoardSize { cols: 9, rows: 6 };
 
     fn max_err(a: &[Point2<f64>], b: &[Point2<f64>]) -> f64 {
-        a.iter().zip(b).map(|(p, q)| (p - q).norm()).fold(0.0, f64::max)
+        a.iter()
+            .zip(b)
+            .map(|(p, q)| (p - q).norm())
+            .fold(0.0, f64::max)
     }
 
     #[test]
@@ -719,10 +860,16 @@ pub(crate) mod tests {
         for angle in [0.2, 1.9, std::f64::consts::PI + 0.3, -1.2] {
             let h = view_h(angle);
             let img = render(640, 480, 9, 6, &h, 30, 220);
-            let got = detect_chessboard(&img, B, &DetectOptions::default()).expect("board not found");
+            let got =
+                detect_chessboard(&img, B, &DetectOptions::default()).expect("board not found");
             let want = truth(&h, 9, 6);
             let e = max_err(&got, &want);
-            assert!(e < 0.1, "angle {angle}: max corner error {e} px (first {} vs {})", got[0], want[0]);
+            assert!(
+                e < 0.1,
+                "angle {angle}: max corner error {e} px (first {} vs {})",
+                got[0],
+                want[0]
+            );
         }
     }
 
@@ -731,33 +878,71 @@ pub(crate) mod tests {
         let h = view_h(0.4);
         let img = render(640, 480, 9, 6, &h, 220, 30);
         let want = truth(&h, 9, 6);
-        let inv = detect_chessboard(&img, B, &DetectOptions { invert: true, ..Default::default() }).unwrap();
+        let inv = detect_chessboard(
+            &img,
+            B,
+            &DetectOptions {
+                invert: true,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         assert!(max_err(&inv, &want) < 0.1);
         let plain = detect_chessboard(&img, B, &DetectOptions::default()).unwrap();
         let reversed: Vec<_> = want.iter().rev().copied().collect();
-        assert!(max_err(&plain, &reversed) < 0.1, "without invert the origin is the other dark-cornered end");
+        assert!(
+            max_err(&plain, &reversed) < 0.1,
+            "without invert the origin is the other dark-cornered end"
+        );
     }
 
     #[test]
     fn wrong_board_size_or_no_board_gives_none() {
         let img = render(640, 480, 9, 6, &view_h(0.3), 30, 220);
-        assert!(detect_chessboard(&img, BoardSize { cols: 7, rows: 5 }, &DetectOptions::default()).is_none());
-        assert!(detect_chessboard(&img, BoardSize { cols: 10, rows: 6 }, &DetectOptions::default()).is_none());
+        assert!(detect_chessboard(
+            &img,
+            BoardSize { cols: 7, rows: 5 },
+            &DetectOptions::default()
+        )
+        .is_none());
+        assert!(detect_chessboard(
+            &img,
+            BoardSize { cols: 10, rows: 6 },
+            &DetectOptions::default()
+        )
+        .is_none());
         assert!(detect_chessboard(&Gray8::new(640, 480), B, &DetectOptions::default()).is_none());
         assert!(detect_chessboard(&Gray8::new(3, 5), B, &DetectOptions::default()).is_none());
         let base = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-        for rel in ["opencv/graf1.png", "ivf/tno/vi/01.png", "ivf/tno/ir/01.png", "ivf/tno/vi/07.png"] {
+        for rel in [
+            "opencv/graf1.png",
+            "ivf/tno/vi/01.png",
+            "ivf/tno/ir/01.png",
+            "ivf/tno/vi/07.png",
+        ] {
             let g = load_gray(&base.join(rel)).unwrap();
-            assert!(detect_chessboard(&g, B, &DetectOptions::default()).is_none(), "{rel}: found a board");
+            assert!(
+                detect_chessboard(&g, B, &DetectOptions::default()).is_none(),
+                "{rel}: found a board"
+            );
         }
     }
 
     #[test]
     fn board_size_parses() {
-        assert_eq!("9x6".parse::<BoardSize>().unwrap(), BoardSize { cols: 9, rows: 6 });
-        assert_eq!("7X5".parse::<BoardSize>().unwrap(), BoardSize { cols: 7, rows: 5 });
+        assert_eq!(
+            "9x6".parse::<BoardSize>().unwrap(),
+            BoardSize { cols: 9, rows: 6 }
+        );
+        assert_eq!(
+            "7X5".parse::<BoardSize>().unwrap(),
+            BoardSize { cols: 7, rows: 5 }
+        );
         for bad in ["9", "x6", "1x6", "ax6", ""] {
-            assert!(matches!(bad.parse::<BoardSize>(), Err(crate::Error::InvalidInput(_))), "{bad}");
+            assert!(
+                matches!(bad.parse::<BoardSize>(), Err(crate::Error::InvalidInput(_))),
+                "{bad}"
+            );
         }
     }
 

@@ -10,7 +10,7 @@
 use super::calibrate::{calibrate_camera, calibrate_rig, CalibOptions, RigView, Skipped, View};
 use super::chessboard::{detect_chessboard, load_gray, BoardSize, DetectOptions};
 use super::export::{camera_yaml, rig_yaml, write_json, write_text};
-use super::observations::{CameraInfo, ObservedView, Observations};
+use super::observations::{CameraInfo, Observations, ObservedView};
 use crate::{Error, Result};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -82,7 +82,10 @@ pub fn list_images(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
         } else if p.is_file() {
             out.push(p.clone());
         } else {
-            return Err(Error::io(p, std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or directory")));
+            return Err(Error::io(
+                p,
+                std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or directory"),
+            ));
         }
     }
     out.sort_by(|a, b| a.file_name().cmp(&b.file_name()).then_with(|| a.cmp(b)));
@@ -90,23 +93,33 @@ pub fn list_images(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     if out.is_empty() {
         return Err(Error::InvalidInput(format!(
             "no PNG/JPEG/TIFF images in {}",
-            inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+            inputs
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
         )));
     }
     Ok(out)
 }
 
 fn stem(p: &Path) -> String {
-    p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+    p.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
 }
 
+/// Image size and the detected corners (None: board not found) of one file.
+type Detected = ((usize, usize), Option<Vec<[f64; 2]>>);
+
 /// Detects the board in every file (in parallel): image size and corners (None: not found).
-fn detect_all(files: &[PathBuf], board: BoardSize, opts: &DetectOptions) -> Result<Vec<((usize, usize), Option<Vec<[f64; 2]>>)>> {
+fn detect_all(files: &[PathBuf], board: BoardSize, opts: &DetectOptions) -> Result<Vec<Detected>> {
     files
         .par_iter()
         .map(|f| {
             let g = load_gray(f)?;
-            let c = detect_chessboard(&g, board, opts).map(|c| c.iter().map(|p| [p.x, p.y]).collect());
+            let c =
+                detect_chessboard(&g, board, opts).map(|c| c.iter().map(|p| [p.x, p.y]).collect());
             Ok(((g.width, g.height), c))
         })
         .collect()
@@ -130,35 +143,64 @@ fn common_size(files: &[PathBuf], sizes: &[(usize, usize)]) -> Result<(usize, us
 }
 
 fn options(args: &CalibrateArgs) -> CalibOptions {
-    CalibOptions { same_focal: args.same_focal, fix_k3: args.fix_k3, fix_tangential: args.fix_tangential, ..Default::default() }
+    CalibOptions {
+        same_focal: args.same_focal,
+        fix_k3: args.fix_k3,
+        fix_tangential: args.fix_tangential,
+        ..Default::default()
+    }
 }
 
 /// Detected corners as observations, one camera per file list.
 fn observe(args: &CalibrateArgs, lists: &[(&str, Vec<PathBuf>, bool)]) -> Result<Observations> {
     let board: BoardSize = args.board.parse()?;
     if !(args.square.is_finite() && args.square > 0.0) {
-        return Err(Error::InvalidInput(format!("--square must be a positive length, got {}", args.square)));
+        return Err(Error::InvalidInput(format!(
+            "--square must be a positive length, got {}",
+            args.square
+        )));
     }
     let n = lists[0].1.len();
     if let Some(other) = lists.iter().find(|l| l.1.len() != n) {
         return Err(Error::InvalidInput(format!(
             "{} {} images but {} {} images: rig views are paired by sorted file name",
-            n, lists[0].0, other.1.len(), other.0
+            n,
+            lists[0].0,
+            other.1.len(),
+            other.0
         )));
     }
-    let object_points: Vec<[f64; 3]> = board.object_points(args.square).iter().map(|p| [p.x, p.y, p.z]).collect();
+    let object_points: Vec<[f64; 3]> = board
+        .object_points(args.square)
+        .iter()
+        .map(|p| [p.x, p.y, p.z])
+        .collect();
     let mut cameras = Vec::new();
     let mut found = Vec::new();
     for (name, files, invert) in lists {
-        let det = detect_all(files, board, &DetectOptions { invert: *invert, ..Default::default() })?;
+        let det = detect_all(
+            files,
+            board,
+            &DetectOptions {
+                invert: *invert,
+                ..Default::default()
+            },
+        )?;
         let sizes: Vec<_> = det.iter().map(|d| d.0).collect();
         let size = common_size(files, &sizes)?;
-        cameras.push(CameraInfo { name: name.to_string(), image_size: [size.0, size.1] });
+        cameras.push(CameraInfo {
+            name: name.to_string(),
+            image_size: [size.0, size.1],
+        });
         found.push(det.into_iter().map(|d| d.1).collect::<Vec<_>>());
     }
     let views = (0..n)
         .map(|k| ObservedView {
-            name: lists.iter().map(|l| stem(&l.1[k])).collect::<Vec<_>>().join("+"),
+            name: lists
+                .iter()
+                .map(|l| stem(&l.1[k]))
+                .collect::<Vec<_>>()
+                .join("+"),
             object_points: object_points.clone(),
             image_points: found.iter().map(|f| f[k].clone()).collect(),
         })
@@ -173,7 +215,10 @@ fn print_camera(c: &super::calibrate::CameraCalibration) {
         c.name, c.rms_px, c.error_sum_px, c.points, k.fx, k.fy, k.cx, k.cy, k.k1, k.k2, k.p1, k.p2, k.k3
     );
     if !c.outlier_views.is_empty() {
-        println!("  outlier views (rms > 3x median): {}", c.outlier_views.join(", "));
+        println!(
+            "  outlier views (rms > 3x median): {}",
+            c.outlier_views.join(", ")
+        );
     }
 }
 
@@ -184,19 +229,33 @@ fn print_skipped(s: &[Skipped]) {
 }
 
 pub fn run(args: &CalibrateArgs) -> Result<()> {
-    let sources = [!args.images.is_empty(), !args.rgb.is_empty() || !args.thermal.is_empty(), args.observations.is_some()];
+    let sources = [
+        !args.images.is_empty(),
+        !args.rgb.is_empty() || !args.thermal.is_empty(),
+        args.observations.is_some(),
+    ];
     if sources.iter().filter(|&&s| s).count() != 1 {
-        return Err(Error::InvalidInput("give exactly one of --images, --rgb with --thermal, or --observations".into()));
+        return Err(Error::InvalidInput(
+            "give exactly one of --images, --rgb with --thermal, or --observations".into(),
+        ));
     }
     if args.rgb.is_empty() != args.thermal.is_empty() {
-        return Err(Error::InvalidInput("a rig needs both --rgb and --thermal".into()));
+        return Err(Error::InvalidInput(
+            "a rig needs both --rgb and --thermal".into(),
+        ));
     }
     let obs = if let Some(p) = &args.observations {
         Observations::load(p)?
     } else if !args.images.is_empty() {
         observe(args, &[("camera", list_images(&args.images)?, false)])?
     } else {
-        observe(args, &[("rgb", list_images(&args.rgb)?, false), ("thermal", list_images(&args.thermal)?, args.invert_thermal)])?
+        observe(
+            args,
+            &[
+                ("rgb", list_images(&args.rgb)?, false),
+                ("thermal", list_images(&args.thermal)?, args.invert_thermal),
+            ],
+        )?
     };
     if let Some(p) = &args.save_observations {
         obs.save(p)?;
@@ -214,11 +273,20 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
         if let Some(y) = &args.yaml {
             write_text(&rig_yaml(&rig), y)?;
         }
-        println!("rig: {} views used, {} skipped, joint rms {:.4} px ({:?})", rig.views_used.len(), skipped.len(), rig.rms_px, rig.solver.termination);
+        println!(
+            "rig: {} views used, {} skipped, joint rms {:.4} px ({:?})",
+            rig.views_used.len(),
+            skipped.len(),
+            rig.rms_px,
+            rig.solver.termination
+        );
         print_skipped(&skipped);
         print_camera(&rig.rgb);
         print_camera(&rig.thermal);
-        println!("  T (X_thermal = R X_rgb + T): [{:.5}, {:.5}, {:.5}]", rig.t[0], rig.t[1], rig.t[2]);
+        println!(
+            "  T (X_thermal = R X_rgb + T): [{:.5}, {:.5}, {:.5}]",
+            rig.t[0], rig.t[1], rig.t[2]
+        );
     } else {
         let (views, skipped): (Vec<View>, Vec<Skipped>) = obs.mono_views(0);
         let mut cal = calibrate_camera(&obs.cameras[0].name, &views, obs.image_size(0), &opts)?;
@@ -227,7 +295,12 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
         if let Some(y) = &args.yaml {
             write_text(&camera_yaml(&cal), y)?;
         }
-        println!("camera: {} views used, {} skipped ({:?})", cal.views_used.len(), skipped.len(), cal.solver.termination);
+        println!(
+            "camera: {} views used, {} skipped ({:?})",
+            cal.views_used.len(),
+            skipped.len(),
+            cal.solver.termination
+        );
         print_skipped(&skipped);
         print_camera(&cal);
     }

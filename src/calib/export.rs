@@ -13,16 +13,21 @@ pub fn write_json<T: Serialize>(value: &T, path: &Path) -> Result<()> {
 
 pub fn read_rig(path: &Path) -> Result<Rig> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    serde_json::from_str(&text).map_err(|e| Error::InvalidInput(format!("{}: not a rig.json: {e}", path.display())))
+    serde_json::from_str(&text)
+        .map_err(|e| Error::InvalidInput(format!("{}: not a rig.json: {e}", path.display())))
 }
 
 pub fn read_camera(path: &Path) -> Result<CameraCalibration> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    serde_json::from_str(&text).map_err(|e| Error::InvalidInput(format!("{}: not a camera.json: {e}", path.display())))
+    serde_json::from_str(&text)
+        .map_err(|e| Error::InvalidInput(format!("{}: not a camera.json: {e}", path.display())))
 }
 
 fn matrix(out: &mut String, name: &str, rows: usize, cols: usize, data: &[f64]) {
-    let _ = writeln!(out, "{name}: !!opencv-matrix\n   rows: {rows}\n   cols: {cols}\n   dt: d");
+    let _ = writeln!(
+        out,
+        "{name}: !!opencv-matrix\n   rows: {rows}\n   cols: {cols}\n   dt: d"
+    );
     let vals: Vec<String> = data.iter().map(|v| format!("{v:.17e}")).collect();
     let _ = writeln!(out, "   data: [ {} ]", vals.join(", "));
 }
@@ -31,7 +36,13 @@ fn camera_block(out: &mut String, suffix: &str, c: &CameraCalibration) {
     let cam = &c.camera;
     let k = [cam.fx, 0.0, cam.cx, 0.0, cam.fy, cam.cy, 0.0, 0.0, 1.0];
     matrix(out, &format!("camera_matrix{suffix}"), 3, 3, &k);
-    matrix(out, &format!("distortion_coefficients{suffix}"), 1, 5, &cam.dist_opencv());
+    matrix(
+        out,
+        &format!("distortion_coefficients{suffix}"),
+        1,
+        5,
+        &cam.dist_opencv(),
+    );
 }
 
 /// `%YAML:1.0` FileStorage text as OpenCV's calibration sample writes it (readable with
@@ -39,7 +50,11 @@ fn camera_block(out: &mut String, suffix: &str, c: &CameraCalibration) {
 /// avg_reprojection_error.
 pub fn camera_yaml(c: &CameraCalibration) -> String {
     let mut s = String::from("%YAML:1.0\n---\n");
-    let _ = writeln!(s, "image_width: {}\nimage_height: {}", c.image_size[0], c.image_size[1]);
+    let _ = writeln!(
+        s,
+        "image_width: {}\nimage_height: {}",
+        c.image_size[0], c.image_size[1]
+    );
     camera_block(&mut s, "", c);
     let _ = writeln!(s, "avg_reprojection_error: {:.17e}", c.rms_px);
     s
@@ -49,8 +64,16 @@ pub fn camera_yaml(c: &CameraCalibration) -> String {
 /// X_thermal = R X_rgb + T (stereoCalibrate's convention), rms.
 pub fn rig_yaml(r: &Rig) -> String {
     let mut s = String::from("%YAML:1.0\n---\n");
-    let _ = writeln!(s, "image_width_1: {}\nimage_height_1: {}", r.rgb.image_size[0], r.rgb.image_size[1]);
-    let _ = writeln!(s, "image_width_2: {}\nimage_height_2: {}", r.thermal.image_size[0], r.thermal.image_size[1]);
+    let _ = writeln!(
+        s,
+        "image_width_1: {}\nimage_height_1: {}",
+        r.rgb.image_size[0], r.rgb.image_size[1]
+    );
+    let _ = writeln!(
+        s,
+        "image_width_2: {}\nimage_height_2: {}",
+        r.thermal.image_size[0], r.thermal.image_size[1]
+    );
     camera_block(&mut s, "_1", &r.rgb);
     camera_block(&mut s, "_2", &r.thermal);
     let rm: Vec<f64> = r.r.iter().flatten().copied().collect();

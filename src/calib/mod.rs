@@ -18,7 +18,9 @@ pub mod observations;
 pub mod prior;
 pub mod zhang;
 
-pub use calibrate::{calibrate_camera, calibrate_rig, CalibOptions, CameraCalibration, Rig, RigView, View};
+pub use calibrate::{
+    calibrate_camera, calibrate_rig, CalibOptions, CameraCalibration, Rig, RigView, View,
+};
 pub use camera::{undistort_gray, Camera, Pose};
 pub use cli::{run, CalibrateArgs};
 pub use observations::Observations;

@@ -39,8 +39,9 @@ pub struct Observations {
 impl Observations {
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let obs: Observations = serde_json::from_str(&text)
-            .map_err(|e| Error::InvalidInput(format!("{}: not an observations file: {e}", path.display())))?;
+        let obs: Observations = serde_json::from_str(&text).map_err(|e| {
+            Error::InvalidInput(format!("{}: not an observations file: {e}", path.display()))
+        })?;
         obs.validate().map_err(|e| match e {
             Error::InvalidInput(m) => Error::InvalidInput(format!("{}: {m}", path.display())),
             other => other,
@@ -49,7 +50,8 @@ impl Observations {
     }
 
     pub fn save(&self, path: &Path) -> Result<()> {
-        let text = serde_json::to_string_pretty(self).map_err(|e| Error::Processing(e.to_string()))?;
+        let text =
+            serde_json::to_string_pretty(self).map_err(|e| Error::Processing(e.to_string()))?;
         std::fs::write(path, text).map_err(|e| Error::io(path, e))
     }
 
@@ -96,7 +98,10 @@ impl Observations {
                     object_points: to3(&v.object_points),
                     image_points: to2(pts),
                 }),
-                None => skipped.push(Skipped { name: v.name.clone(), reason: format!("target not found in {}", self.cameras[cam].name) }),
+                None => skipped.push(Skipped {
+                    name: v.name.clone(),
+                    reason: format!("target not found in {}", self.cameras[cam].name),
+                }),
             }
         }
         (used, skipped)
@@ -118,9 +123,17 @@ impl Observations {
                     let missing: Vec<_> = [(a, pa.is_none()), (b, pb.is_none())]
                         .iter()
                         .filter(|x| x.1)
-                        .map(|x| self.cameras.get(x.0).map_or("?", |c| c.name.as_str()).to_string())
+                        .map(|x| {
+                            self.cameras
+                                .get(x.0)
+                                .map_or("?", |c| c.name.as_str())
+                                .to_string()
+                        })
                         .collect();
-                    skipped.push(Skipped { name: v.name.clone(), reason: format!("target not found in {}", missing.join(" and ")) });
+                    skipped.push(Skipped {
+                        name: v.name.clone(),
+                        reason: format!("target not found in {}", missing.join(" and ")),
+                    });
                 }
             }
         }

@@ -39,18 +39,32 @@ pub fn prior_homography(rig: &Rig, distance_m: f64) -> Homography {
 /// [`prior_homography`] with the distance checked: Err for d ≤ 0 or non-finite.
 pub fn prior_homography_checked(rig: &Rig, distance_m: f64) -> crate::Result<Homography> {
     if !(distance_m.is_finite() && distance_m > 0.0) {
-        return Err(crate::Error::InvalidInput(format!("--distance must be a positive number of metres, got {distance_m}")));
+        return Err(crate::Error::InvalidInput(format!(
+            "--distance must be a positive number of metres, got {distance_m}"
+        )));
     }
     let h = prior_homography(rig, distance_m);
     if h.iter().all(|v| v.is_finite()) {
         Ok(h)
     } else {
-        Err(crate::Error::Processing("calibration prior is not finite".into()))
+        Err(crate::Error::Processing(
+            "calibration prior is not finite".into(),
+        ))
     }
 }
 
 fn inverse_k(c: &Camera) -> nalgebra::Matrix3<f64> {
-    nalgebra::Matrix3::new(1.0 / c.fx, 0.0, -c.cx / c.fx, 0.0, 1.0 / c.fy, -c.cy / c.fy, 0.0, 0.0, 1.0)
+    nalgebra::Matrix3::new(
+        1.0 / c.fx,
+        0.0,
+        -c.cx / c.fx,
+        0.0,
+        1.0 / c.fy,
+        -c.cy / c.fy,
+        0.0,
+        0.0,
+        1.0,
+    )
 }
 
 /// Undistorts a thermal frame with the rig's thermal camera, the input `prior_homography` expects.
@@ -80,7 +94,10 @@ mod tests {
             th.p1 = 5e-4;
         }
         // X_thermal = R X_rgb + T: thermal 6 cm to the right of the RGB camera, slightly turned.
-        let rel = Pose { rvec: [0.01, -0.02, 0.005], tvec: [-0.06, 0.01, 0.003] };
+        let rel = Pose {
+            rvec: [0.01, -0.02, 0.005],
+            tvec: [-0.06, 0.01, 0.003],
+        };
         let r = Rig::from_parts(
             CameraCalibration::from_camera("rgb", rgb, (1920, 1080)),
             CameraCalibration::from_camera("thermal", th, (640, 512)),

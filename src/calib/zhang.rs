@@ -12,7 +12,9 @@ pub fn spread_ratio(pts: &[Point2<f64>]) -> f64 {
     if pts.is_empty() {
         return 0.0;
     }
-    let (mx, my) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.x / n, a.1 + p.y / n));
+    let (mx, my) = pts
+        .iter()
+        .fold((0.0, 0.0), |a, p| (a.0 + p.x / n, a.1 + p.y / n));
     let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
     for p in pts {
         let (dx, dy) = (p.x - mx, p.y - my);
@@ -62,7 +64,10 @@ fn v_ij(h: &Matrix3<f64>, i: usize, j: usize) -> [f64; 6] {
 /// Zhang's closed form with zero skew imposed (B12 = 0), so two views suffice. Falls back to
 /// the principal point at the image centre (OpenCV's initIntrinsicParams2D choice) when the
 /// closed form is not a valid camera, which happens with few or near-parallel views.
-pub fn intrinsics_from_homographies(hs: &[Matrix3<f64>], image_size: (usize, usize)) -> Option<Camera> {
+pub fn intrinsics_from_homographies(
+    hs: &[Matrix3<f64>],
+    image_size: (usize, usize),
+) -> Option<Camera> {
     if let Some(c) = zhang_b(hs) {
         let (w, h) = (image_size.0 as f64, image_size.1 as f64);
         let plausible = c.cx > -0.5 * w && c.cx < 1.5 * w && c.cy > -0.5 * h && c.cy < 1.5 * h;
@@ -138,7 +143,13 @@ fn centred_focal(hs: &[Matrix3<f64>], image_size: (usize, usize)) -> Option<Came
         (1.0 / ix.sqrt(), 1.0 / iy.sqrt())
     } else {
         // One equation set is degenerate (fronto-parallel views): assume square pixels.
-        let i = if ix > 0.0 { ix } else if iy > 0.0 { iy } else { return None };
+        let i = if ix > 0.0 {
+            ix
+        } else if iy > 0.0 {
+            iy
+        } else {
+            return None;
+        };
         (1.0 / i.sqrt(), 1.0 / i.sqrt())
     };
     let c = Camera::pinhole(fx, fy, cx, cy);
@@ -171,7 +182,11 @@ pub fn pose_from_homography(h: &Matrix3<f64>, k: &Matrix3<f64>) -> Option<Pose> 
         r = u2 * vt;
     }
     let p = Pose::from_rt(&r, &t);
-    p.rvec.iter().chain(&p.tvec).all(|v| v.is_finite()).then_some(p)
+    p.rvec
+        .iter()
+        .chain(&p.tvec)
+        .all(|v| v.is_finite())
+        .then_some(p)
 }
 
 #[cfg(test)]
@@ -183,11 +198,22 @@ mod tests {
     fn zhang_recovers_a_pinhole_camera() {
         let cam = Camera::pinhole(700.0, 690.0, 330.0, 250.0);
         let poses = [
-            Pose { rvec: [0.3, 0.1, 0.0], tvec: [-0.1, -0.1, 1.0] },
-            Pose { rvec: [-0.2, 0.4, 0.1], tvec: [-0.1, -0.05, 1.2] },
-            Pose { rvec: [0.1, -0.3, -0.2], tvec: [-0.05, -0.1, 0.9] },
+            Pose {
+                rvec: [0.3, 0.1, 0.0],
+                tvec: [-0.1, -0.1, 1.0],
+            },
+            Pose {
+                rvec: [-0.2, 0.4, 0.1],
+                tvec: [-0.1, -0.05, 1.2],
+            },
+            Pose {
+                rvec: [0.1, -0.3, -0.2],
+                tvec: [-0.05, -0.1, 0.9],
+            },
         ];
-        let obj: Vec<_> = (0..54).map(|i| Point3::new((i % 9) as f64 * 0.03, (i / 9) as f64 * 0.03, 0.0)).collect();
+        let obj: Vec<_> = (0..54)
+            .map(|i| Point3::new((i % 9) as f64 * 0.03, (i / 9) as f64 * 0.03, 0.0))
+            .collect();
         let src: Vec<_> = obj.iter().map(|p| Point2::new(p.x, p.y)).collect();
         let hs: Vec<_> = poses
             .iter()
@@ -197,8 +223,14 @@ mod tests {
             })
             .collect();
         let c = intrinsics_from_homographies(&hs, (640, 480)).unwrap();
-        assert!((c.fx - 700.0).abs() < 1e-3 && (c.fy - 690.0).abs() < 1e-3, "{c:?}");
-        assert!((c.cx - 330.0).abs() < 1e-3 && (c.cy - 250.0).abs() < 1e-3, "{c:?}");
+        assert!(
+            (c.fx - 700.0).abs() < 1e-3 && (c.fy - 690.0).abs() < 1e-3,
+            "{c:?}"
+        );
+        assert!(
+            (c.cx - 330.0).abs() < 1e-3 && (c.cy - 250.0).abs() < 1e-3,
+            "{c:?}"
+        );
         let p = pose_from_homography(&hs[1], &c.k()).unwrap();
         for i in 0..3 {
             assert!((p.rvec[i] - poses[1].rvec[i]).abs() < 1e-6);
