@@ -23,6 +23,12 @@ fn f(v: &Value) -> f64 {
 /// absolute floor for parameters OpenCV pins down better than our numeric noise).
 fn compare_camera(ours: &irfuse::calib::CameraCalibration, cv: &Value, what: &str) {
     let rms_cv = f(&cv["rms_px"]);
+    eprintln!(
+        "{what}: ours rms {:.5} fx {:.3} fy {:.3} cx {:.3} cy {:.3} k1 {:.5} ({:?}, {} it, {:.1} ms) | OpenCV rms {:.5} fx {:.3} fy {:.3} cx {:.3} cy {:.3} k1 {:.5}",
+        ours.rms_px, ours.camera.fx, ours.camera.fy, ours.camera.cx, ours.camera.cy, ours.camera.k1,
+        ours.solver.termination, ours.solver.iterations, ours.solver.time_ms,
+        rms_cv, f(&cv["fx"]), f(&cv["fy"]), f(&cv["cx"]), f(&cv["cy"]), f(&cv["dist"][0])
+    );
     assert!(
         (ours.rms_px - rms_cv).abs() <= 0.01 * rms_cv,
         "{what}: rms {} vs OpenCV {}",
@@ -77,6 +83,10 @@ fn synthetic_rig_matches_opencv_and_truth() {
     .unwrap();
     let st = &cv["stereo"];
     let rms_cv = f(&st["rms_px"]);
+    eprintln!(
+        "synthetic rig: ours rms {:.5} T {:?} ({:.1} ms) | OpenCV rms {:.5} T {} | truth T {}",
+        rig.rms_px, rig.t, rig.solver.time_ms, rms_cv, st["T"], truth["T"]
+    );
     assert!(
         (rig.rms_px - rms_cv).abs() <= 0.01 * rms_cv,
         "rig rms {} vs OpenCV {}",
@@ -280,6 +290,10 @@ fn real_stereo_on_opencv_corners_matches_stereo_calibrate() {
     )
     .unwrap();
     let rms_cv = f(&st["rms_px"]);
+    eprintln!(
+        "real stereo (OpenCV corners): ours rms {:.5} T {:?} ({:.1} ms) | OpenCV rms {:.5} T {}",
+        rig.rms_px, rig.t, rig.solver.time_ms, rms_cv, st["T"]
+    );
     assert!(
         (rig.rms_px - rms_cv).abs() < 0.01 * rms_cv,
         "rig rms {} vs OpenCV {rms_cv}",
@@ -353,6 +367,10 @@ mod cli {
         assert_eq!(rig.views_used.len(), 13);
         let st = &json("real_opencv.json")["stereo_win7"];
         let rms7 = f(&st["rms_px"]);
+        eprintln!(
+            "rig from images: ours rms {:.5} T {:?} | OpenCV (window 7) rms {rms7:.5} T {}",
+            rig.rms_px, rig.t, st["T"]
+        );
         assert!(
             (rig.rms_px - rms7).abs() < 0.05 * rms7,
             "rig rms {} vs OpenCV {rms7}",
