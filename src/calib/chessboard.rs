@@ -102,6 +102,35 @@ impl Img {
             d: g.data.iter().map(|&v| v as f32).collect(),
         }
     }
+    /// The 1st–99th percentile range stretched to 0–255, so the detector's contrast thresholds
+    /// hold for dull thermal frames too (an 8-bit LWIR board may span only a few dozen levels).
+    fn stretched(g: &Gray8) -> Img {
+        let mut hist = [0usize; 256];
+        for &v in &g.data {
+            hist[v as usize] += 1;
+        }
+        let n = g.data.len().max(1);
+        let pick = |frac: f64| {
+            let target = (frac * n as f64) as usize;
+            let mut acc = 0;
+            for (v, &c) in hist.iter().enumerate() {
+                acc += c;
+                if acc > target {
+                    return v as f32;
+                }
+            }
+            255.0
+        };
+        let (lo, hi) = (pick(0.01), pick(0.99));
+        let mut img = Img::from_gray(g);
+        if hi - lo >= 4.0 {
+            let k = 255.0 / (hi - lo);
+            for v in &mut img.d {
+                *v = (*v - lo) * k;
+            }
+        }
+        img
+    }
     #[inline]
     fn at(&self, x: usize, y: usize) -> f32 {
         self.d[y * self.w + x]
@@ -455,8 +484,8 @@ pub fn detect_chessboard(
     if img.width < 16 || img.height < 16 || board.cols < 2 || board.rows < 2 {
         return None;
     }
-    let full = Img::from_gray(img);
-    let mut small = Img::from_gray(img);
+    let full = Img::stretched(img);
+    let mut small = Img::stretched(img);
     let mut scale = 1.0;
     while small.w.max(small.h) > opts.max_dim.max(64) {
         small = small.half();
@@ -665,9 +694,9 @@ fn subpix_windows(pts: &[Point2<f64>], board: BoardSize, fixed: Option<usize>) -
             }
             let border = i == 0 || j == 0 || i == cols - 1 || j == rows - 1;
             if border {
-                ((0.25 * step) as usize).clamp(2, 7)
+                ((0.25 * step) as usize).clamp(3, 7)
             } else {
-                ((0.4 * step) as usize).clamp(2, 11)
+                ((0.4 * step) as usize).clamp(3, 11)
             }
         })
         .collect()
@@ -893,6 +922,51 @@ pub(crate) mod tests {
         assert!(
             max_err(&plain, &reversed) < 0.1,
             "without invert the origin is the other dark-cornered end"
+        );
+    }
+
+    /// A thermal-like frame: small (320×256), blurred optics, 30 grey levels of contrast, noise,
+    /// colours swapped (heated board). Found, and with `invert` ordered from the physical origin.
+    #[test]
+    fn finds_a_dull_inverted_thermal_like_board() {
+        let s = 0.45;
+        let h = Matrix3::new(s, 0.0, 0.0, 0.0, s, 0.0, 0.0, 0.0, 1.0) * view_h(0.25);
+        let img = render(320, 256, 9, 6, &h, 140, 110);
+        let blurred = Img::from_gray(&img).blur(1.2);
+        let mut rng = 12345u64;
+        let data = blurred
+            .d
+            .iter()
+            .map(|&v| {
+                rng = rng
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let noise = ((rng >> 33) as f32 / (1u64 << 31) as f32 - 0.5) * 4.0;
+                (v + noise).round().clamp(0.0, 255.0) as u8
+            })
+            .collect();
+        let img = Gray8::from_vec(320, 256, data);
+        let got = detect_chessboard(
+            &img,
+            B,
+            &DetectOptions {
+                invert: true,
+                ..Default::default()
+            },
+        )
+        .expect("thermal-like board not found");
+        let want = truth(&h, 9, 6);
+        let e = max_err(&got, &want);
+        let mean = got
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| (a - b).norm())
+            .sum::<f64>()
+            / 54.0;
+        // Noise of ±2 levels on 30 levels of contrast with 13-px squares: a few tenths of a pixel.
+        assert!(
+            mean < 0.15 && e < 0.4,
+            "corner error mean {mean}, max {e} px"
         );
     }
 
