@@ -144,6 +144,10 @@ pub struct Rig {
     pub rms_px: f64,
     pub views_used: Vec<String>,
     pub views_skipped: Vec<Skipped>,
+    /// Views whose thermal corner order was reversed to match the RGB one (see
+    /// `align_thermal_order`): typically a thermal board imaged with swapped colours.
+    #[serde(default)]
+    pub thermal_reordered: Vec<String>,
     pub solver: SolverSummary,
 }
 
@@ -199,6 +203,7 @@ impl Rig {
             rms_px: 0.0,
             views_used: Vec::new(),
             views_skipped: Vec::new(),
+            thermal_reordered: Vec::new(),
             solver,
         }
     }
@@ -765,13 +770,29 @@ pub fn calibrate_rig(
         check_view(&v.name, &v.object_points, &v.image_points[0])?;
         check_view(&v.name, &v.object_points, &v.image_points[1])?;
     }
+    let mut views = views.to_vec();
+    let mut single = mono_inits(&views, sizes, opts)?;
+    let (reordered, inconsistent) = align_thermal_order(&mut views, &single);
+    let mut skipped = Vec::new();
+    if !reordered.is_empty() || !inconsistent.is_empty() {
+        for &k in inconsistent.iter().rev() {
+            skipped.push(Skipped {
+                name: views[k].name.clone(),
+                reason: "rig pose disagrees with the other views (are the RGB and thermal corners the same points?)".into(),
+            });
+            views.remove(k);
+        }
+        skipped.reverse();
+        if views.len() < 2 {
+            return Err(Error::InvalidInput(format!(
+                "only {} view(s) with a consistent rig pose; rig calibration needs at least 2",
+                views.len()
+            )));
+        }
+        single = mono_inits(&views, sizes, opts)?;
+    }
     let obj: Vec<_> = views.iter().map(|v| v.object_points.as_slice()).collect();
     let names: Vec<_> = views.iter().map(|v| v.name.as_str()).collect();
-    let mut single = Vec::new();
-    for (c, cam_name) in ["rgb", "thermal"].iter().enumerate() {
-        let img: Vec<_> = views.iter().map(|v| v.image_points[c].as_slice()).collect();
-        single.push(calibrate_one(cam_name, &obj, &img, &names, sizes[c], opts)?);
-    }
     let (p0, p1) = (&single[0].1, &single[1].1);
     let rs: Vec<_> = p0
         .iter()
@@ -818,9 +839,100 @@ pub fn calibrate_rig(
         t_std: [sd[3], sd[4], sd[5]],
         rms_px: rms,
         views_used: names.iter().map(|s| s.to_string()).collect(),
-        views_skipped: Vec::new(),
+        views_skipped: skipped,
+        thermal_reordered: reordered,
         solver: summary(&s),
     })
+}
+
+/// Each camera alone (Zhang + LM) on the rig views: intrinsics and per-view poses.
+fn mono_inits(
+    views: &[RigView],
+    sizes: [(usize, usize); 2],
+    opts: &CalibOptions,
+) -> Result<Vec<(CameraCalibration, Vec<Pose>)>> {
+    let obj: Vec<_> = views.iter().map(|v| v.object_points.as_slice()).collect();
+    let names: Vec<_> = views.iter().map(|v| v.name.as_str()).collect();
+    let mut single = Vec::new();
+    for (c, cam_name) in ["rgb", "thermal"].iter().enumerate() {
+        let img: Vec<_> = views.iter().map(|v| v.image_points[c].as_slice()).collect();
+        single.push(calibrate_one(cam_name, &obj, &img, &names, sizes[c], opts)?);
+    }
+    Ok(single)
+}
+
+/// Reversing a point-symmetric target's order (a grid) is a half turn of the target in its plane.
+fn point_symmetric(obj: &[Point3<f64>]) -> bool {
+    let n = obj.len();
+    let c = obj[0].coords + obj[n - 1].coords;
+    let scale = obj
+        .iter()
+        .map(|p| p.coords.amax())
+        .fold(0.0, f64::max)
+        .max(1e-300);
+    (0..n).all(|k| (obj[k].coords + obj[n - 1 - k].coords - c).norm() <= 1e-9 * scale)
+}
+
+fn rotation_angle(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
+    let m = a * b.transpose();
+    ((m.trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos()
+}
+
+/// Makes the thermal corner order agree with the RGB one, view by view. A chessboard whose
+/// origin the detector put at the other end in one camera (a contrast-inverted thermal board, or
+/// a board whose two ends look alike) shows up as a relative rotation R_th R_rgbᵀ off by a half
+/// turn about that view's board normal, different for every view. The reference is the rotation
+/// most views agree with (5°), trying each view as is and with its thermal order reversed; each
+/// view then takes the variant within 10° of it, or is dropped. Returns (names of the views whose
+/// thermal points were reversed, indices of the dropped views).
+fn align_thermal_order(
+    views: &mut [RigView],
+    single: &[(CameraCalibration, Vec<Pose>)],
+) -> (Vec<String>, Vec<usize>) {
+    if views.len() < 3 || !views.iter().all(|v| point_symmetric(&v.object_points)) {
+        return (Vec::new(), Vec::new());
+    }
+    let half_turn = Matrix3::from_diagonal(&Vector3::new(-1.0, -1.0, 1.0));
+    let cand: Vec<[Matrix3<f64>; 2]> = single[0]
+        .1
+        .iter()
+        .zip(&single[1].1)
+        .map(|(p0, p1)| {
+            let (r0, r1) = (p0.rotation(), p1.rotation());
+            [r1 * r0.transpose(), r1 * half_turn * r0.transpose()]
+        })
+        .collect();
+    let (agree, close) = (5f64.to_radians(), 10f64.to_radians());
+    let mut best = (0usize, 0usize, 0usize);
+    for (v, cv) in cand.iter().enumerate() {
+        for (o, r) in cv.iter().enumerate() {
+            let n = cand
+                .iter()
+                .filter(|cw| cw.iter().any(|q| rotation_angle(r, q) < agree))
+                .count();
+            if n > best.2 {
+                best = (v, o, n);
+            }
+        }
+    }
+    let reference = cand[best.0][best.1];
+    let (mut reordered, mut dropped) = (Vec::new(), Vec::new());
+    for (k, c) in cand.iter().enumerate() {
+        let (d0, d1) = (
+            rotation_angle(&c[0], &reference),
+            rotation_angle(&c[1], &reference),
+        );
+        if d0 <= d1 && d0 < close {
+            continue;
+        }
+        if d1 < close {
+            views[k].image_points[1].reverse();
+            reordered.push(views[k].name.clone());
+        } else {
+            dropped.push(k);
+        }
+    }
+    (reordered, dropped)
 }
 
 #[cfg(test)]
@@ -1046,6 +1158,62 @@ pub(crate) mod tests {
                 && json.contains("\"rms_px\"")
                 && json.contains("\"views_used\"")
         );
+    }
+
+    /// Thermal corners listed from the other end in some views (a heated board whose colours
+    /// swap) are put back in RGB order; a view whose thermal points belong to another view is
+    /// dropped; all of it without changing the result.
+    #[test]
+    fn rig_realigns_reversed_thermal_views_and_drops_inconsistent_ones() {
+        let size = (800, 600);
+        let obj = board(9, 6, 0.04);
+        let mut rng = Rng::new(21);
+        let c0 = random_camera(&mut rng, size);
+        let c1 = random_camera(&mut rng, size);
+        let rel = Pose {
+            rvec: [0.01, 0.02, -0.01],
+            tvec: [-0.07, 0.0, 0.004],
+        };
+        let poses = random_poses(
+            &mut rng,
+            &[(c0, Pose::identity()), (c1, rel)],
+            &obj,
+            size,
+            12,
+        );
+        let views: Vec<RigView> = poses
+            .iter()
+            .enumerate()
+            .map(|(i, p)| RigView {
+                name: format!("v{i}"),
+                object_points: obj.clone(),
+                image_points: [
+                    observe(&mut rng, &c0, p, &obj, 0.2),
+                    observe(&mut rng, &c1, &rel.compose(p), &obj, 0.2),
+                ],
+            })
+            .collect();
+        let o = CalibOptions::default();
+        let clean = calibrate_rig(&views, [size, size], &o).unwrap();
+        assert!(clean.thermal_reordered.is_empty() && clean.views_skipped.is_empty());
+        let mut messy = views.clone();
+        for k in [1, 4, 5, 9] {
+            messy[k].image_points[1].reverse();
+        }
+        messy[7].image_points[1] = views[2].image_points[1].clone();
+        let rig = calibrate_rig(&messy, [size, size], &o).unwrap();
+        assert_eq!(rig.thermal_reordered, vec!["v1", "v4", "v5", "v9"]);
+        assert_eq!(rig.views_skipped.len(), 1);
+        assert_eq!(rig.views_skipped[0].name, "v7");
+        for i in 0..3 {
+            assert!((rig.t[i] - clean.t[i]).abs() < 3.0 * clean.t_std[i] + 1e-5);
+        }
+        // Every thermal view reversed (a forgotten --invert-thermal): all are realigned.
+        let mut all = views.clone();
+        all.iter_mut().for_each(|v| v.image_points[1].reverse());
+        let rig = calibrate_rig(&all, [size, size], &o).unwrap();
+        assert_eq!(rig.thermal_reordered.len(), 12);
+        assert!((rig.rms_px - clean.rms_px).abs() < 1e-6);
     }
 
     #[test]

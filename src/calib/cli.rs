@@ -264,9 +264,11 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
     if obs.cameras.len() >= 2 {
         let (views, skipped): (Vec<RigView>, Vec<Skipped>) = obs.rig_views(0, 1);
         let mut rig = calibrate_rig(&views, [obs.image_size(0), obs.image_size(1)], &opts)?;
-        rig.views_skipped = skipped.clone();
-        rig.rgb.views_skipped = skipped.clone();
-        rig.thermal.views_skipped = skipped.clone();
+        let mut all_skipped = skipped;
+        all_skipped.append(&mut rig.views_skipped);
+        rig.views_skipped = all_skipped.clone();
+        rig.rgb.views_skipped = all_skipped.clone();
+        rig.thermal.views_skipped = all_skipped.clone();
         rig.rgb.name = obs.cameras[0].name.clone();
         rig.thermal.name = obs.cameras[1].name.clone();
         write_json(&rig, &args.output)?;
@@ -276,11 +278,17 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
         println!(
             "rig: {} views used, {} skipped, joint rms {:.4} px ({:?})",
             rig.views_used.len(),
-            skipped.len(),
+            all_skipped.len(),
             rig.rms_px,
             rig.solver.termination
         );
-        print_skipped(&skipped);
+        print_skipped(&all_skipped);
+        if !rig.thermal_reordered.is_empty() {
+            println!(
+                "  thermal corner order reversed to match RGB in: {}",
+                rig.thermal_reordered.join(", ")
+            );
+        }
         print_camera(&rig.rgb);
         print_camera(&rig.thermal);
         println!(
