@@ -88,6 +88,7 @@ impl Default for DetectOptions {
 }
 
 /// A float image.
+#[derive(Clone)]
 struct Img {
     w: usize,
     h: usize,
@@ -485,7 +486,7 @@ pub fn detect_chessboard(
         return None;
     }
     let full = Img::stretched(img);
-    let mut small = Img::stretched(img);
+    let mut small = full.clone();
     let mut scale = 1.0;
     while small.w.max(small.h) > opts.max_dim.max(64) {
         small = small.half();
@@ -505,18 +506,15 @@ pub fn detect_chessboard(
     }
     let idx = Index::new(&cands, 16.0);
     let limit = 4 * board.cols * board.rows;
-    let mut near = Vec::new();
     let mut tried = 0;
     for seed in 0..cands.len() {
         if tried >= opts.max_seeds {
             break;
         }
         let s = cands[seed].p;
-        // Nearest neighbours that pass the lattice tests, for the initial basis.
-        idx.within(&s, 80.0, &cands, &mut near);
-        let mut nb: Vec<usize> = near
-            .iter()
-            .copied()
+        // Nearest neighbours that pass the lattice tests, for the initial basis (all candidates:
+        // squares can be anything from 10 to a few hundred pixels).
+        let mut nb: Vec<usize> = (0..cands.len())
             .filter(|&k| k != seed && hess_dot(&cands[seed].hess, &cands[k].hess) < 0.0)
             .collect();
         nb.sort_by(|&x, &y| (cands[x].p - s).norm().total_cmp(&(cands[y].p - s).norm()));
@@ -900,6 +898,28 @@ pub(crate) mod tests {
                 want[0]
             );
         }
+    }
+
+    #[test]
+    fn finds_large_squares() {
+        // ~72-px squares filling most of a 1024×768 frame.
+        let zoom = Matrix3::new(
+            2.4,
+            0.0,
+            512.0 - 2.4 * 320.0,
+            0.0,
+            2.4,
+            384.0 - 2.4 * 240.0,
+            0.0,
+            0.0,
+            1.0,
+        );
+        let h = zoom * view_h(0.05);
+        let img = render(1024, 768, 9, 6, &h, 40, 210);
+        let got = detect_chessboard(&img, B, &DetectOptions::default()).expect("not found");
+        let e = max_err(&got, &truth(&h, 9, 6));
+        // Aliased 1-px edges give cornerSubPix few gradient samples: about 0.05 px typical.
+        assert!(e < 0.3, "max corner error {e}");
     }
 
     #[test]
