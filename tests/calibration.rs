@@ -466,3 +466,52 @@ mod cli {
         );
     }
 }
+
+/// The corner order is physical: rotating a real photo by a quarter turn (a camera mounted
+/// sideways) or a half turn gives the same corners in the same order, rotated.
+#[test]
+fn corner_order_survives_rotating_the_photo() {
+    let g = load_gray(&shared("opencv/left03.jpg")).unwrap();
+    let base = detect_chessboard(&g, BOARD, &DetectOptions::default()).unwrap();
+    let (w, h) = (g.width, g.height);
+    // Quarter turn clockwise: (x, y) -> (h - 1 - y, x).
+    let mut q = irfuse::image::Gray8::new(h, w);
+    // Half turn: (x, y) -> (w - 1 - x, h - 1 - y).
+    let mut hf = irfuse::image::Gray8::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            q.set(h - 1 - y, x, g.get(x, y));
+            hf.set(w - 1 - x, h - 1 - y, g.get(x, y));
+        }
+    }
+    let got_q = detect_chessboard(&q, BOARD, &DetectOptions::default()).unwrap();
+    let got_h = detect_chessboard(&hf, BOARD, &DetectOptions::default()).unwrap();
+    for (k, p) in base.iter().enumerate() {
+        let eq =
+            ((got_q[k].x - (h as f64 - 1.0 - p.y)).powi(2) + (got_q[k].y - p.x).powi(2)).sqrt();
+        let eh = ((got_h[k].x - (w as f64 - 1.0 - p.x)).powi(2)
+            + (got_h[k].y - (h as f64 - 1.0 - p.y)).powi(2))
+        .sqrt();
+        assert!(
+            eq < 0.05 && eh < 0.05,
+            "corner {k}: {eq} / {eh} px from the rotated original"
+        );
+    }
+}
+
+#[test]
+fn no_board_in_other_real_images() {
+    for rel in [
+        "opencv/left.jpg",
+        "opencv/right.jpg",
+        "flir/tp_FLIR_T640.jpg",
+        "dji/H30T_0001_R.JPG",
+        "ivf/m3fd/vi_M3FD_00471.png",
+    ] {
+        let g = load_gray(&shared(rel)).unwrap();
+        assert!(
+            detect_chessboard(&g, BOARD, &DetectOptions::default()).is_none(),
+            "{rel}: found a board"
+        );
+    }
+}
