@@ -1216,6 +1216,57 @@ pub(crate) mod tests {
         assert!((rig.rms_px - clean.rms_px).abs() < 1e-6);
     }
 
+    /// The block-structured forward differences are the plain dense ones (formula 4), only cheaper.
+    #[test]
+    fn block_jacobian_equals_dense_forward_differences() {
+        let size = (640, 480);
+        let obj = board(6, 4, 0.03);
+        let mut rng = Rng::new(3);
+        let (c0, c1) = (random_camera(&mut rng, size), random_camera(&mut rng, size));
+        let rel = Pose {
+            rvec: [0.01, 0.0, 0.02],
+            tvec: [-0.05, 0.0, 0.0],
+        };
+        let poses = random_poses(
+            &mut rng,
+            &[(c0, Pose::identity()), (c1, rel)],
+            &obj,
+            size,
+            3,
+        );
+        let img: Vec<Vec<Vec<Point2<f64>>>> = poses
+            .iter()
+            .map(|p| {
+                vec![
+                    observe(&mut rng, &c0, p, &obj, 0.3),
+                    observe(&mut rng, &c1, &rel.compose(p), &obj, 0.3),
+                ]
+            })
+            .collect();
+        let full0 = full_vector(&[c0, c1], &[rel], &poses);
+        let opts = CalibOptions {
+            same_focal: true,
+            fix_k3: true,
+            ..Default::default()
+        };
+        let model = Model::new(
+            vec![obj.as_slice(); 3],
+            img.iter()
+                .map(|v| v.iter().map(|p| p.as_slice()).collect())
+                .collect(),
+            full0,
+            &opts,
+        );
+        let theta: Vec<f64> = model.free.iter().map(|&i| model.full0[i]).collect();
+        let dense = crate::geometry::lm::numeric_jacobian(&model, &theta);
+        let mut block = DMatrix::zeros(model.num_residuals(), model.num_params());
+        assert!(model.jacobian(&theta, &mut block));
+        let diff = (&dense - &block).amax();
+        assert!(diff < 1e-9 * dense.amax(), "max difference {diff}");
+        // And the fixed parameters are really fixed: fy follows fx, k3 stays out.
+        assert_eq!(model.num_params(), 2 * 7 + 6 + 3 * 6);
+    }
+
     #[test]
     fn a_bad_view_is_flagged_and_options_fix_parameters() {
         let size = (640, 480);
