@@ -23,5 +23,7 @@ pub use calibrate::{
 };
 pub use camera::{undistort_gray, Camera, Pose};
 pub use cli::{run, CalibrateArgs};
+pub use chessboard::{detect_chessboard, BoardSize, DetectOptions};
+pub use export::{read_camera, read_rig};
 pub use observations::Observations;
-pub use prior::{prior_homography, undistort_thermal};
+pub use prior::{prior_homography, prior_homography_checked, undistort_rgb, undistort_thermal};
