@@ -148,3 +148,87 @@ fn to3(p: &[[f64; 3]]) -> Vec<Point3<f64>> {
 fn to2(p: &[[f64; 2]]) -> Vec<Point2<f64>> {
     p.iter().map(|q| Point2::new(q[0], q[1])).collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obs() -> Observations {
+        let obj = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+        let pts = Some(vec![[1.0, 2.0], [3.0, 4.0], [5.0, 7.0]]);
+        Observations {
+            cameras: vec![
+                CameraInfo {
+                    name: "rgb".into(),
+                    image_size: [640, 480],
+                },
+                CameraInfo {
+                    name: "thermal".into(),
+                    image_size: [320, 256],
+                },
+            ],
+            views: vec![
+                ObservedView {
+                    name: "a".into(),
+                    object_points: obj.clone(),
+                    image_points: vec![pts.clone(), pts.clone()],
+                },
+                ObservedView {
+                    name: "b".into(),
+                    object_points: obj.clone(),
+                    image_points: vec![pts.clone(), None],
+                },
+                ObservedView {
+                    name: "c".into(),
+                    object_points: obj,
+                    image_points: vec![None, None],
+                },
+            ],
+        }
+    }
+
+    #[test]
+    fn rig_and_mono_views_list_what_was_skipped() {
+        let o = obs();
+        o.validate().unwrap();
+        let (used, skipped) = o.rig_views(0, 1);
+        assert_eq!(used.len(), 1);
+        assert_eq!(
+            skipped[0],
+            Skipped {
+                name: "b".into(),
+                reason: "target not found in thermal".into()
+            }
+        );
+        assert_eq!(skipped[1].reason, "target not found in rgb and thermal");
+        let (used, skipped) = o.mono_views(0);
+        assert_eq!((used.len(), skipped.len()), (2, 1));
+        assert_eq!(o.image_size(1), (320, 256));
+    }
+
+    #[test]
+    fn structural_errors_are_invalid_input() {
+        let mut o = obs();
+        o.views[0].image_points.pop();
+        assert!(matches!(o.validate(), Err(Error::InvalidInput(m)) if m.contains("expected 2")));
+        let mut o = obs();
+        o.views[1].image_points[0].as_mut().unwrap().pop();
+        assert!(
+            matches!(o.validate(), Err(Error::InvalidInput(m)) if m.contains("3 target points but 2"))
+        );
+        let o = Observations::default();
+        assert!(matches!(o.validate(), Err(Error::InvalidInput(_))));
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("o.json");
+        obs().save(&p).unwrap();
+        assert_eq!(Observations::load(&p).unwrap(), obs());
+        std::fs::write(&p, "{\"cameras\": [], \"views\": [{\"name\": 1}]}").unwrap();
+        assert!(
+            matches!(Observations::load(&p), Err(Error::InvalidInput(m)) if m.contains("o.json"))
+        );
+        assert!(matches!(
+            Observations::load(&dir.path().join("none.json")),
+            Err(Error::Io { .. })
+        ));
+    }
+}
