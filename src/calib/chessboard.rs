@@ -488,7 +488,8 @@ pub fn detect_chessboard(
     let full = Img::stretched(img);
     let mut small = full.clone();
     let mut scale = 1.0;
-    while small.w.max(small.h) > opts.max_dim.max(64) {
+    // Stop halving before the short side gets too small to hold a board (a 5000×20 strip).
+    while small.w.max(small.h) > opts.max_dim.max(64) && small.w.min(small.h) >= 64 {
         small = small.half();
         scale *= 2.0;
     }
@@ -1008,6 +1009,8 @@ pub(crate) mod tests {
         .is_none());
         assert!(detect_chessboard(&Gray8::new(640, 480), B, &DetectOptions::default()).is_none());
         assert!(detect_chessboard(&Gray8::new(3, 5), B, &DetectOptions::default()).is_none());
+        assert!(detect_chessboard(&Gray8::new(5000, 20), B, &DetectOptions::default()).is_none());
+        assert!(detect_chessboard(&Gray8::new(17, 3000), B, &DetectOptions::default()).is_none());
         let base = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
         for rel in [
             "opencv/graf1.png",
