@@ -515,3 +515,26 @@ fn no_board_in_other_real_images() {
         );
     }
 }
+
+/// A high-resolution frame (the photo upscaled 4×, as from a 2560-px RGB camera): detection on
+/// the downscaled copy, refinement at full resolution, same corners as on the original.
+#[test]
+fn high_resolution_frame_gives_the_same_corners() {
+    let img = image::open(shared("opencv/left01.jpg")).unwrap().to_luma8();
+    let big = image::imageops::resize(&img, 2560, 1920, image::imageops::FilterType::Triangle);
+    let g = irfuse::image::Gray8::from_vec(2560, 1920, big.into_raw());
+    let small = load_gray(&shared("opencv/left01.jpg")).unwrap();
+    let base = detect_chessboard(&small, BOARD, &DetectOptions::default()).unwrap();
+    let got =
+        detect_chessboard(&g, BOARD, &DetectOptions::default()).expect("not found at 2560 px");
+    // Pixel centres: small x = (big x + 0.5) / 4 − 0.5.
+    let worst = got
+        .iter()
+        .zip(&base)
+        .map(|(a, b)| ((a.x + 0.5) / 4.0 - 0.5 - b.x).hypot((a.y + 0.5) / 4.0 - 0.5 - b.y))
+        .fold(0.0, f64::max);
+    assert!(
+        worst < 0.25,
+        "worst corner differs by {worst} original pixels"
+    );
+}

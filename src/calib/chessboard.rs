@@ -572,10 +572,10 @@ pub fn detect_chessboard(
                 .iter()
                 .map(|p| Point2::new((p.x + 0.5) * scale - 0.5, (p.y + 0.5) * scale - 0.5))
                 .collect();
-            let halves = subpix_windows(&pts, board, opts.subpix_half_window);
+            let halves = subpix_windows(&pts, board, opts.subpix_half_window, scale as usize);
             // A small window first: the saddle maximum can sit a few pixels off a corner next to
             // the board's edge, and from there the large window can settle on the edge instead.
-            let mut small: Vec<usize> = halves.iter().map(|&h| h.min(3)).collect();
+            let mut small: Vec<usize> = halves.iter().map(|&h| h.min(3 * scale as usize)).collect();
             corner_subpix(&full, &mut pts, &small, 40, 1e-3);
             small.copy_from_slice(&halves);
             corner_subpix(&full, &mut pts, &small, 40, 1e-3);
@@ -675,8 +675,14 @@ fn order_and_verify(
 /// neighbour (at most 11, OpenCV's usual choice), and 25 % (at most 7) on the outermost rows and
 /// columns, whose outer squares may be cut short by the board's edge: a window reaching that
 /// edge pulls the corner towards it (seen on left02.jpg, where OpenCV's 11-pixel window moves
-/// the last row by up to 6 px).
-fn subpix_windows(pts: &[Point2<f64>], board: BoardSize, fixed: Option<usize>) -> Vec<usize> {
+/// the last row by up to 6 px). The caps grow with the detection downscale factor `scale`, so
+/// a 4000-px frame gets the window a 1000-px one would (its edges are as many pixels wide).
+fn subpix_windows(
+    pts: &[Point2<f64>],
+    board: BoardSize,
+    fixed: Option<usize>,
+    scale: usize,
+) -> Vec<usize> {
     let (cols, rows) = (board.cols, board.rows);
     (0..pts.len())
         .map(|k| {
@@ -693,9 +699,9 @@ fn subpix_windows(pts: &[Point2<f64>], board: BoardSize, fixed: Option<usize>) -
             }
             let border = i == 0 || j == 0 || i == cols - 1 || j == rows - 1;
             if border {
-                ((0.25 * step) as usize).clamp(3, 7)
+                ((0.25 * step) as usize).clamp(3, 7 * scale)
             } else {
-                ((0.4 * step) as usize).clamp(3, 11)
+                ((0.4 * step) as usize).clamp(3, 11 * scale)
             }
         })
         .collect()
