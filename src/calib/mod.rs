@@ -22,8 +22,8 @@ pub use calibrate::{
     calibrate_camera, calibrate_rig, CalibOptions, CameraCalibration, Rig, RigView, View,
 };
 pub use camera::{undistort_gray, Camera, Pose};
-pub use cli::{run, CalibrateArgs};
 pub use chessboard::{detect_chessboard, BoardSize, DetectOptions};
+pub use cli::{run, CalibrateArgs};
 pub use export::{read_camera, read_rig};
 pub use observations::Observations;
 pub use prior::{prior_homography, prior_homography_checked, undistort_rgb, undistort_thermal};
