@@ -538,3 +538,27 @@ fn high_resolution_frame_gives_the_same_corners() {
         "worst corner differs by {worst} original pixels"
     );
 }
+
+/// A contrast-inverted photo (what a heated board looks like in LWIR): found at the same corners;
+/// with `invert` in the same order, without it from the other end.
+#[test]
+fn inverted_real_photo_with_and_without_invert() {
+    let g = load_gray(&shared("opencv/right05.jpg")).unwrap();
+    let base = detect_chessboard(&g, BOARD, &DetectOptions::default()).unwrap();
+    let mut inv = g.clone();
+    inv.data.iter_mut().for_each(|v| *v = 255 - *v);
+    let opts = DetectOptions {
+        invert: true,
+        ..Default::default()
+    };
+    let same = detect_chessboard(&inv, BOARD, &opts).unwrap();
+    let flipped = detect_chessboard(&inv, BOARD, &DetectOptions::default()).unwrap();
+    let n = base.len();
+    for k in 0..n {
+        assert!((same[k] - base[k]).norm() < 0.05, "corner {k} with invert");
+        assert!(
+            (flipped[n - 1 - k] - base[k]).norm() < 0.05,
+            "corner {k} without invert"
+        );
+    }
+}
