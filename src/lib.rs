@@ -4,6 +4,7 @@
 
 pub mod backend;
 pub mod bench;
+pub mod calib;
 pub mod compose;
 pub mod cpu;
 pub mod error;
