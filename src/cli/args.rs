@@ -25,6 +25,8 @@ pub enum Command {
     Demo(DemoArgs),
     /// Score registration on a set of pairs with known homographies (TRUTH.json).
     EvalRegister(EvalArgs),
+    /// Calibrate one camera or the thermal–RGB rig from chessboard views (METHOD Block 1).
+    Calibrate(irfuse::calib::cli::CalibrateArgs),
     /// Export the temperature map of a radiometric file (°C) as TIFF or CSV.
     Temps(irfuse::radiometry_cli::TempsArgs),
     /// Score a fused image against its thermal and RGB sources (EN, SD, SF, MI, SCD, Qabf, SSIM).

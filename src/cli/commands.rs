@@ -17,6 +17,7 @@ pub fn dispatch(cli: Cli) -> Result<i32> {
         Command::EvalRegister(a) => eval_register(&a),
         Command::SynthPairs(a) => synth(&a),
         Command::Bench(a) => bench(&a),
+        Command::Calibrate(a) => irfuse::calib::cli::run(&a).map(|_| 0),
         Command::Temps(a) => irfuse::radiometry_cli::run(&a).map(|_| 0),
         Command::Metrics(a) => irfuse::radiometry_cli::run_metrics(&a).map(|_| 0),
     }

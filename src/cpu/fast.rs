@@ -210,18 +210,21 @@ fn score_row_body(
     s.dark.iter_mut().for_each(|v| *v = 0);
     s.sb.iter_mut().for_each(|v| *v = 0);
     s.sd.iter_mut().for_each(|v| *v = 0);
+    let (bright, dark) = (&mut s.bright[..n], &mut s.dark[..n]);
+    let (sb, sd) = (&mut s.sb[..n], &mut s.sd[..n]);
     for (k, &(dx, dy)) in RING.iter().enumerate() {
         let start = ((y as isize + dy as isize) * w as isize + x0 as isize + dx as isize) as usize;
         let ring = &img.data[start..start + n];
         let bit = 1u16 << k;
+        // Equal-length slices: no bounds checks, so the loop vectorises.
         for i in 0..n {
             let d = ring[i] as i16 - centre[i] as i16;
             let up = d - t;
             let down = -d - t;
-            s.bright[i] |= if up > 0 { bit } else { 0 };
-            s.dark[i] |= if down > 0 { bit } else { 0 };
-            s.sb[i] += up.max(0) as u16;
-            s.sd[i] += down.max(0) as u16;
+            bright[i] |= if up > 0 { bit } else { 0 };
+            dark[i] |= if down > 0 { bit } else { 0 };
+            sb[i] += up.max(0) as u16;
+            sd[i] += down.max(0) as u16;
         }
     }
     for i in 0..n {

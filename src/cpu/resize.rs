@@ -34,25 +34,37 @@ pub fn resize_bilinear(src: &Gray8, dst_w: usize, dst_h: usize) -> Gray8 {
     let tx = axis_table(src.width, dst_w);
     let ty = axis_table(src.height, dst_h);
     let mut dst = Gray8::new(dst_w, dst_h);
-    let sw = src.width;
-    for (y, row) in dst.data.chunks_exact_mut(dst_w.max(1)).enumerate() {
-        let y0 = ty.index[y] as usize;
-        let y1 = (y0 + 1).min(src.height - 1);
-        let fy = ty.frac[y];
-        let r0 = &src.data[y0 * sw..(y0 + 1) * sw];
-        let r1 = &src.data[y1 * sw..(y1 + 1) * sw];
-        for (x, out) in row.iter_mut().enumerate() {
-            let x0 = tx.index[x] as usize;
-            let x1 = (x0 + 1).min(sw - 1);
-            let fx = tx.frac[x];
-            *out = bilinear_fixed(r0[x0], r0[x1], r1[x0], r1[x1], fx, fy);
-        }
+    if dst_w == 0 || dst_h == 0 || src.is_empty() {
+        return dst;
     }
+    use rayon::prelude::*;
+    dst.data
+        .par_chunks_mut(dst_w)
+        .enumerate()
+        .for_each(|(y, row)| resize_row(src, &tx, &ty, y, row));
     dst
 }
 
+crate::dispatch!(fn resize_row => resize_row_body(src: &Gray8, tx: &AxisTable, ty: &AxisTable, y: usize, row: &mut [u8]));
+
+#[inline(always)]
+fn resize_row_body(src: &Gray8, tx: &AxisTable, ty: &AxisTable, y: usize, row: &mut [u8]) {
+    let sw = src.width;
+    let y0 = ty.index[y] as usize;
+    let y1 = (y0 + 1).min(src.height - 1);
+    let fy = ty.frac[y];
+    let r0 = &src.data[y0 * sw..(y0 + 1) * sw];
+    let r1 = &src.data[y1 * sw..(y1 + 1) * sw];
+    let n = row.len();
+    for ((out, &x0), &fx) in row.iter_mut().zip(&tx.index[..n]).zip(&tx.frac[..n]) {
+        let x0 = x0 as usize;
+        let x1 = (x0 + 1).min(sw - 1);
+        *out = bilinear_fixed(r0[x0], r0[x1], r1[x0], r1[x1], fx, fy);
+    }
+}
+
 /// The rounding rule every backend uses: weights out of 256 per axis, +0.5 before the shift.
-#[inline]
+#[inline(always)]
 pub fn bilinear_fixed(p00: u8, p01: u8, p10: u8, p11: u8, fx: u32, fy: u32) -> u8 {
     let top = p00 as u32 * (256 - fx) + p01 as u32 * fx;
     let bot = p10 as u32 * (256 - fx) + p11 as u32 * fx;
