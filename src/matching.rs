@@ -62,12 +62,32 @@ unsafe fn row_distances_popcnt(q: &Descriptor, set: &[Descriptor], out: &mut [u1
     row_distances_plain(q, set, out)
 }
 
+/// Restricts matching to destination points near where a prior map predicts each source point.
+#[derive(Clone, Debug)]
+pub struct Guide<'a> {
+    /// Predicted destination position of each source point (None: unconstrained).
+    pub predicted: &'a [Option<(f64, f64)>],
+    pub dst_points: &'a [(f64, f64)],
+    pub radius: f64,
+}
+
 /// Matches `src` against `dst`, in src order. Nearest neighbours break ties by the lower index,
 /// so the result does not depend on thread count.
 pub fn match_descriptors(
     src: &[Descriptor],
     dst: &[Descriptor],
     opts: &MatchOptions,
+) -> Vec<Match> {
+    match_guided(src, dst, opts, None)
+}
+
+/// [`match_descriptors`] where pairs outside the guide's radius are never candidates, in either
+/// direction of the mutual check (the ratio test then compares only plausible candidates).
+pub fn match_guided(
+    src: &[Descriptor],
+    dst: &[Descriptor],
+    opts: &MatchOptions,
+    guide: Option<&Guide>,
 ) -> Vec<Match> {
     let (n, m) = (src.len(), dst.len());
     if n == 0 || m == 0 {
@@ -78,6 +98,19 @@ pub fn match_descriptors(
     dist.par_chunks_mut(m)
         .zip(src.par_iter())
         .for_each(|(row, q)| row_distances(q, dst, row));
+    if let Some(g) = guide {
+        let r2 = g.radius * g.radius;
+        dist.par_chunks_mut(m).enumerate().for_each(|(i, row)| {
+            let Some(Some((px, py))) = g.predicted.get(i) else {
+                return;
+            };
+            for (d, &(qx, qy)) in row.iter_mut().zip(g.dst_points) {
+                if (qx - px).powi(2) + (qy - py).powi(2) > r2 {
+                    *d = u16::MAX;
+                }
+            }
+        });
+    }
     let forward: Vec<(usize, u32, u32)> = dist
         .par_chunks(m)
         .map(|row| {
@@ -119,10 +152,10 @@ pub fn match_descriptors(
         .into_iter()
         .enumerate()
         .filter_map(|(i, (j, d1, d2))| {
-            if j == usize::MAX || d1 > opts.max_distance {
+            if j == usize::MAX || d1 > opts.max_distance || d1 == u16::MAX as u32 {
                 return None;
             }
-            if d2 != u32::MAX && (d1 as f32) >= opts.ratio * d2 as f32 {
+            if d2 < u16::MAX as u32 && (d1 as f32) >= opts.ratio * d2 as f32 {
                 return None;
             }
             if opts.mutual && backward[j] != i {

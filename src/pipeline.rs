@@ -5,7 +5,7 @@ use crate::compose::{choose_weights, GammaMode, OverlayStats, Palette};
 use crate::features::{DetectorOptions, Features, Keypoint};
 use crate::geometry::{self, Homography, Point, RansacConfig};
 use crate::image::{Gray8, Rgb8};
-use crate::matching::{match_descriptors, Match, MatchOptions};
+use crate::matching::{match_descriptors, match_guided, Guide, Match, MatchOptions};
 use crate::report::{self, ErrorStats, OverlayReport, Report, SrcDst, Timings};
 use crate::{Error, Result};
 use std::time::Instant;
@@ -50,6 +50,12 @@ pub struct RegisterOptions {
     pub prior: Option<Prior>,
     /// Use the prior when features fail (instead of failing).
     pub fallback_prior: bool,
+    /// With a prior, match only within this many working-resolution pixels of the predicted
+    /// position (guided matching).
+    pub guide_radius_px: f64,
+    /// With a prior, a feature estimate farther than this (mean corner distance, working px) from
+    /// the prior is rejected as a wrong consensus.
+    pub prior_tolerance_px: f64,
 }
 
 impl Default for RegisterOptions {
@@ -63,6 +69,8 @@ impl Default for RegisterOptions {
             min_inlier_ratio: 0.1,
             prior: None,
             fallback_prior: false,
+            guide_radius_px: 40.0,
+            prior_tolerance_px: 60.0,
         }
     }
 }
@@ -168,11 +176,50 @@ impl Pipeline {
         timings.describe = fs.describe_ms + fd.describe_ms;
 
         let t = Instant::now();
-        let matches = match_descriptors(&fs.descriptors, &fd.descriptors, &opts.matching);
+        let dst_scale =
+            (dst.width.max(dst.height) as f64 / opts.detector.max_side.max(1) as f64).max(1.0);
+        let matches = match &opts.prior {
+            Some(prior) => {
+                let predicted: Vec<Option<(f64, f64)>> = fs
+                    .keypoints
+                    .iter()
+                    .map(|k| {
+                        geometry::transfer(&prior.homography, &Point::new(k.x, k.y))
+                            .map(|p| (p.x, p.y))
+                    })
+                    .collect();
+                let dst_points: Vec<(f64, f64)> = fd.keypoints.iter().map(|k| (k.x, k.y)).collect();
+                let guide = Guide {
+                    predicted: &predicted,
+                    dst_points: &dst_points,
+                    radius: opts.guide_radius_px * dst_scale,
+                };
+                match_guided(
+                    &fs.descriptors,
+                    &fd.descriptors,
+                    &opts.matching,
+                    Some(&guide),
+                )
+            }
+            None => match_descriptors(&fs.descriptors, &fd.descriptors, &opts.matching),
+        };
         timings.matching = ms(t);
 
         let t = Instant::now();
-        let outcome = estimate(&fs.keypoints, &fd.keypoints, &matches, src, dst, opts);
+        let mut outcome = estimate(&fs.keypoints, &fd.keypoints, &matches, src, dst, opts);
+        if let (Ok(est), Some(prior)) = (&outcome, &opts.prior) {
+            let gap = corner_distance(&est.h, &prior.homography, (src.width, src.height));
+            if gap > opts.prior_tolerance_px * dst_scale {
+                outcome = Err((
+                    format!(
+                        "the feature estimate is {gap:.1} px from the {} prior",
+                        prior.source
+                    ),
+                    est.inliers.clone(),
+                    est.inlier_count,
+                ));
+            }
+        }
         timings.homography = ms(t);
 
         let mut reg = Registration {

@@ -79,8 +79,16 @@ pub struct MethodArgs {
     /// A prior homography (JSON with a "homography" 3×3 field, thermal px -> RGB px).
     #[arg(long)]
     pub prior: Option<PathBuf>,
+    /// Rig calibration (rig.json from `irfuse calibrate`): with --distance, gives the prior
+    /// H(d) = K_rgb (R + t nᵀ/d) K_th⁻¹ for a scene plane d metres from the thermal camera, and
+    /// the thermal frame is undistorted first.
+    #[arg(long, requires = "distance")]
+    pub calib: Option<PathBuf>,
+    /// Distance in metres from the thermal camera to the scene plane (the blade), with --calib.
+    #[arg(long, requires = "calib")]
+    pub distance: Option<f64>,
     /// What to do when features fail: `none` (exit 1) or `prior` (use the prior and say so).
-    /// Default: `prior` when the prior is the camera's own alignment (FLIR), else `none`.
+    /// Default: `prior` whenever a prior exists (--prior, --calib, or a FLIR camera alignment).
     #[arg(long, value_enum)]
     pub fallback: Option<Fallback>,
 }

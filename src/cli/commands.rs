@@ -51,10 +51,17 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
     if let Some(p) = &m.prior {
         o.prior = Some(load_prior(p)?);
     }
-    o.fallback_prior = m.fallback == Some(Fallback::Prior);
-    if o.fallback_prior && o.prior.is_none() {
+    if let (Some(path), Some(d)) = (&m.calib, m.distance) {
+        let rig = irfuse::calib::read_rig(path)?;
+        o.prior = Some(Prior {
+            homography: irfuse::calib::prior_homography_checked(&rig, d)?,
+            source: format!("calibration {} at {d} m", path.display()),
+        });
+    }
+    o.fallback_prior = o.prior.is_some() && m.fallback != Some(Fallback::None);
+    if m.fallback == Some(Fallback::Prior) && o.prior.is_none() {
         return Err(Error::InvalidInput(
-            "--fallback prior needs a prior (--prior FILE)".into(),
+            "--fallback prior needs a prior (--prior FILE or --calib RIG --distance D)".into(),
         ));
     }
     Ok(o)
@@ -181,6 +188,18 @@ fn fuse(a: &FuseArgs) -> Result<i32> {
             )
         }
     };
+    let mut thermal = thermal;
+    if let Some(path) = &a.method.calib {
+        // The calibration prior maps undistorted thermal pixels.
+        let rig = irfuse::calib::read_rig(path)?;
+        thermal.gray = irfuse::calib::undistort_thermal(&rig, &thermal.gray);
+    }
+    let mut thermal = thermal;
+    if let Some(path) = &a.method.calib {
+        // The calibration prior maps undistorted thermal pixels.
+        let rig = irfuse::calib::read_rig(path)?;
+        thermal.gray = irfuse::calib::undistort_thermal(&rig, &thermal.gray);
+    }
     let decode_ms = t.elapsed().as_secs_f64() * 1e3;
     let rgb_gray = irfuse::cpu::gray::gray_of(&rgb);
 
