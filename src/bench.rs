@@ -101,7 +101,7 @@ pub fn run(
             let reg = pipeline.register(&p.thermal, &crate::cpu::gray::gray_of(&p.rgb), ropts);
             let (reg, ok) = match reg {
                 Ok(reg) => (reg, true),
-                Err(f) => (f.partial, false),
+                Err(f) => (*f.partial, false),
             };
             let t_reg = t.elapsed().as_secs_f64() * 1e3;
             let t2 = Instant::now();

@@ -120,7 +120,7 @@ pub struct Registration {
 #[derive(Clone, Debug)]
 pub struct FailedRegistration {
     pub reason: String,
-    pub partial: Registration,
+    pub partial: Box<Registration>,
 }
 
 pub struct Pipeline {
@@ -152,7 +152,7 @@ impl Pipeline {
         let mut timings = Timings::default();
         let empty = |reason: String, timings: Timings| FailedRegistration {
             reason,
-            partial: Registration {
+            partial: Box::new(Registration {
                 homography: Homography::identity(),
                 path: RegistrationPath::Features,
                 note: None,
@@ -163,7 +163,7 @@ impl Pipeline {
                 inlier_count: 0,
                 errors: ErrorStats::default(),
                 timings,
-            },
+            }),
         };
         let (fs, fd) = match (
             self.backend.features(src, &opts.detector),
@@ -269,7 +269,7 @@ impl Pipeline {
                     }
                     _ => Err(FailedRegistration {
                         reason,
-                        partial: reg,
+                        partial: Box::new(reg),
                     }),
                 }
             }

@@ -144,7 +144,7 @@ fn split(
 ) -> (Registration, Option<String>) {
     match r {
         Ok(reg) => (reg, None),
-        Err(f) => (f.partial, Some(f.reason)),
+        Err(f) => (*f.partial, Some(f.reason)),
     }
 }
 
@@ -163,7 +163,7 @@ fn fuse(a: &FuseArgs) -> Result<i32> {
     let pipeline = Pipeline::new(a.backend)?;
 
     let t = Instant::now();
-    let thermal = irfuse::io::thermal::load_thermal_input(&a.thermal)?;
+    let mut thermal = irfuse::io::thermal::load_thermal_input(&a.thermal)?;
     let (rgb, rgb_name) = match &a.rgb {
         Some(p) => (read::load_rgb(p)?, p.display().to_string()),
         None => {
@@ -188,13 +188,6 @@ fn fuse(a: &FuseArgs) -> Result<i32> {
             )
         }
     };
-    let mut thermal = thermal;
-    if let Some(path) = &a.method.calib {
-        // The calibration prior maps undistorted thermal pixels.
-        let rig = irfuse::calib::read_rig(path)?;
-        thermal.gray = irfuse::calib::undistort_thermal(&rig, &thermal.gray);
-    }
-    let mut thermal = thermal;
     if let Some(path) = &a.method.calib {
         // The calibration prior maps undistorted thermal pixels.
         let rig = irfuse::calib::read_rig(path)?;

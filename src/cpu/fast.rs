@@ -193,6 +193,7 @@ impl RowScratch {
 crate::dispatch!(fn score_row => score_row_body(img: &Gray8, y: usize, x0: usize, threshold: u8, rule: CircleRule, s: &mut RowScratch, out: &mut [u16]));
 
 #[inline(always)]
+#[allow(clippy::needless_range_loop)] // equal-length lanes indexed together vectorise best
 fn score_row_body(
     img: &Gray8,
     y: usize,

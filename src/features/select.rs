@@ -128,7 +128,7 @@ mod tests {
     fn grid_spreads_points() {
         // 100 strong points crowd one cell, 10 weak ones sit elsewhere: the weak ones get slots.
         let mut v: Vec<_> = (0..100)
-            .map(|i| cand(0, 1000 - i, (i % 10) as u16, (i / 10) as u16))
+            .map(|i| cand(0, 1000 - i, i % 10, i / 10))
             .collect();
         v.extend((0..10).map(|i| cand(0, 10, 40 + 32 * i as u16, 200)));
         let s = select_level(v, 512, 512, 20);
