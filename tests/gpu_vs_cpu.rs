@@ -95,10 +95,10 @@ fn load_rgb(path: &str) -> Rgb8 {
 }
 
 const ASSETS: &[&str] = &[
-    "assets/pairs/tno_house/thermal.png",
-    "assets/pairs/tno_house/rgb.png",
-    "assets/pairs/tno_street/thermal.png",
-    "assets/pairs/tno_street/rgb.png",
+    "assets/crossmodal/tno_house/thermal.png",
+    "assets/crossmodal/tno_house/rgb.png",
+    "assets/crossmodal/tno_street/thermal.png",
+    "assets/crossmodal/tno_street/rgb.png",
 ];
 
 #[test]
@@ -328,7 +328,11 @@ fn features_bit_exact_vs_cpu() {
         .collect();
     cases.push(("blobs 641x513".into(), blobs(641, 513, 950)));
     cases.push(("blobs 1920x1080".into(), blobs(1920, 1080, 951)));
-    for a in ASSETS {
+    // The cross-modal pairs and the FLIR radiometric JPEGs (their embedded picture).
+    for a in ASSETS
+        .iter()
+        .chain(&["assets/pairs/flir_ax8/thermal.jpg", "assets/pairs/flir_mug/thermal.jpg"])
+    {
         cases.push((a.to_string(), load_gray(a)));
     }
     let mut total = 0;
@@ -558,8 +562,8 @@ fn blend_bit_exact_vs_cpu() {
 #[test]
 fn composite_close_to_cpu() {
     let g = gpu_or_skip!();
-    let thermal = load_gray("assets/pairs/tno_street/thermal.png");
-    let rgb = load_rgb("assets/pairs/tno_street/rgb.png");
+    let thermal = load_gray("assets/crossmodal/tno_street/thermal.png");
+    let rgb = load_rgb("assets/crossmodal/tno_street/rgb.png");
     let mut r = SplitMix64::new(5);
     let lut = irfuse::compose::Palette::Iron.lut();
     let weights = |s: &irfuse::compose::OverlayStats| {
@@ -629,8 +633,8 @@ fn report_close_to_cpu() {
         .map(|p| {
             (
                 p.to_string(),
-                load_gray(&format!("assets/pairs/{p}/thermal.png")),
-                load_rgb(&format!("assets/pairs/{p}/rgb.png")),
+                load_gray(&format!("assets/crossmodal/{p}/thermal.png")),
+                load_rgb(&format!("assets/crossmodal/{p}/rgb.png")),
             )
         })
         .collect();
@@ -690,8 +694,8 @@ fn gpu_without_a_matching_adapter_is_bad_input() {
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_irfuse"))
         .args([
             "register",
-            "assets/pairs/tno_house/thermal.png",
-            "assets/pairs/tno_house/rgb.png",
+            "assets/crossmodal/tno_house/thermal.png",
+            "assets/crossmodal/tno_house/rgb.png",
         ])
         .arg("--report")
         .arg(dir.path().join("r.json"))

@@ -25,6 +25,12 @@ pub enum Command {
     Demo(DemoArgs),
     /// Score registration on a set of pairs with known homographies (TRUTH.json).
     EvalRegister(EvalArgs),
+    /// Calibrate one camera or the thermal–RGB rig from chessboard views (METHOD Block 1).
+    Calibrate(irfuse::calib::cli::CalibrateArgs),
+    /// Export the temperature map of a radiometric file (°C) as TIFF or CSV.
+    Temps(irfuse::radiometry_cli::TempsArgs),
+    /// Score a fused image against its thermal and RGB sources (EN, SD, SF, MI, SCD, Qabf, SSIM).
+    Metrics(irfuse::radiometry_cli::MetricsArgs),
     /// Time the pipeline per stage over N frame pairs on one or more backends.
     Bench(BenchArgs),
     /// Write synthetic pairs (real photos moved by random homographies) and their TRUTH.json.
@@ -73,9 +79,18 @@ pub struct MethodArgs {
     /// A prior homography (JSON with a "homography" 3×3 field, thermal px -> RGB px).
     #[arg(long)]
     pub prior: Option<PathBuf>,
-    /// What to do when features fail: `none` (exit 1) or `prior` (use --prior and say so).
-    #[arg(long, value_enum, default_value_t = Fallback::None)]
-    pub fallback: Fallback,
+    /// Rig calibration (rig.json from `irfuse calibrate`): with --distance, gives the prior
+    /// H(d) = K_rgb (R + t nᵀ/d) K_th⁻¹ for a scene plane d metres from the thermal camera, and
+    /// the thermal frame is undistorted first.
+    #[arg(long, requires = "distance")]
+    pub calib: Option<PathBuf>,
+    /// Distance in metres from the thermal camera to the scene plane (the blade), with --calib.
+    #[arg(long, requires = "calib")]
+    pub distance: Option<f64>,
+    /// What to do when features fail: `none` (exit 1) or `prior` (use the prior and say so).
+    /// Default: `prior` whenever a prior exists (--prior, --calib, or a FLIR camera alignment).
+    #[arg(long, value_enum)]
+    pub fallback: Option<Fallback>,
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -100,10 +115,12 @@ pub struct ComposeArgs {
 
 #[derive(Args, Debug)]
 pub struct FuseArgs {
-    /// The RGB (visible) frame: the composite is in its geometry.
+    /// The RGB (visible) frame: the composite is in its geometry. Optional when THERMAL is a FLIR
+    /// file with an embedded visible photo: that photo is used, with the camera's alignment as
+    /// the prior.
     #[arg(long)]
-    pub rgb: PathBuf,
-    /// The thermal frame (8- or 16-bit PNG/TIFF, or JPEG).
+    pub rgb: Option<PathBuf>,
+    /// The thermal frame: FLIR radiometric JPEG/FFF, DJI R-JPEG, 8- or 16-bit PNG/TIFF, or JPEG.
     #[arg(long)]
     pub thermal: PathBuf,
     /// Output composite (.png, .jpg or .tif).

@@ -17,6 +17,9 @@ pub fn dispatch(cli: Cli) -> Result<i32> {
         Command::EvalRegister(a) => eval_register(&a),
         Command::SynthPairs(a) => synth(&a),
         Command::Bench(a) => bench(&a),
+        Command::Calibrate(a) => irfuse::calib::cli::run(&a).map(|_| 0),
+        Command::Temps(a) => irfuse::radiometry_cli::run(&a).map(|_| 0),
+        Command::Metrics(a) => irfuse::radiometry_cli::run_metrics(&a).map(|_| 0),
     }
 }
 
@@ -48,10 +51,17 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
     if let Some(p) = &m.prior {
         o.prior = Some(load_prior(p)?);
     }
-    o.fallback_prior = m.fallback == Fallback::Prior;
-    if o.fallback_prior && o.prior.is_none() {
+    if let (Some(path), Some(d)) = (&m.calib, m.distance) {
+        let rig = irfuse::calib::read_rig(path)?;
+        o.prior = Some(Prior {
+            homography: irfuse::calib::prior_homography_checked(&rig, d)?,
+            source: format!("calibration {} at {d} m", path.display()),
+        });
+    }
+    o.fallback_prior = o.prior.is_some() && m.fallback != Some(Fallback::None);
+    if m.fallback == Some(Fallback::Prior) && o.prior.is_none() {
         return Err(Error::InvalidInput(
-            "--fallback prior needs a prior (--prior FILE)".into(),
+            "--fallback prior needs a prior (--prior FILE or --calib RIG --distance D)".into(),
         ));
     }
     Ok(o)
@@ -134,26 +144,55 @@ fn split(
 ) -> (Registration, Option<String>) {
     match r {
         Ok(reg) => (reg, None),
-        Err(f) => (f.partial, Some(f.reason)),
+        Err(f) => (*f.partial, Some(f.reason)),
     }
 }
 
 fn fuse(a: &FuseArgs) -> Result<i32> {
     let t_total = Instant::now();
-    let inputs = [a.rgb.as_path(), a.thermal.as_path()];
+    let mut inputs = vec![a.thermal.as_path()];
+    inputs.extend(a.rgb.as_deref());
     for out in [Some(&a.output), a.report.as_ref(), a.matches.as_ref()]
         .into_iter()
         .flatten()
     {
         write::ensure_distinct(out, &inputs)?;
     }
-    let reg_opts = register_options(&a.method)?;
+    let mut reg_opts = register_options(&a.method)?;
     let comp_opts = compose_options(&a.compose)?;
     let pipeline = Pipeline::new(a.backend)?;
 
     let t = Instant::now();
-    let rgb = read::load_rgb(&a.rgb)?;
-    let thermal = read::load_thermal(&a.thermal)?;
+    let mut thermal = irfuse::io::thermal::load_thermal_input(&a.thermal)?;
+    let (rgb, rgb_name) = match &a.rgb {
+        Some(p) => (read::load_rgb(p)?, p.display().to_string()),
+        None => {
+            let Some(v) = thermal.visible.clone() else {
+                return Err(Error::InvalidInput(format!(
+                    "{}: no --rgb given and the file has no embedded visible image",
+                    a.thermal.display()
+                )));
+            };
+            if reg_opts.prior.is_none() {
+                if let Some(h) = thermal.alignment {
+                    reg_opts.prior = Some(Prior {
+                        homography: h,
+                        source: "camera alignment (FLIR Real2IR/OffsetX/OffsetY)".into(),
+                    });
+                    reg_opts.fallback_prior = a.method.fallback != Some(Fallback::None);
+                }
+            }
+            (
+                v,
+                format!("{} (embedded visible image)", a.thermal.display()),
+            )
+        }
+    };
+    if let Some(path) = &a.method.calib {
+        // The calibration prior maps undistorted thermal pixels.
+        let rig = irfuse::calib::read_rig(path)?;
+        thermal.gray = irfuse::calib::undistort_thermal(&rig, &thermal.gray);
+    }
     let decode_ms = t.elapsed().as_secs_f64() * 1e3;
     let rgb_gray = irfuse::cpu::gray::gray_of(&rgb);
 
@@ -166,10 +205,16 @@ fn fuse(a: &FuseArgs) -> Result<i32> {
     report.timings_ms.decode = decode_ms;
     report.inputs = Inputs {
         src: a.thermal.display().to_string(),
-        dst: a.rgb.display().to_string(),
+        dst: rgb_name.clone(),
+        src_kind: thermal.kind.to_string(),
+        notes: thermal.notes.clone(),
         src_size: [thermal.gray.width, thermal.gray.height],
         dst_size: [rgb.width, rgb.height],
     };
+    report.temperature = thermal
+        .celsius
+        .as_ref()
+        .and_then(|t| irfuse::io::thermal::summarise_temperatures(t, 16));
     if let Some(m) = &a.matches {
         write_matches(m, &Rgb8::from_gray(&thermal.gray), &rgb, &reg)?;
     }
@@ -179,9 +224,8 @@ fn fuse(a: &FuseArgs) -> Result<i32> {
             write_report(r, &report)?;
         }
         return Err(Error::RegistrationFailed(format!(
-            "{} onto {}: {reason}",
-            a.thermal.display(),
-            a.rgb.display()
+            "{} onto {rgb_name}: {reason}",
+            a.thermal.display()
         )));
     }
     let t = Instant::now();
@@ -202,6 +246,9 @@ fn fuse(a: &FuseArgs) -> Result<i32> {
         report.reprojection_error_px.rms,
         a.output.display()
     );
+    if let Some(n) = &report.registration_note {
+        eprintln!("irfuse: {n}");
+    }
     Ok(0)
 }
 
@@ -230,6 +277,8 @@ fn register(a: &RegisterArgs) -> Result<i32> {
     report.inputs = Inputs {
         src: a.src.display().to_string(),
         dst: a.dst.display().to_string(),
+        src_kind: String::new(),
+        notes: Vec::new(),
         src_size: [src.width, src.height],
         dst_size: [dst.width, dst.height],
     };
@@ -288,21 +337,18 @@ fn demo(a: &DemoArgs) -> Result<i32> {
             .and_then(|s| s.to_str())
             .unwrap_or("pair")
             .to_string();
-        let (Some(thermal), Some(rgb)) = (find_with_stem(d, "thermal"), find_with_stem(d, "rgb"))
-        else {
-            eprintln!(
-                "irfuse demo: {}: missing thermal.* or rgb.*, skipped",
-                d.display()
-            );
+        let Some(thermal) = find_with_stem(d, "thermal") else {
+            eprintln!("irfuse demo: {}: missing thermal.*, skipped", d.display());
             failures += 1;
             continue;
         };
+        let rgb = find_with_stem(d, "rgb");
         let prior = d.join("prior.json");
         let out_dir = a.out.join(&name);
         let mut method = default_method();
         if prior.exists() {
             method.prior = Some(prior);
-            method.fallback = Fallback::Prior;
+            method.fallback = Some(Fallback::Prior);
         }
         let args = FuseArgs {
             rgb,
@@ -456,12 +502,12 @@ fn bench(a: &BenchArgs) -> Result<i32> {
     let mut pairs = Vec::with_capacity(a.pairs);
     for i in 0..a.pairs {
         let photo = read::load_rgb(&photos[i % photos.len()])?;
-        pairs.push(irfuse::bench::generated_pair(
-            &photo,
-            ts,
-            rs,
-            1000 + i as u64,
-        )?);
+        let pair = irfuse::bench::generated_pair(&photo, ts, rs, 1000 + i as u64)?;
+        if let Some(d) = &a.dump {
+            write::write_gray_atomic(&d.join(format!("{i:03}_thermal.png")), &pair.thermal)?;
+            write::write_image_atomic(&d.join(format!("{i:03}_rgb.png")), &pair.rgb)?;
+        }
+        pairs.push(pair);
     }
     let ropts = register_options(&a.method)?;
     let copts = ComposeOptions::default();
