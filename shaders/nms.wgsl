@@ -26,7 +26,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (x < P.src_w && y < P.src_h) {
         let s = score(x, y);
         var keep = s > 0u;
-        for (var dy = -1; dy <= 1; dy++) {
+        // Most pixels score 0: skipping their neighbourhood lets whole SIMD groups skip the loads.
+        for (var dy = -1; keep && dy <= 1; dy++) {
             for (var dx = -1; dx <= 1; dx++) {
                 let xx = i32(x) + dx;
                 let yy = i32(y) + dy;
