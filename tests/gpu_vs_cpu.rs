@@ -329,10 +329,10 @@ fn features_bit_exact_vs_cpu() {
     cases.push(("blobs 641x513".into(), blobs(641, 513, 950)));
     cases.push(("blobs 1920x1080".into(), blobs(1920, 1080, 951)));
     // The cross-modal pairs and the FLIR radiometric JPEGs (their embedded picture).
-    for a in ASSETS
-        .iter()
-        .chain(&["assets/pairs/flir_ax8/thermal.jpg", "assets/pairs/flir_mug/thermal.jpg"])
-    {
+    for a in ASSETS.iter().chain(&[
+        "assets/pairs/flir_ax8/thermal.jpg",
+        "assets/pairs/flir_mug/thermal.jpg",
+    ]) {
         cases.push((a.to_string(), load_gray(a)));
     }
     let mut total = 0;
@@ -746,5 +746,27 @@ fn buffers_are_reused_across_frames() {
         }
     } else {
         assert!(t.is_empty());
+    }
+}
+
+#[test]
+fn select_takes_any_adapter_for_gpu_and_hardware_only_for_auto() {
+    if backend().is_none() {
+        return;
+    }
+    let gpu = irfuse::backend::select(irfuse::BackendChoice::Gpu).expect("--backend gpu");
+    assert_eq!(gpu.kind(), irfuse::BackendKind::Gpu);
+    assert!(!gpu.adapter().is_empty());
+    if std::env::var_os("IRFUSE_BACKEND").is_none() {
+        let hardware =
+            irfuse::gpu::context::choose_adapter(irfuse::gpu::context::AdapterPolicy::HardwareOnly)
+                .is_ok();
+        let auto = irfuse::backend::select(irfuse::BackendChoice::Auto).expect("--backend auto");
+        let want = if hardware {
+            irfuse::BackendKind::Gpu
+        } else {
+            irfuse::BackendKind::Cpu
+        };
+        assert_eq!(auto.kind(), want, "auto picked {}", auto.adapter());
     }
 }
