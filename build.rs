@@ -39,6 +39,11 @@ fn main() {
         }
     }
     if !failures.is_empty() {
-        panic!("WGSL validation failed:\n{}", failures.join("\n"));
+        panic!(
+            "WGSL validation failed (line numbers count the {} lines of shaders/common.wgsl \
+             first):\n{}",
+            common.lines().count() + 1,
+            failures.join("\n")
+        );
     }
 }
