@@ -44,7 +44,7 @@ pub struct MethodArgs {
     #[arg(long, default_value = "count7", value_parser = parse_rule)]
     pub rule: CircleRule,
     /// Threshold τ of the circle test, in gray levels.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 12)]
     pub threshold: u8,
     /// Key points kept per image (K).
     #[arg(long, default_value_t = 1500)]

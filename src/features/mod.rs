@@ -37,7 +37,7 @@ impl Default for DetectorOptions {
     fn default() -> Self {
         DetectorOptions {
             rule: CircleRule::Count(7),
-            threshold: 20,
+            threshold: 12,
             max_keypoints: 1500,
             levels: 8,
             scale_factor: 1.2,

@@ -52,7 +52,7 @@ pub fn select_level(
         return cands;
     }
     let (cw, ch) = (w.div_ceil(CELL).max(1), h.div_ceil(CELL).max(1));
-    let quota = (2 * budget).div_ceil(cw * ch).max(1);
+    let quota = budget.div_ceil(cw * ch).max(1);
     let mut per_cell = vec![0usize; cw * ch];
     let mut taken = vec![false; cands.len()];
     let mut n = 0;
