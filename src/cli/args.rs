@@ -47,7 +47,7 @@ pub struct MethodArgs {
     #[arg(long, default_value_t = 12)]
     pub threshold: u8,
     /// Key points kept per image (K).
-    #[arg(long, default_value_t = 1500)]
+    #[arg(long, default_value_t = 1000)]
     pub keypoints: usize,
     /// Pyramid levels.
     #[arg(long, default_value_t = 8)]

@@ -38,7 +38,7 @@ impl Default for DetectorOptions {
         DetectorOptions {
             rule: CircleRule::Count(7),
             threshold: 12,
-            max_keypoints: 1500,
+            max_keypoints: 1000,
             levels: 8,
             scale_factor: 1.2,
             max_side: 1024,
