@@ -41,19 +41,76 @@ pub fn is_local_max(scores: &[u16], w: usize, h: usize, x: usize, y: usize) -> b
 /// Survivors in raster order.
 pub fn nms(scores: &[u16], w: usize, h: usize) -> Vec<Candidate> {
     use rayon::prelude::*;
-    (0..h)
+    if w == 0 || h == 0 {
+        return Vec::new();
+    }
+    let rows: Vec<Vec<Candidate>> = (0..h)
         .into_par_iter()
-        .flat_map_iter(|y| {
-            let row = &scores[y * w..(y + 1) * w];
-            row.iter().enumerate().filter_map(move |(x, &s)| {
-                (s > 0 && is_local_max(scores, w, h, x, y)).then_some(Candidate {
-                    score: s,
-                    x: x as u16,
-                    y: y as u16,
-                })
-            })
-        })
-        .collect()
+        .map_init(
+            || vec![0u8; w],
+            |keep, y| {
+                let mut out = Vec::new();
+                if y == 0 || y + 1 == h || w < 3 {
+                    for x in 0..w {
+                        if is_local_max(scores, w, h, x, y) {
+                            out.push(Candidate {
+                                score: scores[y * w + x],
+                                x: x as u16,
+                                y: y as u16,
+                            });
+                        }
+                    }
+                    return out;
+                }
+                interior_row(scores, w, y, keep);
+                for x in [0, w - 1] {
+                    keep[x] = is_local_max(scores, w, h, x, y) as u8;
+                }
+                let row = &scores[y * w..(y + 1) * w];
+                // Survivors are sparse: skip eight zero flags at a time.
+                let mut x = 0;
+                while x < w {
+                    if x + 8 <= w && keep[x..x + 8].iter().all(|&k| k == 0) {
+                        x += 8;
+                        continue;
+                    }
+                    if keep[x] != 0 {
+                        out.push(Candidate {
+                            score: row[x],
+                            x: x as u16,
+                            y: y as u16,
+                        });
+                    }
+                    x += 1;
+                }
+                out
+            },
+        )
+        .collect();
+    rows.concat()
+}
+
+crate::dispatch!(fn interior_row => interior_row_body(scores: &[u16], w: usize, y: usize, keep: &mut [u8]));
+
+/// The tie rule of [`is_local_max`] for the pixels 1..w−1 of an interior row, as comparisons of
+/// shifted slices (they vectorise).
+#[inline(always)]
+fn interior_row_body(scores: &[u16], w: usize, y: usize, keep: &mut [u8]) {
+    let n = w - 2;
+    let up = &scores[(y - 1) * w..y * w];
+    let mid = &scores[y * w..(y + 1) * w];
+    let down = &scores[(y + 1) * w..(y + 2) * w];
+    let (ul, u, ur) = (&up[..n], &up[1..n + 1], &up[2..n + 2]);
+    let (l, c, r) = (&mid[..n], &mid[1..n + 1], &mid[2..n + 2]);
+    let (dl, d, dr) = (&down[..n], &down[1..n + 1], &down[2..n + 2]);
+    let k = &mut keep[1..n + 1];
+    for i in 0..n {
+        let s = c[i];
+        // Non-short-circuit `&`: no branches, so the comparisons run in vector lanes.
+        let earlier = (s > ul[i]) & (s > u[i]) & (s > ur[i]) & (s > l[i]);
+        let later = (s >= r[i]) & (s >= dl[i]) & (s >= d[i]) & (s >= dr[i]);
+        k[i] = ((s > 0) & earlier & later) as u8;
+    }
 }
 
 #[cfg(test)]
@@ -97,6 +154,28 @@ mod tests {
                 y: 2
             }]
         );
+    }
+
+    #[test]
+    fn row_evaluation_equals_the_pixel_definition() {
+        let mut rng = crate::rng::SplitMix64::new(9);
+        for &(w, h) in &[(1, 1), (2, 5), (3, 3), (17, 33), (40, 7)] {
+            // Few distinct values, so plateaus and ties are common.
+            let s: Vec<u16> = (0..w * h).map(|_| (rng.next_u64() % 4) as u16).collect();
+            let mut want = Vec::new();
+            for y in 0..h {
+                for x in 0..w {
+                    if is_local_max(&s, w, h, x, y) {
+                        want.push(Candidate {
+                            score: s[y * w + x],
+                            x: x as u16,
+                            y: y as u16,
+                        });
+                    }
+                }
+            }
+            assert_eq!(nms(&s, w, h), want, "{w}x{h}");
+        }
     }
 
     #[test]

@@ -15,7 +15,7 @@ use crate::cpu::orient::{
 use crate::cpu::smooth::smooth;
 use crate::image::Gray8;
 use rayon::prelude::*;
-use select::{level_budgets, order_key, select_level, LevelCandidate};
+use select::{level_budgets, select_level, LevelCandidate};
 
 /// Key points keep this far from a level's edge so the moment disk and the pattern fit.
 pub const BORDER: usize = PATCH_RADIUS as usize + 1;
@@ -106,7 +106,7 @@ pub fn detect_and_describe(img: &Gray8, opts: &DetectorOptions) -> Features {
             select_level(c.clone(), lev.image.width, lev.image.height, b)
         })
         .collect();
-    chosen.sort_unstable_by_key(order_key);
+    chosen.sort_unstable_by_key(select::packed_key);
     let detect_ms = t0.elapsed().as_secs_f64() * 1e3;
     let t1 = std::time::Instant::now();
 

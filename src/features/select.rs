@@ -21,6 +21,15 @@ pub fn order_key(k: &LevelCandidate) -> (std::cmp::Reverse<u16>, u8, u16, u16) {
     (std::cmp::Reverse(k.c.score), k.level, k.c.y, k.c.x)
 }
 
+/// [`order_key`] packed into one integer (same order, cheaper to sort).
+#[inline]
+pub fn packed_key(k: &LevelCandidate) -> u64 {
+    ((u16::MAX - k.c.score) as u64) << 48
+        | (k.level as u64) << 40
+        | (k.c.y as u64) << 20
+        | k.c.x as u64
+}
+
 /// Per-level budgets for `total` points: proportional to level area, rounded, summing to `total`.
 pub fn level_budgets(total: usize, scales: &[f64]) -> Vec<usize> {
     let weights: Vec<f64> = scales.iter().map(|s| s * s).collect();
@@ -47,7 +56,7 @@ pub fn select_level(
     h: usize,
     budget: usize,
 ) -> Vec<LevelCandidate> {
-    cands.sort_unstable_by_key(order_key);
+    cands.sort_unstable_by_key(packed_key);
     if cands.len() <= budget {
         return cands;
     }
@@ -114,6 +123,25 @@ mod tests {
                 cand(1, 5, 0, 0)
             ]
         );
+    }
+
+    #[test]
+    fn packed_key_orders_like_the_tuple() {
+        let mut rng = crate::rng::SplitMix64::new(3);
+        let mut v: Vec<_> = (0..500)
+            .map(|_| {
+                cand(
+                    (rng.next_u64() % 3) as u8,
+                    (rng.next_u64() % 5) as u16,
+                    (rng.next_u64() % 9) as u16,
+                    (rng.next_u64() % 9) as u16,
+                )
+            })
+            .collect();
+        let mut w = v.clone();
+        v.sort_by_key(order_key);
+        w.sort_by_key(packed_key);
+        assert_eq!(v, w);
     }
 
     #[test]
