@@ -72,6 +72,9 @@ fn warp_row_body(src: &Gray8, h: &[f32; 9], y: usize, row: &mut [u8], mrow: &mut
     const B: usize = 64;
     let mut us = [0f32; B];
     let mut vs = [0f32; B];
+    let mut q = [[0f32; 4]; B];
+    let mut fxs = [0f32; B];
+    let mut fys = [0f32; B];
     for (bi, (orow, mblk)) in row.chunks_mut(B).zip(mrow.chunks_mut(B)).enumerate() {
         let n = orow.len();
         let x0 = bi * B;
@@ -86,30 +89,41 @@ fn warp_row_body(src: &Gray8, h: &[f32; 9], y: usize, row: &mut [u8], mrow: &mut
             us[i] = if ok { u } else { -1.0 };
             vs[i] = if ok { v } else { 0.0 };
         }
+        // Gather pass: indices, weights and the four neighbours (scalar loads only).
         for i in 0..n {
             let (u, v) = (us[i], vs[i]);
             if u < 0.0 {
-                orow[i] = 0;
+                q[i] = [0.0; 4];
+                fxs[i] = 0.0;
+                fys[i] = 0.0;
                 mblk[i] = 0;
                 continue;
             }
-            let x0 = u as u32 as usize;
-            let y0 = v as u32 as usize;
-            let fx = u - x0 as f32;
-            let fy = v - y0 as f32;
+            // u, v ≥ 0 here, so the i32 cast truncates like floor.
+            let x0 = u as i32 as usize;
+            let y0 = v as i32 as usize;
+            fxs[i] = u - x0 as f32;
+            fys[i] = v - y0 as f32;
             let x1 = (x0 + 1).min(sw - 1);
             let y1 = (y0 + 1).min(sh - 1);
-            let r0 = y0 * sw;
-            let r1 = y1 * sw;
-            let p00 = data[r0 + x0] as f32;
-            let p10 = data[r0 + x1] as f32;
-            let p01 = data[r1 + x0] as f32;
-            let p11 = data[r1 + x1] as f32;
+            let (r0, r1) = (y0 * sw, y1 * sw);
+            q[i] = [
+                data[r0 + x0] as f32,
+                data[r0 + x1] as f32,
+                data[r1 + x0] as f32,
+                data[r1 + x1] as f32,
+            ];
+            mblk[i] = 1;
+        }
+        // Arithmetic pass: no loads, so it runs in vector lanes.
+        for i in 0..n {
+            let [p00, p10, p01, p11] = q[i];
+            let (fx, fy) = (fxs[i], fys[i]);
             let top = p00 + fx * (p10 - p00);
             let bot = p01 + fx * (p11 - p01);
             let val = top + fy * (bot - top);
-            orow[i] = ((val + 0.5) as u32).min(255) as u8;
-            mblk[i] = 1;
+            let o = ((val + 0.5) as i32).min(255) as u8;
+            orow[i] = o * mblk[i];
         }
     }
 }
