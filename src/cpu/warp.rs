@@ -45,6 +45,17 @@ pub fn warp_bilinear(
 ) -> (Gray8, Vec<u8>) {
     let mut out = Gray8::new(dst_w, dst_h);
     let mut mask = vec![0u8; dst_w * dst_h];
+    // The gather pass indexes without bounds checks; this is what makes that sound. Sides are
+    // below 2²⁴, so the f32 bounds `w − 1`, `h − 1` are exact.
+    assert_eq!(
+        src.data.len(),
+        src.width * src.height,
+        "warp: source buffer size mismatch"
+    );
+    assert!(
+        src.width < 1 << 24 && src.height < 1 << 24,
+        "warp: source too large"
+    );
     if dst_w == 0 || dst_h == 0 || src.is_empty() {
         return (out, mask);
     }
@@ -107,12 +118,16 @@ fn warp_row_body(src: &Gray8, h: &[f32; 9], y: usize, row: &mut [u8], mrow: &mut
             let x1 = (x0 + 1).min(sw - 1);
             let y1 = (y0 + 1).min(sh - 1);
             let (r0, r1) = (y0 * sw, y1 * sw);
-            q[i] = [
-                data[r0 + x0] as f32,
-                data[r0 + x1] as f32,
-                data[r1 + x0] as f32,
-                data[r1 + x1] as f32,
-            ];
+            // SAFETY: 0 ≤ u ≤ sw − 1 and 0 ≤ v ≤ sh − 1 (the validity test above), so
+            // x0, x1 < sw and y0, y1 < sh, and every index is inside `data` (sw · sh bytes).
+            q[i] = unsafe {
+                [
+                    *data.get_unchecked(r0 + x0) as f32,
+                    *data.get_unchecked(r0 + x1) as f32,
+                    *data.get_unchecked(r1 + x0) as f32,
+                    *data.get_unchecked(r1 + x1) as f32,
+                ]
+            };
             mblk[i] = 1;
         }
         // Arithmetic pass: no loads, so it runs in vector lanes.
