@@ -1,0 +1,92 @@
+//! Runs every registration mode on the cross-modal TNO set and prints per-pair diagnostics and
+//! the summary table of `docs/CROSSMODAL.md`.
+//!
+//! `cargo run --release --example crossmodal_eval -- [TNO_DIR] [--draws N] [--seed S] [--dump DIR]`
+use irfuse::dense::{register_dense, structure_image, DenseOptions};
+use irfuse::eval::{summarise, ErrorUnit, PairScore};
+use irfuse::eval_crossmodal::{load_registered, make_set, score, write_set, CrossModalOptions};
+use irfuse::pipeline::{Pipeline, RegisterOptions};
+use irfuse::BackendChoice;
+use std::path::PathBuf;
+use std::time::Instant;
+
+fn main() -> irfuse::Result<()> {
+    let mut args = std::env::args().skip(1);
+    let mut dir = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/ivf/tno"));
+    let mut opts = CrossModalOptions::default();
+    let mut dump = None;
+    let mut modes = "features,structure,hint,search,searchhint,impostor".to_string();
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--draws" => opts.draws = args.next().and_then(|v| v.parse().ok()).unwrap_or(1),
+            "--seed" => opts.seed = args.next().and_then(|v| v.parse().ok()).unwrap_or(7),
+            "--dump" => dump = args.next().map(PathBuf::from),
+            "--modes" => modes = args.next().unwrap_or_default(),
+            _ => dir = PathBuf::from(a),
+        }
+    }
+    let reg = load_registered(&dir)?;
+    let pairs = make_set(&reg, &opts);
+    if let Some(d) = dump {
+        write_set(&pairs, &d)?;
+        println!("wrote {} pairs to {}", pairs.len(), d.display());
+        return Ok(());
+    }
+    let pipeline = Pipeline::new(BackendChoice::Cpu)?;
+    for mode in modes.split(',') {
+        let mut scores: Vec<PairScore> = Vec::new();
+        for (i, p) in pairs.iter().enumerate() {
+            let t = Instant::now();
+            let (est, ok, inl, note) = match mode {
+                "features" | "structure" => {
+                    let (s, d) = if mode == "structure" {
+                        (structure_image(&p.thermal), structure_image(&p.visible))
+                    } else {
+                        (p.thermal.clone(), p.visible.clone())
+                    };
+                    match pipeline.register(&s, &d, &RegisterOptions::default()) {
+                        Ok(r) => (Some(r.homography), true, r.inlier_count, String::new()),
+                        Err(f) => (
+                            (f.partial.inlier_count > 0).then_some(f.partial.homography),
+                            false,
+                            f.partial.inlier_count,
+                            f.reason,
+                        ),
+                    }
+                }
+                _ => {
+                    let (dst, o) = match mode {
+                        "hint" => (&p.visible, DenseOptions { search: false, scale_hint: Some(p.shrink), ..Default::default() }),
+                        "searchhint" => (&p.visible, DenseOptions { scale_hint: Some(p.shrink), ..Default::default() }),
+                        "self" => (&reg[i % reg.len()].1, DenseOptions { search: false, scale_hint: Some(p.shrink), ..Default::default() }),
+                        "impostor" => (&pairs[(i + 1) % pairs.len()].visible, DenseOptions::default()),
+                        _ => (&p.visible, DenseOptions::default()),
+                    };
+                    match register_dense(&p.thermal, dst, None, &o) {
+                        Ok(r) => (Some(r.homography), true, 0, r.note),
+                        Err(f) => (f.partial.as_ref().map(|r| r.homography), false, 0, format!("FAILED {}: {}", f.reason, f.partial.map(|r| r.note).unwrap_or_default())),
+                    }
+                }
+            };
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            let mut sc = score(p, mode, est.as_ref(), ok, inl, ms);
+            if mode == "impostor" {
+                // No truth exists: any reported success is a false one.
+                sc.error_px = Some(f64::INFINITY);
+            }
+            println!(
+                "{mode:10} {:5} f={:.2} {:>4}x{:<4} err {:>8.2} ok {} inl {:3} {:6.0} ms  {note}",
+                p.name, p.shrink, p.thermal.width, p.thermal.height,
+                sc.error_px.unwrap_or(f64::NAN), ok, inl, ms
+            );
+            scores.push(sc);
+        }
+        let s = summarise(scores, ErrorUnit::Src, 6.0);
+        println!(
+            "SUMMARY {mode}: pairs {} registered {} correct@1 {:.2} @3 {:.2} @5 {:.2} median {:?} false-success {:.3} median ms {:.0}",
+            s.pairs, s.registered, s.correct_at_1, s.correct_at_3, s.correct_at_5,
+            s.median_error_px.map(|v| (v * 100.0).round() / 100.0), s.false_success_rate, s.median_ms
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,119 @@
+//! How much to trust a dense optimum.
+//!
+//! ρ alone is no measure: its level depends on how much structure the two modalities share, which
+//! varies from scene to scene (0.15 can be a perfect fit on a foggy thermal frame, 0.3 a wrong
+//! fit on a scene of parallel lines). What a true alignment has and a wrong one lacks is a peak:
+//! move the alignment away by a good fraction of the footprint and ρ falls to the level chance
+//! overlap of edges produces, while a wrong optimum usually sits on that level already.
+//!
+//! The null: ρ at the optimum moved by 8 directions × {10%, 20%} of the footprint's long side
+//! (dst px), plus scalings by 0.85 and 1.15 about the footprint's centre: 18 alignments, all at
+//! the finest level. The confidence is
+//!
+//! ```text
+//! confidence = (ρ* − mean(null)) / max(std(null), 0.02)
+//! ```
+//!
+//! a z-score with a floor on the spread (a handful of samples can have an accidentally tiny one).
+use super::refine::LevelPair;
+use super::{local_scale, DenseOptions};
+use crate::geometry::Homography;
+use crate::image::Gray8;
+
+/// The documented threshold (see `docs/CROSSMODAL.md` for how it was chosen).
+pub const DEFAULT_MIN_CONFIDENCE: f64 = 4.0;
+
+const STD_FLOOR: f64 = 0.02;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Judged {
+    pub confidence: f64,
+    pub similarity: f64,
+    pub null_mean: f64,
+    pub null_std: f64,
+    pub null_max: f64,
+}
+
+/// The null alignments around `h` (see the module doc).
+pub fn null_alignments(src: &Gray8, h: &Homography) -> Vec<Homography> {
+    let c = ((src.width - 1) as f64 / 2.0, (src.height - 1) as f64 / 2.0);
+    let s = local_scale(h, c).unwrap_or(1.0);
+    let foot = s * src.width.max(src.height) as f64;
+    let w = h[(2, 0)] * c.0 + h[(2, 1)] * c.1 + h[(2, 2)];
+    let hc = (
+        (h[(0, 0)] * c.0 + h[(0, 1)] * c.1 + h[(0, 2)]) / w,
+        (h[(1, 0)] * c.0 + h[(1, 1)] * c.1 + h[(1, 2)]) / w,
+    );
+    let mut out = Vec::with_capacity(18);
+    for frac in [0.1, 0.2] {
+        for k in 0..8 {
+            let a = k as f64 * std::f64::consts::FRAC_PI_4;
+            let t = Homography::new(
+                1.0,
+                0.0,
+                frac * foot * a.cos(),
+                0.0,
+                1.0,
+                frac * foot * a.sin(),
+                0.0,
+                0.0,
+                1.0,
+            );
+            out.push(t * h);
+        }
+    }
+    for k in [0.85, 1.15] {
+        let sc = Homography::new(k, 0.0, hc.0 * (1.0 - k), 0.0, k, hc.1 * (1.0 - k), 0.0, 0.0, 1.0);
+        out.push(sc * h);
+    }
+    out
+}
+
+/// Judges `h` at source long side `side`. Null alignments that cannot be evaluated or leave too
+/// little overlap are skipped; with fewer than 4 left the confidence is 0 (not enough evidence).
+pub fn judge(
+    src: &Gray8,
+    dst: &Gray8,
+    h: &Homography,
+    side: usize,
+    opts: &DenseOptions,
+) -> Judged {
+    let lp = LevelPair::new(src, dst, h, side, opts);
+    let unit = super::terms::Photometric {
+        gain: 1.0,
+        bias: [0.0; 2],
+    };
+    let rho = |h: &Homography, need: f64| -> Option<f64> {
+        let p = lp.to_params(h)?;
+        let s = lp.sums(&p, &unit, false);
+        (s.n >= need && s.n > 0.0).then(|| s.similarity())
+    };
+    let similarity = rho(h, 0.0).unwrap_or(0.0);
+    // Shifted alignments overlap less; a quarter of the source is still a fair sample.
+    let need = 0.25 * lp.src_pixels();
+    let null: Vec<f64> = null_alignments(src, h)
+        .iter()
+        .filter_map(|a| rho(a, need))
+        .collect();
+    if null.len() < 4 {
+        return Judged {
+            confidence: 0.0,
+            similarity,
+            null_mean: 0.0,
+            null_std: 0.0,
+            null_max: 0.0,
+        };
+    }
+    let n = null.len() as f64;
+    let mean = null.iter().sum::<f64>() / n;
+    let std = (null.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let max = null.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    let confidence = (similarity - mean) / std.max(STD_FLOOR);
+    Judged {
+        confidence: if confidence.is_finite() { confidence } else { 0.0 },
+        similarity,
+        null_mean: mean,
+        null_std: std,
+        null_max: max,
+    }
+}

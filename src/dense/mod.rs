@@ -1,0 +1,505 @@
+//! Dense, descriptor-free registration across modalities (thermal onto visible).
+//!
+//! Binary descriptors compare intensities, and thermal and visible intensities are unrelated, so
+//! the feature path finds no consensus on cross-modal pairs. This module instead maximises the
+//! correlation ρ of two contrast-sign-invariant orientation fields (`field.rs`, `terms.rs`) over
+//! the 8 parameters of the homography:
+//!
+//! 1. **Start**: the caller's initial H (feature estimate, calibration prior), or — with nothing
+//!    to go on — a brute-force search over scale (optionally around a known ratio), a few small
+//!    rotations and every translation at a coarse level (`search.rs`); the best few distinct
+//!    peaks are refined and the best refined one wins.
+//! 2. **Refine**, coarse to fine (`refine.rs`): at each pyramid level, Levenberg–Marquardt on the
+//!    residual `a·d(Hp) + b − s(p)` (gain a, bias b: the correlation's free parameters), a step
+//!    being kept only when it raises ρ. The destination image is resampled to the source's pixel
+//!    density at the current scale so both fields see edges at the same scale.
+//! 3. **Judge** (`confidence.rs`): ρ at the optimum against ρ at alignments moved away from it by
+//!    a fraction of the footprint. A true alignment stands out of that null; a wrong local
+//!    optimum of generic structure does not. Below [`DenseOptions::min_confidence`] the result is
+//!    a failure, returned as [`DenseFailure`] with the partial result.
+//!
+//! Conventions: `src` is the thermal image, `dst` the visible one; H maps src pixels to dst
+//! pixels, pixel centres at integer coordinates, top-left centre (0, 0).
+pub mod confidence;
+pub mod field;
+pub mod refine;
+pub mod search;
+pub mod terms;
+
+pub use field::structure_image;
+
+use crate::features::pyramid::{working_image, LevelMap};
+use crate::geometry::{normalize_homography, Homography};
+use crate::image::Gray8;
+use std::time::Instant;
+
+/// Options of [`register_dense`]. The defaults are what `docs/CROSSMODAL.md` measured.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct DenseOptions {
+    /// Pyramid levels refined, coarse to fine (each twice the size of the previous).
+    pub levels: usize,
+    /// Long side of the source at the finest level (capped at the source's own size).
+    pub finest_side: usize,
+    /// Iteration cap per level.
+    pub max_iterations: usize,
+    /// Known scale ratio, dst px per src px (e.g. from focal lengths and pixel pitches).
+    pub scale_hint: Option<f64>,
+    /// Without an initial H: search globally (true), or start from the centred scaling by
+    /// `scale_hint` (or by the ratio of the images' long sides) (false).
+    pub search: bool,
+    /// Long side of the source at the search level.
+    pub search_side: usize,
+    /// Scale range searched without a hint, as factors of dst_long / src_long.
+    pub search_scale_range: (f64, f64),
+    /// Relative half-width of the scale band searched around `scale_hint`.
+    pub hint_tolerance: f64,
+    /// Rotations tried by the search, degrees.
+    pub search_rotations_deg: Vec<f64>,
+    /// Distinct search peaks that are refined.
+    pub search_candidates: usize,
+    /// Gaussian σ of the fields, in level pixels.
+    pub sigma: f32,
+    /// ε of the soft normalisation as a multiple of the image's RMS gradient.
+    pub eps_factor: f32,
+    /// Minimum share of source pixels that must land inside the destination.
+    pub min_overlap: f64,
+    /// Below this confidence the registration is a failure (see `confidence.rs`).
+    pub min_confidence: f64,
+}
+
+impl Default for DenseOptions {
+    fn default() -> Self {
+        DenseOptions {
+            levels: 3,
+            finest_side: 256,
+            max_iterations: 30,
+            scale_hint: None,
+            search: true,
+            search_side: 40,
+            search_scale_range: (0.45, 1.2),
+            hint_tolerance: 0.1,
+            search_rotations_deg: vec![-3.0, 0.0, 3.0],
+            search_candidates: 4,
+            sigma: 1.0,
+            eps_factor: 1.0,
+            min_overlap: 0.5,
+            min_confidence: confidence::DEFAULT_MIN_CONFIDENCE,
+        }
+    }
+}
+
+/// A dense registration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DenseResult {
+    /// src px → dst px, h33 = 1.
+    pub homography: Homography,
+    /// ρ at the optimum, finest level.
+    pub similarity: f64,
+    /// ρ of the starting H (the initial H, or the best search peak), finest level.
+    pub initial_similarity: f64,
+    /// See `confidence.rs`; compared with [`DenseOptions::min_confidence`].
+    pub confidence: f64,
+    /// Iterations summed over levels (of the winning candidate).
+    pub iterations: usize,
+    /// The finest level stopped on a small step rather than the iteration cap.
+    pub converged: bool,
+    /// How it was started and what was measured, for the report.
+    pub note: String,
+    pub ms: f64,
+}
+
+/// Why a dense registration is not a success.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum FailureKind {
+    /// Bad arguments (empty or tiny images, non-finite or singular initial H, bad options).
+    InvalidInput,
+    /// Nothing usable: no structure, no overlap.
+    NoAlignment,
+    /// An optimum was found, but it does not stand out of the null: it must not be trusted.
+    LowConfidence,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct DenseFailure {
+    pub kind: FailureKind,
+    pub reason: String,
+    /// What was found, when something was (for the report; never to be used as a registration).
+    pub partial: Option<DenseResult>,
+}
+
+impl std::fmt::Display for DenseFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.reason)
+    }
+}
+
+impl From<DenseFailure> for crate::Error {
+    fn from(e: DenseFailure) -> Self {
+        match e.kind {
+            FailureKind::InvalidInput => crate::Error::InvalidInput(e.reason),
+            _ => crate::Error::RegistrationFailed(e.reason),
+        }
+    }
+}
+
+fn fail(kind: FailureKind, reason: impl Into<String>) -> DenseFailure {
+    DenseFailure {
+        kind,
+        reason: reason.into(),
+        partial: None,
+    }
+}
+
+/// Smallest source or destination side the method accepts: below it no level has room for a
+/// smoothed gradient.
+pub const MIN_SIDE: usize = 8;
+
+/// Level pixels → original pixels as a matrix.
+pub(crate) fn map_matrix(m: &LevelMap) -> Homography {
+    Homography::new(m.sx, 0.0, m.ox, 0.0, m.sy, m.oy, 0.0, 0.0, 1.0)
+}
+
+/// The local scale of H at `p` (dst px per src px): sqrt |det| of its Jacobian there.
+pub(crate) fn local_scale(h: &Homography, p: (f64, f64)) -> Option<f64> {
+    let (x, y) = p;
+    let w = h[(2, 0)] * x + h[(2, 1)] * y + h[(2, 2)];
+    if !(w.abs() > 1e-12) {
+        return None;
+    }
+    let u = (h[(0, 0)] * x + h[(0, 1)] * y + h[(0, 2)]) / w;
+    let v = (h[(1, 0)] * x + h[(1, 1)] * y + h[(1, 2)]) / w;
+    let a = (h[(0, 0)] - u * h[(2, 0)]) / w;
+    let b = (h[(0, 1)] - u * h[(2, 1)]) / w;
+    let c = (h[(1, 0)] - v * h[(2, 0)]) / w;
+    let d = (h[(1, 1)] - v * h[(2, 1)]) / w;
+    let s = (a * d - b * c).abs().sqrt();
+    (s.is_finite() && s > 0.0).then_some(s)
+}
+
+/// A source level of the given long side with its field.
+pub(crate) struct SrcLevel {
+    pub map: LevelMap,
+    pub field: field::Field,
+}
+
+pub(crate) fn src_level(src: &Gray8, side: usize, opts: &DenseOptions) -> SrcLevel {
+    let (img, map) = working_image(src, side);
+    SrcLevel {
+        map,
+        field: field::orientation_field(&img, opts.sigma, opts.eps_factor),
+    }
+}
+
+/// A destination level at the source level's pixel density for scale `s` (dst px per src px).
+pub(crate) struct DstLevel {
+    pub map: LevelMap,
+    pub field: field::DstField,
+}
+
+pub(crate) fn dst_level(dst: &Gray8, src_map: &LevelMap, s: f64, opts: &DenseOptions) -> DstLevel {
+    let long = dst.width.max(dst.height);
+    // One src level px spans src_map.sx src px = src_map.sx·s dst px; make it one dst level px.
+    let side = (long as f64 / (src_map.sx * s)).round();
+    let side = if side.is_finite() {
+        (side as usize).clamp(MIN_SIDE.min(long), long)
+    } else {
+        long
+    };
+    let (img, map) = working_image(dst, side);
+    DstLevel {
+        map,
+        field: field::dst_field(&img, opts.sigma, opts.eps_factor),
+    }
+}
+
+fn validate(
+    src: &Gray8,
+    dst: &Gray8,
+    init: Option<&Homography>,
+    opts: &DenseOptions,
+) -> Result<Option<Homography>, DenseFailure> {
+    for (name, img) in [("source", src), ("destination", dst)] {
+        if img.width < MIN_SIDE || img.height < MIN_SIDE || img.data.len() != img.width * img.height
+        {
+            return Err(fail(
+                FailureKind::InvalidInput,
+                format!(
+                    "{name} image is {}×{}; dense registration needs at least {MIN_SIDE}×{MIN_SIDE}",
+                    img.width, img.height
+                ),
+            ));
+        }
+    }
+    if opts.levels == 0 || opts.finest_side < MIN_SIDE || opts.search_side < MIN_SIDE {
+        return Err(fail(
+            FailureKind::InvalidInput,
+            "dense options: levels must be >= 1 and sides >= 8",
+        ));
+    }
+    if let Some(s) = opts.scale_hint {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(fail(
+                FailureKind::InvalidInput,
+                format!("scale hint {s} is not a positive number"),
+            ));
+        }
+    }
+    let (lo, hi) = opts.search_scale_range;
+    if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi >= lo) {
+        return Err(fail(FailureKind::InvalidInput, "bad search scale range"));
+    }
+    match init {
+        None => Ok(None),
+        Some(h) => {
+            let n = normalize_homography(h)
+                .filter(|n| n.determinant().abs() > 1e-12)
+                .ok_or_else(|| {
+                    fail(
+                        FailureKind::InvalidInput,
+                        "initial homography is non-finite or singular",
+                    )
+                })?;
+            let c = ((src.width - 1) as f64 / 2.0, (src.height - 1) as f64 / 2.0);
+            if local_scale(&n, c).is_none() {
+                return Err(fail(
+                    FailureKind::InvalidInput,
+                    "initial homography maps the source centre to infinity",
+                ));
+            }
+            Ok(Some(n))
+        }
+    }
+}
+
+/// The centred scaling by `s`: source centre onto destination centre.
+pub fn centred_scaling(src: (usize, usize), dst: (usize, usize), s: f64) -> Homography {
+    let (cs, cd) = (
+        ((src.0 as f64 - 1.0) / 2.0, (src.1 as f64 - 1.0) / 2.0),
+        ((dst.0 as f64 - 1.0) / 2.0, (dst.1 as f64 - 1.0) / 2.0),
+    );
+    Homography::new(s, 0.0, cd.0 - s * cs.0, 0.0, s, cd.1 - s * cs.1, 0.0, 0.0, 1.0)
+}
+
+/// Source long side at each refinement level, coarse to fine, without repeats.
+fn level_sides(src: &Gray8, opts: &DenseOptions) -> Vec<usize> {
+    let finest = opts.finest_side.min(src.width.max(src.height));
+    let mut sides: Vec<usize> = (0..opts.levels)
+        .rev()
+        .map(|l| (finest >> l).max(MIN_SIDE * 2).min(finest))
+        .collect();
+    sides.dedup();
+    sides
+}
+
+/// Registers `src` (thermal) onto `dst` (visible). See the module documentation.
+///
+/// `init`: a starting H (src px → dst px). Without it, `opts.search` picks a global search or
+/// the centred scaling by the scale hint. Errors: [`FailureKind::InvalidInput`] for bad
+/// arguments; [`FailureKind::NoAlignment`] or [`FailureKind::LowConfidence`] when no trustworthy
+/// H was found (the partial result says what was).
+pub fn register_dense(
+    src: &Gray8,
+    dst: &Gray8,
+    init: Option<&Homography>,
+    opts: &DenseOptions,
+) -> Result<DenseResult, DenseFailure> {
+    let t0 = Instant::now();
+    let init = validate(src, dst, init, opts)?;
+    let sides = level_sides(src, opts);
+    let (starts, how) = match init {
+        Some(h) => (vec![h], "initial H".to_string()),
+        None if opts.search => {
+            let peaks = search::global_search(src, dst, opts);
+            if peaks.is_empty() {
+                return Err(fail(
+                    FailureKind::NoAlignment,
+                    "global search found no alignment with enough overlap and structure",
+                ));
+            }
+            let n = peaks.len();
+            (
+                peaks.into_iter().map(|p| p.homography).collect(),
+                format!("global search ({n} peaks)"),
+            )
+        }
+        None => {
+            let s = opts.scale_hint.unwrap_or(
+                dst.width.max(dst.height) as f64 / src.width.max(src.height) as f64,
+            );
+            (
+                vec![centred_scaling(
+                    (src.width, src.height),
+                    (dst.width, dst.height),
+                    s,
+                )],
+                format!("centred scaling by {s:.3}"),
+            )
+        }
+    };
+
+    // Every start goes through the coarse levels; only the best reaches the finest one, which is
+    // where most of the time would go.
+    let (coarse, finest) = sides.split_at(sides.len() - 1);
+    let mut best: Option<(refine::Refined, Homography, usize)> = None;
+    for start in &starts {
+        let mut h = *start;
+        let mut iters = 0;
+        let mut last = None;
+        for &side in coarse {
+            let r = refine::refine_level(src, dst, &h, side, opts);
+            iters += r.iterations;
+            h = r.homography;
+            last = Some(r);
+        }
+        let score = last.as_ref().map_or(f64::NEG_INFINITY, |r| r.similarity);
+        let better = match &best {
+            None => true,
+            Some((b, _, _)) => score > b.similarity,
+        };
+        if better {
+            let r = last.unwrap_or(refine::Refined {
+                homography: h,
+                similarity: f64::NEG_INFINITY,
+                initial_similarity: f64::NEG_INFINITY,
+                iterations: 0,
+                converged: false,
+                overlap: 0.0,
+            });
+            best = Some((r, *start, iters));
+        }
+    }
+    let Some((coarse_best, start, mut iterations)) = best else {
+        return Err(fail(FailureKind::NoAlignment, "no start to refine"));
+    };
+    let fine = refine::refine_level(src, dst, &coarse_best.homography, finest[0], opts);
+    iterations += fine.iterations;
+    let initial_similarity = refine::similarity_at(src, dst, &start, finest[0], opts);
+    let judged = confidence::judge(src, dst, &fine.homography, finest[0], opts);
+
+    let result = DenseResult {
+        homography: fine.homography,
+        similarity: fine.similarity,
+        initial_similarity,
+        confidence: judged.confidence,
+        iterations,
+        converged: fine.converged,
+        note: format!(
+            "dense: from {how}; ρ {:.3} → {:.3}; overlap {:.0}%; null ρ mean {:.3} max {:.3}; \
+             confidence {:.2} (threshold {:.2})",
+            initial_similarity,
+            fine.similarity,
+            100.0 * fine.overlap,
+            judged.null_mean,
+            judged.null_max,
+            judged.confidence,
+            opts.min_confidence
+        ),
+        ms: t0.elapsed().as_secs_f64() * 1e3,
+    };
+    if fine.overlap < opts.min_overlap {
+        return Err(DenseFailure {
+            kind: FailureKind::NoAlignment,
+            reason: format!(
+                "only {:.0}% of the source lands in the destination",
+                100.0 * fine.overlap
+            ),
+            partial: Some(result),
+        });
+    }
+    if !(judged.confidence >= opts.min_confidence) {
+        return Err(DenseFailure {
+            kind: FailureKind::LowConfidence,
+            reason: format!(
+                "dense optimum does not stand out (confidence {:.2} < {:.2})",
+                judged.confidence, opts.min_confidence
+            ),
+            partial: Some(result),
+        });
+    }
+    Ok(result)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scene(w: usize, h: usize, seed: u64) -> Gray8 {
+        let mut rng = crate::rng::SplitMix64::new(seed);
+        let mut img = Gray8::new(w, h);
+        // A few random rectangles: edges at several orientations after warping.
+        for v in img.data.iter_mut() {
+            *v = 90;
+        }
+        for _ in 0..25 {
+            let (x0, y0) = (rng.below(w), rng.below(h));
+            let (rw, rh) = (4 + rng.below(w / 3), 4 + rng.below(h / 3));
+            let val = rng.below(256) as u8;
+            for y in y0..(y0 + rh).min(h) {
+                for x in x0..(x0 + rw).min(w) {
+                    img.data[y * w + x] = val;
+                }
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn bad_inputs_are_errors_not_panics() {
+        let ok = scene(64, 48, 1);
+        let tiny = Gray8::new(3, 5);
+        let o = DenseOptions::default();
+        assert_eq!(
+            register_dense(&tiny, &ok, None, &o).unwrap_err().kind,
+            FailureKind::InvalidInput
+        );
+        assert_eq!(
+            register_dense(&ok, &Gray8::new(0, 0), None, &o).unwrap_err().kind,
+            FailureKind::InvalidInput
+        );
+        let nan = Homography::from_element(f64::NAN);
+        assert_eq!(
+            register_dense(&ok, &ok, Some(&nan), &o).unwrap_err().kind,
+            FailureKind::InvalidInput
+        );
+        let zero = Homography::zeros();
+        assert!(register_dense(&ok, &ok, Some(&zero), &o).is_err());
+        let bad_hint = DenseOptions {
+            scale_hint: Some(f64::NAN),
+            ..o.clone()
+        };
+        assert!(register_dense(&ok, &ok, None, &bad_hint).is_err());
+    }
+
+    #[test]
+    fn flat_images_fail_without_panicking() {
+        let flat = Gray8::from_vec(64, 48, vec![100; 64 * 48]);
+        let r = register_dense(&flat, &flat, None, &DenseOptions::default());
+        assert!(r.is_err());
+        let r = register_dense(
+            &flat,
+            &flat,
+            Some(&Homography::identity()),
+            &DenseOptions::default(),
+        );
+        assert!(r.is_err());
+    }
+
+    #[test]
+    fn recovers_a_small_shift_from_identity() {
+        let big = scene(120, 90, 7);
+        // src = big moved by (3, -2): src(p) = big(p + t), so H maps src p to p + t.
+        let (w, h) = (100, 70);
+        let mut src = Gray8::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                src.data[y * w + x] = big.get(x + 13, y + 8);
+            }
+        }
+        let init = Homography::new(1.0, 0.0, 10.0, 0.0, 1.0, 10.0, 0.0, 0.0, 1.0);
+        let r = register_dense(&src, &big, Some(&init), &DenseOptions::default()).unwrap();
+        let truth = Homography::new(1.0, 0.0, 13.0, 0.0, 1.0, 8.0, 0.0, 0.0, 1.0);
+        let e = crate::eval::corner_error(&r.homography, &truth, (w, h), crate::eval::ErrorUnit::Src);
+        assert!(e < 0.5, "error {e}: {}", r.note);
+        assert!(r.similarity > r.initial_similarity);
+    }
+}

@@ -1,0 +1,247 @@
+//! One pyramid level of the dense refinement: Levenberg–Marquardt on the 8 homography entries
+//! plus the correlation's gain and bias, in normalised coordinates.
+//!
+//! Why not `geometry::lm::solve`: its `Problem` trait wants a residual vector and a Jacobian
+//! matrix, i.e. 2 × (level pixels) rows materialised per iteration; here the per-pixel pass
+//! (`terms.rs`) reduces straight into JᵀJ and Jᵀr, which is also the shape a GPU pass produces.
+//! The damping rule is the same (λ down on success, up on failure).
+use super::terms::{similarity_terms, Frame, Photometric, Sums, NP};
+use super::{dst_level, local_scale, map_matrix, src_level, DenseOptions, DstLevel, SrcLevel};
+use crate::geometry::{normalize_homography, Homography};
+use crate::image::Gray8;
+use nalgebra::{SMatrix, SVector};
+
+/// Result of refining at one level (H in original pixels).
+#[derive(Clone, Debug)]
+pub struct Refined {
+    pub homography: Homography,
+    pub similarity: f64,
+    pub initial_similarity: f64,
+    pub iterations: usize,
+    pub converged: bool,
+    /// Share of source level pixels that land inside the destination.
+    pub overlap: f64,
+}
+
+/// A source/destination level pair and the coordinate changes between original pixels, level
+/// pixels and the normalised coordinates the parameters live in.
+pub(crate) struct LevelPair {
+    pub src: SrcLevel,
+    pub dst: DstLevel,
+    pub frame: Frame,
+    /// src level px → src px, dst level px → dst px.
+    ds: Homography,
+    dd: Homography,
+    /// src level px → normalised, dst level px → normalised.
+    ns: Homography,
+    nd: Homography,
+}
+
+fn normaliser(w: usize, h: usize) -> ([f32; 2], f32, Homography) {
+    let c = [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
+    let r = 0.5 * w.max(h) as f64;
+    let n = Homography::new(1.0 / r, 0.0, -c[0] / r, 0.0, 1.0 / r, -c[1] / r, 0.0, 0.0, 1.0);
+    ([c[0] as f32, c[1] as f32], r as f32, n)
+}
+
+impl LevelPair {
+    /// Levels for refining `h` at source long side `side`: the destination is resampled to the
+    /// source level's density at the scale of `h` at the source centre.
+    pub fn new(src: &Gray8, dst: &Gray8, h: &Homography, side: usize, opts: &DenseOptions) -> Self {
+        let centre = ((src.width - 1) as f64 / 2.0, (src.height - 1) as f64 / 2.0);
+        let fallback = dst.width.max(dst.height) as f64 / src.width.max(src.height) as f64;
+        let s = local_scale(h, centre).unwrap_or(fallback);
+        let sl = src_level(src, side, opts);
+        Self::with_src(sl, dst, s, opts)
+    }
+
+    pub fn with_src(sl: SrcLevel, dst: &Gray8, s: f64, opts: &DenseOptions) -> Self {
+        let dl = dst_level(dst, &sl.map, s, opts);
+        let (cs, rs, ns) = normaliser(sl.field.width, sl.field.height);
+        let (cd, rd, nd) = normaliser(dl.field.width, dl.field.height);
+        LevelPair {
+            ds: map_matrix(&sl.map),
+            dd: map_matrix(&dl.map),
+            frame: Frame {
+                src_c: cs,
+                src_r: rs,
+                dst_c: cd,
+                dst_r: rd,
+            },
+            src: sl,
+            dst: dl,
+            ns,
+            nd,
+        }
+    }
+
+    /// H (original px) → normalised parameters, m8 = 1; None if not representable.
+    pub fn to_params(&self, h: &Homography) -> Option<[f64; 9]> {
+        let dd_inv = self.dd.try_inverse()?;
+        let ns_inv = self.ns.try_inverse()?;
+        let m = normalize_homography(&(self.nd * dd_inv * h * self.ds * ns_inv))?;
+        if m[(2, 2)] <= 0.0 || (m[(2, 2)] - 1.0).abs() > 1e-9 {
+            return None;
+        }
+        let mut out = [0.0; 9];
+        for (i, v) in out.iter_mut().enumerate() {
+            *v = m[(i / 3, i % 3)];
+        }
+        Some(out)
+    }
+
+    pub fn to_homography(&self, p: &[f64; 9]) -> Option<Homography> {
+        let m = Homography::from_row_slice(p);
+        let nd_inv = self.nd.try_inverse()?;
+        let ds_inv = self.ds.try_inverse()?;
+        normalize_homography(&(self.dd * nd_inv * m * self.ns * ds_inv))
+    }
+
+    pub fn sums(&self, p: &[f64; 9], photo: &Photometric, jacobian: bool) -> Sums {
+        let m: [f32; 9] = std::array::from_fn(|i| p[i] as f32);
+        similarity_terms(&self.src.field, &self.dst.field, &m, &self.frame, photo, jacobian)
+    }
+
+    pub fn src_pixels(&self) -> f64 {
+        (self.src.field.width * self.src.field.height) as f64
+    }
+
+    /// Largest displacement, in dst level pixels, of the source level's corners between two
+    /// parameter vectors (∞ when either maps a corner to infinity).
+    fn corner_shift(&self, a: &[f64; 9], b: &[f64; 9]) -> f64 {
+        let (w, h) = (self.src.field.width as f64, self.src.field.height as f64);
+        let r = self.frame.src_r as f64;
+        let c = (self.frame.src_c[0] as f64, self.frame.src_c[1] as f64);
+        let mut worst: f64 = 0.0;
+        for (x, y) in [(0.0, 0.0), (w - 1.0, 0.0), (w - 1.0, h - 1.0), (0.0, h - 1.0)] {
+            let (px, py) = ((x - c.0) / r, (y - c.1) / r);
+            let map = |m: &[f64; 9]| {
+                let wz = m[6] * px + m[7] * py + m[8];
+                ((m[0] * px + m[1] * py + m[2]) / wz, (m[3] * px + m[4] * py + m[5]) / wz)
+            };
+            let (qa, qb) = (map(a), map(b));
+            let d = ((qa.0 - qb.0).powi(2) + (qa.1 - qb.1).powi(2)).sqrt();
+            worst = worst.max(if d.is_finite() { d } else { f64::INFINITY });
+        }
+        worst * self.frame.dst_r as f64
+    }
+}
+
+const UNIT: Photometric = Photometric {
+    gain: 1.0,
+    bias: [0.0; 2],
+};
+
+/// ρ of `h` at source long side `side` (0 when `h` cannot be evaluated).
+pub fn similarity_at(
+    src: &Gray8,
+    dst: &Gray8,
+    h: &Homography,
+    side: usize,
+    opts: &DenseOptions,
+) -> f64 {
+    let lp = LevelPair::new(src, dst, h, side, opts);
+    lp.to_params(h)
+        .map_or(0.0, |p| lp.sums(&p, &UNIT, false).similarity())
+}
+
+/// Stop when no corner moves by more than this many level pixels.
+const STEP_TOL_PX: f64 = 0.01;
+
+/// Refines `h` at one level. Never returns a worse ρ than the start's (steps are only kept when
+/// they raise it).
+pub fn refine_level(
+    src: &Gray8,
+    dst: &Gray8,
+    h: &Homography,
+    side: usize,
+    opts: &DenseOptions,
+) -> Refined {
+    let lp = LevelPair::new(src, dst, h, side, opts);
+    let total = lp.src_pixels().max(1.0);
+    let Some(mut p) = lp.to_params(h) else {
+        return Refined {
+            homography: *h,
+            similarity: 0.0,
+            initial_similarity: 0.0,
+            iterations: 0,
+            converged: false,
+            overlap: 0.0,
+        };
+    };
+    let probe = lp.sums(&p, &UNIT, false);
+    let initial = probe.similarity();
+    let mut photo = probe.best_photometric();
+    let mut cur = lp.sums(&p, &photo, true);
+    let mut rho = cur.similarity();
+    let mut lambda = 1e-3;
+    let (mut iterations, mut converged) = (0, false);
+    while iterations < opts.max_iterations && cur.n >= 16.0 {
+        iterations += 1;
+        let mut a = SMatrix::<f64, NP, NP>::zeros();
+        let mut g = SVector::<f64, NP>::zeros();
+        for i in 0..NP {
+            for j in 0..NP {
+                a[(i, j)] = cur.jtj_at(i, j);
+            }
+            g[i] = cur.jtr[i];
+        }
+        let mut accepted = false;
+        while lambda < 1e8 {
+            let mut damped = a;
+            for i in 0..NP {
+                damped[(i, i)] += lambda * a[(i, i)].max(1e-9);
+            }
+            let Some(chol) = damped.cholesky() else {
+                lambda *= 10.0;
+                continue;
+            };
+            let delta = chol.solve(&(-g));
+            if !delta.iter().all(|v| v.is_finite()) {
+                lambda *= 10.0;
+                continue;
+            }
+            let mut trial = p;
+            for k in 0..8 {
+                trial[k] += delta[k];
+            }
+            let tphoto = Photometric {
+                gain: photo.gain + delta[8] as f32,
+                bias: [photo.bias[0] + delta[9] as f32, photo.bias[1] + delta[10] as f32],
+            };
+            let step = lp.corner_shift(&p, &trial);
+            let ts = lp.sums(&trial, &tphoto, true);
+            let trho = ts.similarity();
+            if step.is_finite() && trho > rho && ts.n >= opts.min_overlap * total {
+                p = trial;
+                photo = tphoto;
+                cur = ts;
+                rho = trho;
+                lambda = (lambda / 4.0).max(1e-7);
+                accepted = true;
+                if step < STEP_TOL_PX {
+                    converged = true;
+                }
+                break;
+            }
+            if step < STEP_TOL_PX {
+                // The model's step is already negligible and still does not help: an optimum.
+                converged = true;
+                break;
+            }
+            lambda *= 4.0;
+        }
+        if converged || !accepted {
+            converged = converged || lambda >= 1e8;
+            break;
+        }
+    }
+    Refined {
+        homography: lp.to_homography(&p).unwrap_or(*h),
+        similarity: rho,
+        initial_similarity: initial,
+        iterations,
+        converged,
+        overlap: cur.n / total,
+    }
+}
