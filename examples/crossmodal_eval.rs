@@ -12,7 +12,10 @@ use std::time::Instant;
 
 fn main() -> irfuse::Result<()> {
     let mut args = std::env::args().skip(1);
-    let mut dir = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/ivf/tno"));
+    let mut dir = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/data/ivf/tno"
+    ));
     let mut opts = CrossModalOptions::default();
     let mut dump = None;
     let mut modes = "features,structure,hint,search,searchhint,impostor".to_string();
@@ -30,6 +33,35 @@ fn main() -> irfuse::Result<()> {
     if let Some(d) = dump {
         write_set(&pairs, &d)?;
         println!("wrote {} pairs to {}", pairs.len(), d.display());
+        return Ok(());
+    }
+    if modes == "raw" {
+        for (name, ir, vi) in &reg {
+            let id = irfuse::geometry::Homography::identity();
+            match register_dense(
+                ir,
+                vi,
+                Some(&id),
+                &DenseOptions {
+                    finest_side: 768,
+                    ..Default::default()
+                },
+            ) {
+                Ok(r)
+                | Err(irfuse::dense::DenseFailure {
+                    partial: Some(r), ..
+                }) => {
+                    let e = irfuse::eval::corner_error(
+                        &r.homography,
+                        &id,
+                        (ir.width, ir.height),
+                        ErrorUnit::Src,
+                    );
+                    println!("raw {name} err-vs-identity {e:.2} px  {}", r.note);
+                }
+                Err(f) => println!("raw {name} {}", f.reason),
+            }
+        }
         return Ok(());
     }
     let pipeline = Pipeline::new(BackendChoice::Cpu)?;
@@ -56,15 +88,77 @@ fn main() -> irfuse::Result<()> {
                 }
                 _ => {
                     let (dst, o) = match mode {
-                        "hint" => (&p.visible, DenseOptions { search: false, scale_hint: Some(p.shrink), ..Default::default() }),
-                        "searchhint" => (&p.visible, DenseOptions { scale_hint: Some(p.shrink), ..Default::default() }),
-                        "self" => (&reg[i % reg.len()].1, DenseOptions { search: false, scale_hint: Some(p.shrink), ..Default::default() }),
-                        "impostor" => (&pairs[(i + 1) % pairs.len()].visible, DenseOptions::default()),
+                        "hint" => (
+                            &p.visible,
+                            DenseOptions {
+                                search: false,
+                                scale_hint: Some(p.shrink),
+                                ..Default::default()
+                            },
+                        ),
+                        "searchhint" => (
+                            &p.visible,
+                            DenseOptions {
+                                scale_hint: Some(p.shrink),
+                                ..Default::default()
+                            },
+                        ),
+                        "self" => (
+                            &reg[i % reg.len()].1,
+                            DenseOptions {
+                                search: false,
+                                scale_hint: Some(p.shrink),
+                                ..Default::default()
+                            },
+                        ),
+                        "impostor" => (
+                            &pairs[(i + 12) % pairs.len()].visible,
+                            DenseOptions {
+                                search: false,
+                                scale_hint: Some(p.shrink),
+                                ..Default::default()
+                            },
+                        ),
+                        "impostorsearch" => (
+                            &pairs[(i + 12) % pairs.len()].visible,
+                            DenseOptions::default(),
+                        ),
                         _ => (&p.visible, DenseOptions::default()),
                     };
                     match register_dense(&p.thermal, dst, None, &o) {
-                        Ok(r) => (Some(r.homography), true, 0, r.note),
-                        Err(f) => (f.partial.as_ref().map(|r| r.homography), false, 0, format!("FAILED {}: {}", f.reason, f.partial.map(|r| r.note).unwrap_or_default())),
+                        Ok(r) => {
+                            let rt = irfuse::dense::refine::similarity_at(
+                                &p.thermal, dst, &p.truth, 256, &o,
+                            );
+                            let rf = irfuse::dense::refine::refine_level(
+                                &p.thermal, dst, &p.truth, 256, &o,
+                            );
+                            let ef = irfuse::eval::corner_error(
+                                &rf.homography,
+                                &p.truth,
+                                (p.thermal.width, p.thermal.height),
+                                ErrorUnit::Src,
+                            );
+                            (
+                                Some(r.homography),
+                                true,
+                                0,
+                                format!(
+                                    "rho@truth {rt:.3} refined-from-truth {:.3} err {ef:.2} | {}",
+                                    rf.similarity, r.note
+                                ),
+                            )
+                        }
+                        Err(f) => (
+                            f.partial.as_ref().map(|r| r.homography),
+                            false,
+                            0,
+                            format!(
+                                "FAILED {}: {}",
+                                f.reason,
+                                f.partial.map(|r| r.note).unwrap_or_default()
+                            ),
+                        ),
                     }
                 }
             };
@@ -74,19 +168,34 @@ fn main() -> irfuse::Result<()> {
                 // No truth exists: any reported success is a false one.
                 sc.error_px = Some(f64::INFINITY);
             }
+            sc.dst = format!("{}{}", mode, if p.verified { "" } else { "-unverified" });
             println!(
-                "{mode:10} {:5} f={:.2} {:>4}x{:<4} err {:>8.2} ok {} inl {:3} {:6.0} ms  {note}",
-                p.name, p.shrink, p.thermal.width, p.thermal.height,
-                sc.error_px.unwrap_or(f64::NAN), ok, inl, ms
+                "{mode:10} {:5}{} f={:.2} {:>4}x{:<4} err {:>8.2} ok {} inl {:3} {:6.0} ms  {note}",
+                p.name,
+                if p.verified { ' ' } else { '?' },
+                p.shrink,
+                p.thermal.width,
+                p.thermal.height,
+                sc.error_px.unwrap_or(f64::NAN),
+                ok,
+                inl,
+                ms
             );
             scores.push(sc);
         }
-        let s = summarise(scores, ErrorUnit::Src, 6.0);
-        println!(
-            "SUMMARY {mode}: pairs {} registered {} correct@1 {:.2} @3 {:.2} @5 {:.2} median {:?} false-success {:.3} median ms {:.0}",
+        let verified: Vec<PairScore> = scores
+            .iter()
+            .filter(|s| !s.dst.ends_with("-unverified"))
+            .cloned()
+            .collect();
+        for (label, set) in [("verified", verified), ("all", scores)] {
+            let s = summarise(set, ErrorUnit::Src, 6.0);
+            println!(
+            "SUMMARY {mode} {label}: pairs {} registered {} correct@1 {:.2} @3 {:.2} @5 {:.2} median {:?} false-success {:.3} median ms {:.0}",
             s.pairs, s.registered, s.correct_at_1, s.correct_at_3, s.correct_at_5,
             s.median_error_px.map(|v| (v * 100.0).round() / 100.0), s.false_success_rate, s.median_ms
         );
+        }
     }
     Ok(())
 }

@@ -15,6 +15,58 @@ use crate::rng::SplitMix64;
 use crate::{Error, Result};
 use std::path::Path;
 
+/// The TNO pairs are registered only to a few pixels: at full resolution the best integer shift
+/// of the visible image against the infrared one is (2, 7) px on pair 01, (0, −8) on 22, and so
+/// on — as much as 5 thermal pixels after shrinking, more than the 3 px target. Two independent
+/// criteria were searched over ±15 px at full resolution (`docs/CROSSMODAL.md`, "Truth"):
+/// normalised mutual information of the intensities (32 bins, σ = 1 blur) and the correlation of
+/// the orientation fields (σ = 2). Where they agree within 2 px in x and y the MI shift (listed
+/// here) corrects the truth: infrared pixel x shows what visible pixel x + (dx, dy) shows; the
+/// pair is `verified`. Elsewhere the published registration is kept (shift 0) and the pair is not
+/// verified: its truth may be off by several pixels, so its errors are reported but the accuracy
+/// target is asserted on verified pairs only.
+pub const TNO_SHIFTS: [(&str, f64, f64, bool); 25] = [
+    ("01", 2.0, 7.0, true),
+    ("02", 11.0, 1.0, false),
+    ("03", -1.0, -8.0, false),
+    ("04", 0.0, -4.0, false),
+    ("05", -1.0, 0.0, true),
+    ("06", 9.0, -11.0, false),
+    ("07", 0.0, 0.0, true),
+    ("08", -3.0, 1.0, true),
+    ("09", 1.0, 15.0, false),
+    ("10", 0.0, 2.0, true),
+    ("11", -3.0, -2.0, true),
+    ("12", -2.0, -4.0, true),
+    ("13", -2.0, -9.0, false),
+    ("14", -1.0, 0.0, true),
+    ("15", -3.0, -3.0, true),
+    ("16", 0.0, 1.0, false),
+    ("17", -3.0, 2.0, true),
+    ("18", -4.0, 1.0, true),
+    ("19", 5.0, 3.0, true),
+    ("20", -11.0, -15.0, false),
+    ("21", -1.0, 0.0, true),
+    ("22", 0.0, -8.0, true),
+    ("23", 2.0, 4.0, true),
+    ("24", 6.0, -4.0, true),
+    ("25", 1.0, -1.0, true),
+];
+
+/// The truth correction of a TNO pair: (dx, dy, verified); (0, 0, false) for unknown names.
+pub fn tno_correction(name: &str) -> (f64, f64, bool) {
+    TNO_SHIFTS
+        .iter()
+        .find(|(n, ..)| *n == name)
+        .map_or((0.0, 0.0, false), |&(_, dx, dy, ok)| {
+            if ok {
+                (dx, dy, true)
+            } else {
+                (0.0, 0.0, false)
+            }
+        })
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct CrossModalOptions {
     pub seed: u64,
@@ -49,6 +101,8 @@ pub struct CrossModalPair {
     pub visible: Gray8,
     pub truth: Homography,
     pub shrink: f64,
+    /// Whether the truth was verified (see [`TNO_SHIFTS`]).
+    pub verified: bool,
 }
 
 /// Loads the registered pairs `dir/ir/NN.png`, `dir/vi/NN.png` as gray, sorted by name.
@@ -114,16 +168,20 @@ pub fn make_pair(
     let (ox, oy) = ((sw - tw as f64) / 2.0, (sh - th as f64) / 2.0);
     let c = Homography::new(1.0, 0.0, ox, 0.0, 1.0, oy, 0.0, 0.0, 1.0);
     let a = Homography::new(f, 0.0, 0.5 * f - 0.5, 0.0, f, 0.5 * f - 0.5, 0.0, 0.0, 1.0);
-    let truth = a * c * g;
-    let truth = truth / truth[(2, 2)];
+    let ir_truth = a * c * g;
+    let ir_truth = ir_truth / ir_truth[(2, 2)];
+    let (dx, dy, verified) = tno_correction(name.split('#').next().unwrap_or(name));
+    let shift = Homography::new(1.0, 0.0, dx, 0.0, 1.0, dy, 0.0, 0.0, 1.0);
+    let truth = shift * ir_truth;
     let blurred = crate::dense::field::blur(ir, (0.5 * f) as f32);
     let mut thermal = Gray8::new(tw, th);
     for y in 0..th {
         for x in 0..tw {
             let (xf, yf) = (x as f64, y as f64);
-            let w = truth[(2, 0)] * xf + truth[(2, 1)] * yf + truth[(2, 2)];
-            let u = (truth[(0, 0)] * xf + truth[(0, 1)] * yf + truth[(0, 2)]) / w;
-            let v = (truth[(1, 0)] * xf + truth[(1, 1)] * yf + truth[(1, 2)]) / w;
+            let t = &ir_truth;
+            let w = t[(2, 0)] * xf + t[(2, 1)] * yf + t[(2, 2)];
+            let u = (t[(0, 0)] * xf + t[(0, 1)] * yf + t[(0, 2)]) / w;
+            let v = (t[(1, 0)] * xf + t[(1, 1)] * yf + t[(1, 2)]) / w;
             let val = sample(&blurred, ir.width, ir.height, u, v);
             thermal.data[y * tw + x] = (val + 0.5).floor().clamp(0.0, 255.0) as u8;
         }
@@ -134,11 +192,15 @@ pub fn make_pair(
         visible: vi.clone(),
         truth,
         shrink: f,
+        verified,
     }
 }
 
 /// The whole set: `opts.draws` pairs per registered pair, one seeded stream for all.
-pub fn make_set(registered: &[(String, Gray8, Gray8)], opts: &CrossModalOptions) -> Vec<CrossModalPair> {
+pub fn make_set(
+    registered: &[(String, Gray8, Gray8)],
+    opts: &CrossModalOptions,
+) -> Vec<CrossModalPair> {
     let mut rng = SplitMix64::new(opts.seed);
     let mut out = Vec::new();
     for d in 0..opts.draws.max(1) {
@@ -195,7 +257,11 @@ pub fn score(
     PairScore {
         src: pair.name.clone(),
         dst: method.to_string(),
-        registration: if success { method.to_string() } else { "failed".into() },
+        registration: if success {
+            method.to_string()
+        } else {
+            "failed".into()
+        },
         error_px,
         inliers,
         ms,
@@ -215,8 +281,9 @@ mod tests {
         let p = make_pair("t", &ir, &ir, &CrossModalOptions::default(), &mut rng);
         assert!(p.shrink >= 1.5 && p.shrink <= 3.0);
         let (x, y) = (p.thermal.width / 2, p.thermal.height / 2);
-        let q = crate::geometry::transfer(&p.truth, &crate::geometry::Point::new(x as f64, y as f64))
-            .unwrap();
+        let q =
+            crate::geometry::transfer(&p.truth, &crate::geometry::Point::new(x as f64, y as f64))
+                .unwrap();
         let got = p.thermal.get(x, y) as f64;
         assert!((got - 2.0 * q.x).abs() <= 1.5, "{got} vs {}", 2.0 * q.x);
     }

@@ -21,7 +21,7 @@ use crate::geometry::Homography;
 use crate::image::Gray8;
 
 /// The documented threshold (see `docs/CROSSMODAL.md` for how it was chosen).
-pub const DEFAULT_MIN_CONFIDENCE: f64 = 4.0;
+pub const DEFAULT_MIN_CONFIDENCE: f64 = 6.0;
 
 const STD_FLOOR: f64 = 0.02;
 
@@ -63,7 +63,17 @@ pub fn null_alignments(src: &Gray8, h: &Homography) -> Vec<Homography> {
         }
     }
     for k in [0.85, 1.15] {
-        let sc = Homography::new(k, 0.0, hc.0 * (1.0 - k), 0.0, k, hc.1 * (1.0 - k), 0.0, 0.0, 1.0);
+        let sc = Homography::new(
+            k,
+            0.0,
+            hc.0 * (1.0 - k),
+            0.0,
+            k,
+            hc.1 * (1.0 - k),
+            0.0,
+            0.0,
+            1.0,
+        );
         out.push(sc * h);
     }
     out
@@ -71,13 +81,7 @@ pub fn null_alignments(src: &Gray8, h: &Homography) -> Vec<Homography> {
 
 /// Judges `h` at source long side `side`. Null alignments that cannot be evaluated or leave too
 /// little overlap are skipped; with fewer than 4 left the confidence is 0 (not enough evidence).
-pub fn judge(
-    src: &Gray8,
-    dst: &Gray8,
-    h: &Homography,
-    side: usize,
-    opts: &DenseOptions,
-) -> Judged {
+pub fn judge(src: &Gray8, dst: &Gray8, h: &Homography, side: usize, opts: &DenseOptions) -> Judged {
     let lp = LevelPair::new(src, dst, h, side, opts);
     let unit = super::terms::Photometric {
         gain: 1.0,
@@ -110,7 +114,11 @@ pub fn judge(
     let max = null.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
     let confidence = (similarity - mean) / std.max(STD_FLOOR);
     Judged {
-        confidence: if confidence.is_finite() { confidence } else { 0.0 },
+        confidence: if confidence.is_finite() {
+            confidence
+        } else {
+            0.0
+        },
         similarity,
         null_mean: mean,
         null_std: std,

@@ -248,7 +248,10 @@ mod tests {
     fn contrast_flip_gives_the_same_field() {
         let img = Gray8::from_vec(16, 12, (0..192).map(|i| ((i * 37) % 251) as u8).collect());
         let neg = Gray8::from_vec(16, 12, img.data.iter().map(|&v| 255 - v).collect());
-        let (a, b) = (orientation_field(&img, 1.0, 1.0), orientation_field(&neg, 1.0, 1.0));
+        let (a, b) = (
+            orientation_field(&img, 1.0, 1.0),
+            orientation_field(&neg, 1.0, 1.0),
+        );
         for (x, y) in a.data.iter().zip(&b.data) {
             assert!((x - y).abs() < 1e-5, "{x} vs {y}");
         }
@@ -257,10 +260,15 @@ mod tests {
     #[test]
     fn flat_and_tiny_images_give_zero_fields() {
         let flat = Gray8::from_vec(5, 3, vec![77; 15]);
-        assert!(orientation_field(&flat, 1.0, 1.0).data.iter().all(|&v| v == 0.0));
+        assert!(orientation_field(&flat, 1.0, 1.0)
+            .data
+            .iter()
+            .all(|&v| v == 0.0));
         let one = Gray8::from_vec(1, 1, vec![3]);
         assert_eq!(dst_field(&one, 1.0, 1.0).data, vec![0.0; 6]);
-        assert!(orientation_field(&Gray8::new(0, 4), 1.0, 1.0).data.is_empty());
+        assert!(orientation_field(&Gray8::new(0, 4), 1.0, 1.0)
+            .data
+            .is_empty());
         assert_eq!(structure_image(&flat).data, vec![0; 15]);
         assert!(structure_image(&Gray8::new(0, 0)).data.is_empty());
     }
@@ -268,7 +276,11 @@ mod tests {
     #[test]
     fn vertical_edge_points_along_plus_v0() {
         // gx only: v = (1, 0)·|g|²/(|g|²+ε²), positive first channel, zero second.
-        let img = Gray8::from_vec(8, 4, (0..32).map(|i| if i % 8 < 4 { 10 } else { 200 }).collect());
+        let img = Gray8::from_vec(
+            8,
+            4,
+            (0..32).map(|i| if i % 8 < 4 { 10 } else { 200 }).collect(),
+        );
         let f = orientation_field(&img, 0.0, 1.0);
         let i = 2 * (8 + 3);
         assert!(f.data[i] > 0.5 && f.data[i + 1].abs() < 1e-6);
@@ -276,7 +288,11 @@ mod tests {
 
     #[test]
     fn structure_image_is_polarity_free_and_scaled() {
-        let img = Gray8::from_vec(8, 4, (0..32).map(|i| if i % 8 < 4 { 10 } else { 60 }).collect());
+        let img = Gray8::from_vec(
+            8,
+            4,
+            (0..32).map(|i| if i % 8 < 4 { 10 } else { 60 }).collect(),
+        );
         let neg = Gray8::from_vec(8, 4, img.data.iter().map(|&v| 255 - v).collect());
         let (a, b) = (structure_image(&img), structure_image(&neg));
         assert_eq!(a, b);

@@ -72,10 +72,10 @@ impl Default for DenseOptions {
         DenseOptions {
             levels: 3,
             finest_side: 256,
-            max_iterations: 30,
+            max_iterations: 20,
             scale_hint: None,
             search: true,
-            search_side: 40,
+            search_side: 32,
             search_scale_range: (0.45, 1.2),
             hint_tolerance: 0.1,
             search_rotations_deg: vec![-3.0, 0.0, 3.0],
@@ -277,7 +277,17 @@ pub fn centred_scaling(src: (usize, usize), dst: (usize, usize), s: f64) -> Homo
         ((src.0 as f64 - 1.0) / 2.0, (src.1 as f64 - 1.0) / 2.0),
         ((dst.0 as f64 - 1.0) / 2.0, (dst.1 as f64 - 1.0) / 2.0),
     );
-    Homography::new(s, 0.0, cd.0 - s * cs.0, 0.0, s, cd.1 - s * cs.1, 0.0, 0.0, 1.0)
+    Homography::new(
+        s,
+        0.0,
+        cd.0 - s * cs.0,
+        0.0,
+        s,
+        cd.1 - s * cs.1,
+        0.0,
+        0.0,
+        1.0,
+    )
 }
 
 /// Source long side at each refinement level, coarse to fine, without repeats.
@@ -323,9 +333,9 @@ pub fn register_dense(
             )
         }
         None => {
-            let s = opts.scale_hint.unwrap_or(
-                dst.width.max(dst.height) as f64 / src.width.max(src.height) as f64,
-            );
+            let s = opts
+                .scale_hint
+                .unwrap_or(dst.width.max(dst.height) as f64 / src.width.max(src.height) as f64);
             (
                 vec![centred_scaling(
                     (src.width, src.height),
@@ -453,7 +463,9 @@ mod tests {
             FailureKind::InvalidInput
         );
         assert_eq!(
-            register_dense(&ok, &Gray8::new(0, 0), None, &o).unwrap_err().kind,
+            register_dense(&ok, &Gray8::new(0, 0), None, &o)
+                .unwrap_err()
+                .kind,
             FailureKind::InvalidInput
         );
         let nan = Homography::from_element(f64::NAN);
@@ -498,7 +510,8 @@ mod tests {
         let init = Homography::new(1.0, 0.0, 10.0, 0.0, 1.0, 10.0, 0.0, 0.0, 1.0);
         let r = register_dense(&src, &big, Some(&init), &DenseOptions::default()).unwrap();
         let truth = Homography::new(1.0, 0.0, 13.0, 0.0, 1.0, 8.0, 0.0, 0.0, 1.0);
-        let e = crate::eval::corner_error(&r.homography, &truth, (w, h), crate::eval::ErrorUnit::Src);
+        let e =
+            crate::eval::corner_error(&r.homography, &truth, (w, h), crate::eval::ErrorUnit::Src);
         assert!(e < 0.5, "error {e}: {}", r.note);
         assert!(r.similarity > r.initial_similarity);
     }

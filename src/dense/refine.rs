@@ -40,7 +40,17 @@ pub(crate) struct LevelPair {
 fn normaliser(w: usize, h: usize) -> ([f32; 2], f32, Homography) {
     let c = [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
     let r = 0.5 * w.max(h) as f64;
-    let n = Homography::new(1.0 / r, 0.0, -c[0] / r, 0.0, 1.0 / r, -c[1] / r, 0.0, 0.0, 1.0);
+    let n = Homography::new(
+        1.0 / r,
+        0.0,
+        -c[0] / r,
+        0.0,
+        1.0 / r,
+        -c[1] / r,
+        0.0,
+        0.0,
+        1.0,
+    );
     ([c[0] as f32, c[1] as f32], r as f32, n)
 }
 
@@ -99,7 +109,14 @@ impl LevelPair {
 
     pub fn sums(&self, p: &[f64; 9], photo: &Photometric, jacobian: bool) -> Sums {
         let m: [f32; 9] = std::array::from_fn(|i| p[i] as f32);
-        similarity_terms(&self.src.field, &self.dst.field, &m, &self.frame, photo, jacobian)
+        similarity_terms(
+            &self.src.field,
+            &self.dst.field,
+            &m,
+            &self.frame,
+            photo,
+            jacobian,
+        )
     }
 
     pub fn src_pixels(&self) -> f64 {
@@ -113,11 +130,19 @@ impl LevelPair {
         let r = self.frame.src_r as f64;
         let c = (self.frame.src_c[0] as f64, self.frame.src_c[1] as f64);
         let mut worst: f64 = 0.0;
-        for (x, y) in [(0.0, 0.0), (w - 1.0, 0.0), (w - 1.0, h - 1.0), (0.0, h - 1.0)] {
+        for (x, y) in [
+            (0.0, 0.0),
+            (w - 1.0, 0.0),
+            (w - 1.0, h - 1.0),
+            (0.0, h - 1.0),
+        ] {
             let (px, py) = ((x - c.0) / r, (y - c.1) / r);
             let map = |m: &[f64; 9]| {
                 let wz = m[6] * px + m[7] * py + m[8];
-                ((m[0] * px + m[1] * py + m[2]) / wz, (m[3] * px + m[4] * py + m[5]) / wz)
+                (
+                    (m[0] * px + m[1] * py + m[2]) / wz,
+                    (m[3] * px + m[4] * py + m[5]) / wz,
+                )
             };
             let (qa, qb) = (map(a), map(b));
             let d = ((qa.0 - qb.0).powi(2) + (qa.1 - qb.1).powi(2)).sqrt();
@@ -207,7 +232,10 @@ pub fn refine_level(
             }
             let tphoto = Photometric {
                 gain: photo.gain + delta[8] as f32,
-                bias: [photo.bias[0] + delta[9] as f32, photo.bias[1] + delta[10] as f32],
+                bias: [
+                    photo.bias[0] + delta[9] as f32,
+                    photo.bias[1] + delta[10] as f32,
+                ],
             };
             let step = lp.corner_shift(&p, &trial);
             let ts = lp.sums(&trial, &tphoto, true);

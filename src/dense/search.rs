@@ -27,7 +27,11 @@ pub fn search_scales(src: &Gray8, dst: &Gray8, opts: &DenseOptions) -> Vec<f64> 
         }
         None => {
             let r0 = dst.width.max(dst.height) as f64 / src.width.max(src.height) as f64;
-            (opts.search_scale_range.0 * r0, opts.search_scale_range.1 * r0, 1.07)
+            (
+                opts.search_scale_range.0 * r0,
+                opts.search_scale_range.1 * r0,
+                1.1,
+            )
         }
     };
     let mut out = Vec::new();
@@ -122,7 +126,12 @@ pub fn global_search(src: &Gray8, dst: &Gray8, opts: &DenseOptions) -> Vec<Peak>
         if !(p.similarity > 0.0) {
             break;
         }
-        let centre = |h: &Homography| (h[(0, 0)] * c.0 + h[(0, 1)] * c.1 + h[(0, 2)], h[(1, 0)] * c.0 + h[(1, 1)] * c.1 + h[(1, 2)]);
+        let centre = |h: &Homography| {
+            (
+                h[(0, 0)] * c.0 + h[(0, 1)] * c.1 + h[(0, 2)],
+                h[(1, 0)] * c.0 + h[(1, 1)] * c.1 + h[(1, 2)],
+            )
+        };
         let pc = centre(&p.homography);
         let radius = 0.1 * p.scale * src.width.max(src.height) as f64;
         let distinct = kept.iter().all(|k| {

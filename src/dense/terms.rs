@@ -293,8 +293,9 @@ mod tests {
             (0..w * h)
                 .map(|i| {
                     let (x, y) = ((i % w) as f64, (i / w) as f64);
-                    (128.0 + 60.0 * (x * 0.3).sin() * (y * 0.21).cos() + 40.0 * (x * 0.07 + y * 0.11).sin())
-                        as u8
+                    (128.0
+                        + 60.0 * (x * 0.3).sin() * (y * 0.21).cos()
+                        + 40.0 * (x * 0.07 + y * 0.11).sin()) as u8
                 })
                 .collect(),
         )
@@ -368,6 +369,9 @@ mod tests {
         assert_eq!(sums.n, 0.0);
         assert_eq!(sums.similarity(), 0.0);
         let empty = dst_field(&Gray8::new(0, 0), 1.0, 1.0);
-        assert_eq!(similarity_terms(&s, &empty, &ID, &ident_frame(10, 8), &PH, false).n, 0.0);
+        assert_eq!(
+            similarity_terms(&s, &empty, &ID, &ident_frame(10, 8), &PH, false).n,
+            0.0
+        );
     }
 }
