@@ -156,7 +156,7 @@ fn main() -> irfuse::Result<()> {
                             format!(
                                 "FAILED {}: {}",
                                 f.reason,
-                                f.partial.map(|r| r.note).unwrap_or_default()
+                                f.partial.map(|r| r.note.clone()).unwrap_or_default()
                             ),
                         ),
                     }

@@ -124,7 +124,7 @@ pub struct DenseFailure {
     pub kind: FailureKind,
     pub reason: String,
     /// What was found, when something was (for the report; never to be used as a registration).
-    pub partial: Option<DenseResult>,
+    pub partial: Option<Box<DenseResult>>,
 }
 
 impl std::fmt::Display for DenseFailure {
@@ -163,7 +163,7 @@ pub(crate) fn map_matrix(m: &LevelMap) -> Homography {
 pub(crate) fn local_scale(h: &Homography, p: (f64, f64)) -> Option<f64> {
     let (x, y) = p;
     let w = h[(2, 0)] * x + h[(2, 1)] * y + h[(2, 2)];
-    if !(w.abs() > 1e-12) {
+    if w.is_nan() || w.abs() <= 1e-12 {
         return None;
     }
     let u = (h[(0, 0)] * x + h[(0, 1)] * y + h[(0, 2)]) / w;
@@ -413,17 +413,17 @@ pub fn register_dense(
                 "only {:.0}% of the source lands in the destination",
                 100.0 * fine.overlap
             ),
-            partial: Some(result),
+            partial: Some(Box::new(result)),
         });
     }
-    if !(judged.confidence >= opts.min_confidence) {
+    if judged.confidence.is_nan() || judged.confidence < opts.min_confidence {
         return Err(DenseFailure {
             kind: FailureKind::LowConfidence,
             reason: format!(
                 "dense optimum does not stand out (confidence {:.2} < {:.2})",
                 judged.confidence, opts.min_confidence
             ),
-            partial: Some(result),
+            partial: Some(Box::new(result)),
         });
     }
     Ok(result)

@@ -123,7 +123,7 @@ pub fn global_search(src: &Gray8, dst: &Gray8, opts: &DenseOptions) -> Vec<Peak>
         if kept.len() >= opts.search_candidates.max(1) {
             break;
         }
-        if !(p.similarity > 0.0) {
+        if p.similarity.is_nan() || p.similarity <= 0.0 {
             break;
         }
         let centre = |h: &Homography| {
