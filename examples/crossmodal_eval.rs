@@ -47,10 +47,7 @@ fn main() -> irfuse::Result<()> {
                     ..Default::default()
                 },
             ) {
-                Ok(r)
-                | Err(irfuse::dense::DenseFailure {
-                    partial: Some(r), ..
-                }) => {
+                Ok(r) => {
                     let e = irfuse::eval::corner_error(
                         &r.homography,
                         &id,
