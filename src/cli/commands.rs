@@ -512,7 +512,14 @@ fn bench(a: &BenchArgs) -> Result<i32> {
     let ropts = register_options(&a.method)?;
     let copts = ComposeOptions::default();
     let backends = if a.backend.is_empty() {
-        vec![irfuse::BackendChoice::Cpu]
+        // `auto` resolves to a hardware GPU when there is one.
+        let hw = Pipeline::new(irfuse::BackendChoice::Auto)
+            .is_ok_and(|p| p.backend().kind() == irfuse::BackendKind::Gpu);
+        let mut v = vec![irfuse::BackendChoice::Cpu];
+        if hw {
+            v.push(irfuse::BackendChoice::Gpu);
+        }
+        v
     } else {
         a.backend.clone()
     };
@@ -523,23 +530,36 @@ fn bench(a: &BenchArgs) -> Result<i32> {
             &pipeline, &pairs, a.repeats, &ropts, &copts,
         )?);
     }
-    let stages = [
+    let mut stages: Vec<String> = [
         "detect",
         "describe",
         "match",
         "homography",
         "warp_blend",
         "total",
-    ];
+    ]
+    .map(String::from)
+    .to_vec();
+    // GPU stage timings (timestamp queries) follow, when a backend reported them.
+    for r in &results {
+        for k in r.median_ms.keys() {
+            if k.starts_with("gpu_") && !stages.contains(k) {
+                stages.push(k.clone());
+            }
+        }
+    }
     print!("{:<28}", "stage (median ms)");
     for r in &results {
         print!("{:>16}", r.backend);
     }
     println!();
-    for s in stages {
+    for s in &stages {
         print!("{s:<28}");
         for r in &results {
-            print!("{:>16.2}", r.median_ms.get(s).copied().unwrap_or(f64::NAN));
+            match r.median_ms.get(s) {
+                Some(v) => print!("{v:>16.2}"),
+                None => print!("{:>16}", "-"),
+            }
         }
         println!();
     }
