@@ -165,10 +165,20 @@ impl Pipeline {
                 timings,
             }),
         };
-        let (fs, fd) = match (
-            self.backend.features(src, &opts.detector),
-            self.backend.features(dst, &opts.detector),
-        ) {
+        // On the CPU the two images run side by side: their pyramids are partly sequential, so
+        // one image alone leaves cores idle. A GPU backend takes them in turn (one queue).
+        let both = if self.backend.kind() == crate::BackendKind::Cpu {
+            rayon::join(
+                || self.backend.features(src, &opts.detector),
+                || self.backend.features(dst, &opts.detector),
+            )
+        } else {
+            (
+                self.backend.features(src, &opts.detector),
+                self.backend.features(dst, &opts.detector),
+            )
+        };
+        let (fs, fd) = match both {
             (Ok(a), Ok(b)) => (a, b),
             (Err(e), _) | (_, Err(e)) => return Err(empty(e.to_string(), timings)),
         };
