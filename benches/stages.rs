@@ -47,7 +47,7 @@ fn stages(c: &mut Criterion) {
     });
     let ft = detect_and_describe(&p.thermal, &opts);
     let fr = detect_and_describe(&rgb_gray, &opts);
-    g.bench_function("match_1500x1500", |b| {
+    g.bench_function("match_1000x1000", |b| {
         b.iter(|| {
             irfuse::matching::match_descriptors(
                 black_box(&ft.descriptors),
