@@ -68,6 +68,9 @@ pub struct Timings {
     pub homography: f64,
     pub warp_blend: f64,
     pub total: f64,
+    /// Device time per GPU stage from timestamp queries (GPU backend on adapters that have them).
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty", default)]
+    pub gpu: std::collections::BTreeMap<String, f64>,
 }
 
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]

@@ -94,6 +94,10 @@ fn fuse_writes_composite_and_report() {
     let a = r["overlay"]["alpha"].as_f64().unwrap();
     let b = r["overlay"]["beta"].as_f64().unwrap();
     assert!((a + b - 1.0).abs() < 1e-9 && a > 0.0 && b > 0.0);
+    assert!(
+        r["timings_ms"]["gpu"].is_null(),
+        "the CPU backend has no device timers"
+    );
     for t in [
         "decode",
         "detect",

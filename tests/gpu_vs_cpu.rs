@@ -770,3 +770,59 @@ fn select_takes_any_adapter_for_gpu_and_hardware_only_for_auto() {
         assert_eq!(auto.kind(), want, "auto picked {}", auto.adapter());
     }
 }
+
+#[test]
+fn fuse_report_names_the_adapter_and_gpu_stage_times() {
+    let g = gpu_or_skip!();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let photo = irfuse::io::read::load_rgb(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/photos/tno_vi_14.png"
+    )))
+    .expect("photo");
+    let pair = irfuse::bench::generated_pair(&photo, (320, 256), (640, 360), 5).expect("pair");
+    let (t, c) = (dir.path().join("t.png"), dir.path().join("c.png"));
+    irfuse::io::write::write_gray_atomic(&t, &pair.thermal).expect("write");
+    irfuse::io::write::write_image_atomic(&c, &pair.rgb).expect("write");
+    let rep = dir.path().join("r.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_irfuse"))
+        .arg("fuse")
+        .arg("--thermal")
+        .arg(&t)
+        .arg("--rgb")
+        .arg(&c)
+        .arg("-o")
+        .arg(dir.path().join("out.png"))
+        .arg("--report")
+        .arg(&rep)
+        .args(["--backend", "gpu"])
+        .output()
+        .expect("run irfuse");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&rep).expect("report")).expect("json");
+    assert_eq!(r["backend"]["kind"], "gpu");
+    assert!(!r["backend"]["adapter"].as_str().unwrap_or("").is_empty());
+    if !g.has_timestamps() {
+        assert!(
+            r["timings_ms"]["gpu"].is_null(),
+            "no timers, so no device times"
+        );
+        return;
+    }
+    let gpu = r["timings_ms"]["gpu"]
+        .as_object()
+        .expect("GPU stage timings in the report");
+    for stage in ["fast", "describe", "warp", "blend"] {
+        assert!(
+            gpu.get(stage)
+                .and_then(|v| v.as_f64())
+                .is_some_and(|v| v >= 0.0),
+            "{stage}: {gpu:?}"
+        );
+    }
+}

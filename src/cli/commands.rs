@@ -234,6 +234,9 @@ fn fuse(a: &FuseArgs) -> Result<i32> {
     write::write_image_atomic(&a.output, &composite.image)?;
     report.timings_ms.warp_blend = t.elapsed().as_secs_f64() * 1e3;
     report.overlay = Some(overlay);
+    for (stage, ms) in pipeline.backend().stage_timings() {
+        *report.timings_ms.gpu.entry(stage).or_default() += ms;
+    }
     report.timings_ms.total = t_total.elapsed().as_secs_f64() * 1e3;
     if let Some(r) = &a.report {
         write_report(r, &report)?;
