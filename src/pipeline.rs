@@ -1,7 +1,8 @@
 //! The pipeline of METHOD Block 2: key points on both frames, matching, robust homography, then
 //! warp, palette and weighted overlay. The per-pixel stages run on a [`Backend`].
 use crate::backend::{self, Backend, BackendChoice};
-use crate::compose::{choose_weights, GammaMode, OverlayStats, Palette};
+use crate::compose::{choose_weights, GammaMode, OverlayStats, OverlayWeights, Palette};
+use crate::eval::{corner_error, ErrorUnit};
 use crate::features::{DetectorOptions, Features, Keypoint};
 use crate::geometry::{self, Homography, Point, RansacConfig};
 use crate::image::{Gray8, Rgb8};
@@ -216,9 +217,22 @@ impl Pipeline {
         timings.matching = ms(t);
 
         let t = Instant::now();
-        let mut outcome = estimate(&fs.keypoints, &fd.keypoints, &matches, src, dst, opts);
+        let mut outcome = estimate(
+            &fs.keypoints,
+            &fd.keypoints,
+            &matches,
+            src,
+            dst,
+            opts,
+            dst_scale,
+        );
         if let (Ok(est), Some(prior)) = (&outcome, &opts.prior) {
-            let gap = corner_distance(&est.h, &prior.homography, (src.width, src.height));
+            let gap = corner_error(
+                &est.h,
+                &prior.homography,
+                (src.width, src.height),
+                ErrorUnit::Dst,
+            );
             if gap > opts.prior_tolerance_px * dst_scale {
                 outcome = Err((
                     format!(
@@ -255,10 +269,11 @@ impl Pipeline {
                     reg.note = Some(format!(
                         "features agree with the {} prior to {:.1} px",
                         prior.source,
-                        corner_distance(
+                        corner_error(
                             &reg.homography,
                             &prior.homography,
-                            (src.width, src.height)
+                            (src.width, src.height),
+                            ErrorUnit::Dst
                         )
                     ));
                 }
@@ -297,10 +312,19 @@ impl Pipeline {
         let h_inv = inverse_f32(h)
             .ok_or_else(|| Error::Processing("the homography is not invertible".into()))?;
         let lut = opts.palette.lut();
-        let weights =
-            |s: &OverlayStats| Ok(choose_weights(s, opts.alpha, opts.gamma)?.blend_params());
+        // The backend asks for the weights once its statistics are in; keep them for the report.
+        let chosen: std::cell::Cell<Option<OverlayWeights>> = std::cell::Cell::new(None);
+        let weights = |s: &OverlayStats| {
+            let w = choose_weights(s, opts.alpha, opts.gamma)?;
+            let p = w.blend_params();
+            chosen.set(Some(w));
+            Ok(p)
+        };
         let c = self.backend.compose(thermal, rgb, &h_inv, &lut, &weights)?;
-        let w = choose_weights(&c.stats, opts.alpha, opts.gamma)?;
+        let w = match chosen.into_inner() {
+            Some(w) => w,
+            None => choose_weights(&c.stats, opts.alpha, opts.gamma)?,
+        };
         let rep = OverlayReport {
             alpha: w.alpha,
             beta: w.beta,
@@ -367,6 +391,7 @@ fn estimate(
     src: &Gray8,
     dst: &Gray8,
     opts: &RegisterOptions,
+    dst_scale: f64,
 ) -> std::result::Result<Estimate, EstimateError> {
     if matches.len() < 4 {
         return Err((
@@ -387,8 +412,6 @@ fn estimate(
         .map(|m| Point::new(kd[m.dst].x, kd[m.dst].y))
         .collect();
     // The threshold is set at the working resolution, where key points are located.
-    let dst_scale =
-        (dst.width.max(dst.height) as f64 / opts.detector.max_side.max(1) as f64).max(1.0);
     let cfg = RansacConfig {
         threshold_px: opts.ransac_threshold_px * dst_scale,
         ..opts.ransac.clone()
@@ -449,39 +472,21 @@ fn estimate(
     })
 }
 
-/// Mean distance between the images of `size`'s corners under two homographies.
-pub fn corner_distance(a: &Homography, b: &Homography, size: (usize, usize)) -> f64 {
-    let (w, h) = (size.0 as f64 - 1.0, size.1 as f64 - 1.0);
-    let corners = [
-        Point::new(0.0, 0.0),
-        Point::new(w, 0.0),
-        Point::new(w, h),
-        Point::new(0.0, h),
-    ];
-    let mut sum = 0.0;
-    for c in &corners {
-        match (geometry::transfer(a, c), geometry::transfer(b, c)) {
-            (Some(p), Some(q)) => sum += (p - q).norm(),
-            _ => return f64::INFINITY,
-        }
-    }
-    sum / 4.0
-}
-
 /// H⁻¹ in f32, scaled so its last element is 1 where possible (the warp stage's input).
 pub fn inverse_f32(h: &Homography) -> Option<[f32; 9]> {
-    let inv = h.try_inverse()?;
-    let s = if inv[(2, 2)].abs() > 1e-12 {
-        inv[(2, 2)]
+    to_f32(&h.try_inverse()?)
+}
+
+/// `h` in f32, row-major, scaled so its last element is 1 where possible; None if not finite.
+pub fn to_f32(h: &Homography) -> Option<[f32; 9]> {
+    let s = if h[(2, 2)].abs() > 1e-12 {
+        h[(2, 2)]
     } else {
-        inv.norm()
+        h.norm()
     };
-    let inv = inv / s;
     let mut out = [0f32; 9];
-    for r in 0..3 {
-        for c in 0..3 {
-            out[r * 3 + c] = inv[(r, c)] as f32;
-        }
+    for (i, v) in out.iter_mut().enumerate() {
+        *v = (h[(i / 3, i % 3)] / s) as f32;
     }
     out.iter().all(|v| v.is_finite()).then_some(out)
 }
