@@ -1,9 +1,10 @@
 use super::args::*;
 use irfuse::eval::{self, PairScore, TruthSet};
+use irfuse::fuse::split;
 
 use irfuse::image::{Gray8, Rgb8};
 use irfuse::io::{read, write};
-use irfuse::pipeline::{FailedRegistration, Pipeline, Prior, RegisterOptions, Registration};
+use irfuse::pipeline::{Pipeline, Prior, RegisterOptions, Registration};
 use irfuse::report::{Inputs, Report};
 use irfuse::{ComposeOptions, Error, Result};
 use std::path::{Path, PathBuf};
@@ -139,13 +140,25 @@ fn write_matches(path: &Path, src: &Rgb8, dst: &Rgb8, reg: &Registration) -> Res
     write::write_image_atomic(path, &img)
 }
 
-fn split(
-    r: std::result::Result<Registration, FailedRegistration>,
-) -> (Registration, Option<String>) {
-    match r {
-        Ok(reg) => (reg, None),
-        Err(f) => (*f.partial, Some(f.reason)),
-    }
+/// The library job for `fuse` arguments.
+pub fn fuse_job(
+    thermal: &Path,
+    rgb: Option<&Path>,
+    method: &MethodArgs,
+    compose: &ComposeArgs,
+) -> Result<irfuse::fuse::FuseJob> {
+    let register = register_options(method)?;
+    let comp = compose_options(compose)?;
+    let options_json = options_json(&register, Some(&comp));
+    Ok(irfuse::fuse::FuseJob {
+        thermal: thermal.to_path_buf(),
+        rgb: rgb.map(Path::to_path_buf),
+        register,
+        compose: comp,
+        calib: method.calib.clone(),
+        no_fallback: method.fallback == Some(Fallback::None),
+        options_json,
+    })
 }
 
 fn fuse(a: &FuseArgs) -> Result<i32> {
@@ -158,88 +171,31 @@ fn fuse(a: &FuseArgs) -> Result<i32> {
     {
         write::ensure_distinct(out, &inputs)?;
     }
-    let mut reg_opts = register_options(&a.method)?;
-    let comp_opts = compose_options(&a.compose)?;
+    let job = fuse_job(&a.thermal, a.rgb.as_deref(), &a.method, &a.compose)?;
     let pipeline = Pipeline::new(a.backend)?;
-
-    let t = Instant::now();
-    let mut thermal = irfuse::io::thermal::load_thermal_input(&a.thermal)?;
-    let (rgb, rgb_name) = match &a.rgb {
-        Some(p) => (read::load_rgb(p)?, p.display().to_string()),
-        None => {
-            let Some(v) = thermal.visible.clone() else {
-                return Err(Error::InvalidInput(format!(
-                    "{}: no --rgb given and the file has no embedded visible image",
-                    a.thermal.display()
-                )));
-            };
-            if reg_opts.prior.is_none() {
-                if let Some(h) = thermal.alignment {
-                    reg_opts.prior = Some(Prior {
-                        homography: h,
-                        source: "camera alignment (FLIR Real2IR/OffsetX/OffsetY)".into(),
-                    });
-                    reg_opts.fallback_prior = a.method.fallback != Some(Fallback::None);
-                }
-            }
-            (
-                v,
-                format!("{} (embedded visible image)", a.thermal.display()),
-            )
-        }
-    };
-    if let Some(path) = &a.method.calib {
-        // The calibration prior maps undistorted thermal pixels.
-        let rig = irfuse::calib::read_rig(path)?;
-        thermal.gray = irfuse::calib::undistort_thermal(&rig, &thermal.gray);
-    }
-    let decode_ms = t.elapsed().as_secs_f64() * 1e3;
-    let rgb_gray = irfuse::cpu::gray::gray_of(&rgb);
-
-    let (reg, failed) = split(pipeline.register(&thermal.gray, &rgb_gray, &reg_opts));
-    let mut report = pipeline.report(
-        &reg,
-        failed.as_deref(),
-        options_json(&reg_opts, Some(&comp_opts)),
-    );
-    report.timings_ms.decode = decode_ms;
-    report.inputs = Inputs {
-        src: a.thermal.display().to_string(),
-        dst: rgb_name.clone(),
-        src_kind: thermal.kind.to_string(),
-        notes: thermal.notes.clone(),
-        src_size: [thermal.gray.width, thermal.gray.height],
-        dst_size: [rgb.width, rgb.height],
-    };
-    report.temperature = thermal
-        .celsius
-        .as_ref()
-        .and_then(|t| irfuse::io::thermal::summarise_temperatures(t, 16));
+    let fused = irfuse::fuse::fuse_files(&pipeline, &job)?;
+    let mut report = fused.report;
     if let Some(m) = &a.matches {
-        write_matches(m, &Rgb8::from_gray(&thermal.gray), &rgb, &reg)?;
+        write_matches(
+            m,
+            &Rgb8::from_gray(&fused.thermal_gray),
+            &fused.rgb,
+            &fused.registration,
+        )?;
     }
-    if let Some(reason) = failed {
-        report.timings_ms.total = t_total.elapsed().as_secs_f64() * 1e3;
-        if let Some(r) = &a.report {
-            write_report(r, &report)?;
-        }
-        return Err(Error::RegistrationFailed(format!(
-            "{} onto {rgb_name}: {reason}",
-            a.thermal.display()
-        )));
-    }
-    let t = Instant::now();
-    let (composite, overlay) =
-        pipeline.compose(&thermal.gray, &rgb, &reg.homography, &comp_opts)?;
-    write::write_image_atomic(&a.output, &composite.image)?;
-    report.timings_ms.warp_blend = t.elapsed().as_secs_f64() * 1e3;
-    report.overlay = Some(overlay);
-    for (stage, ms) in pipeline.backend().stage_timings() {
-        *report.timings_ms.gpu.entry(stage).or_default() += ms;
+    if let Some(img) = &fused.composite {
+        write::write_image_atomic(&a.output, img)?;
     }
     report.timings_ms.total = t_total.elapsed().as_secs_f64() * 1e3;
     if let Some(r) = &a.report {
         write_report(r, &report)?;
+    }
+    if let Some(reason) = fused.failed {
+        return Err(Error::RegistrationFailed(format!(
+            "{} onto {}: {reason}",
+            a.thermal.display(),
+            report.inputs.dst
+        )));
     }
     eprintln!(
         "irfuse: {} ({} inliers of {} matches, rms {:.2} px) -> {}",
