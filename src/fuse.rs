@@ -47,10 +47,27 @@ pub struct Fused {
 /// Reads both frames of `job` (and the camera prior of a FLIR file fused alone).
 pub fn load_pair(job: &FuseJob) -> Result<LoadedPair> {
     let t = Instant::now();
+    let thermal = crate::io::thermal::load_thermal_input(&job.thermal)?;
+    let rgb = match &job.rgb {
+        Some(p) => Some((read::load_rgb(p)?, p.display().to_string())),
+        None => None,
+    };
+    let mut pair = prepare(thermal, rgb, job)?;
+    pair.decode_ms = t.elapsed().as_secs_f64() * 1e3;
+    Ok(pair)
+}
+
+/// Frames decoded elsewhere (a video stream): `rgb` None takes the thermal file's embedded
+/// visible image, with the camera alignment as the prior; a calibration undistorts the thermal
+/// frame.
+pub fn prepare(
+    mut thermal: ThermalInput,
+    rgb: Option<(Rgb8, String)>,
+    job: &FuseJob,
+) -> Result<LoadedPair> {
     let mut register = job.register.clone();
-    let mut thermal = crate::io::thermal::load_thermal_input(&job.thermal)?;
-    let (rgb, rgb_name) = match &job.rgb {
-        Some(p) => (read::load_rgb(p)?, p.display().to_string()),
+    let (rgb, rgb_name) = match rgb {
+        Some(v) => v,
         None => {
             let Some(v) = thermal.visible.clone() else {
                 return Err(Error::InvalidInput(format!(
@@ -83,7 +100,7 @@ pub fn load_pair(job: &FuseJob) -> Result<LoadedPair> {
         rgb,
         rgb_name,
         register,
-        decode_ms: t.elapsed().as_secs_f64() * 1e3,
+        decode_ms: 0.0,
     })
 }
 
