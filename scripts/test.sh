@@ -3,14 +3,21 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-# Software Vulkan (Mesa lavapipe) for the GPU-backend tests.
-if ! ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1; then
+# What the tests need from Debian: software Vulkan (Mesa lavapipe) for the GPU-backend tests,
+# FFmpeg for the video inputs and outputs of flights, Chromium to render the flight report,
+# sqlite3 to query run databases.
+need=()
+ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1 || need+=(mesa-vulkan-drivers libvulkan1)
+command -v ffmpeg >/dev/null 2>&1 || need+=(ffmpeg)
+command -v chromium >/dev/null 2>&1 || need+=(chromium)
+command -v sqlite3 >/dev/null 2>&1 || need+=(sqlite3)
+if [ ${#need[@]} -gt 0 ]; then
   if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
-    echo "test.sh: installing Mesa lavapipe (mesa-vulkan-drivers, libvulkan1)"
+    echo "test.sh: installing ${need[*]}"
     apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq mesa-vulkan-drivers libvulkan1 >/dev/null
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}" >/dev/null
   else
-    echo "test.sh: lavapipe is missing; install it with: sudo apt-get install -y mesa-vulkan-drivers libvulkan1" >&2
+    echo "test.sh: missing ${need[*]}; install with: sudo apt-get install -y ${need[*]}" >&2
   fi
 fi
 

@@ -25,6 +25,7 @@ pub struct FuseJob {
 }
 
 /// Decoded frames of a pair, ready for [`fuse_frames`].
+#[derive(Clone)]
 pub struct LoadedPair {
     pub thermal: ThermalInput,
     pub rgb: Rgb8,

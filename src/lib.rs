@@ -3,6 +3,7 @@
 //! Damage Detection". See `README.md` for the method and the command line.
 
 pub mod backend;
+pub mod batch;
 pub mod bench;
 pub mod calib;
 pub mod compose;
@@ -12,6 +13,7 @@ pub mod error;
 pub mod eval;
 pub mod eval_crossmodal;
 pub mod features;
+pub mod flight;
 pub mod fuse;
 pub mod geometry;
 pub mod gpu;
@@ -25,6 +27,7 @@ pub mod radiometry;
 pub mod radiometry_cli;
 pub mod report;
 pub mod rng;
+pub mod rundb;
 
 pub use backend::{BackendChoice, BackendKind};
 pub use error::{Error, Result};

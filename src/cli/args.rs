@@ -35,6 +35,12 @@ pub enum Command {
     Bench(BenchArgs),
     /// Write synthetic pairs (real photos moved by random homographies) and their TRUTH.json.
     SynthPairs(SynthArgs),
+    /// Fuse a whole flight: synchronise two streams (folders or videos), fuse every pair into a
+    /// run database, composites, an HTML report and optionally a video; resumable.
+    Batch(Box<BatchArgs>),
+    /// Inspect or merge run databases.
+    #[command(subcommand)]
+    Db(DbCommand),
 }
 
 #[derive(Args, Debug, Clone)]
@@ -246,4 +252,110 @@ pub struct BenchArgs {
     pub dump: Option<PathBuf>,
     #[command(flatten)]
     pub method: MethodArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct BatchArgs {
+    /// Thermal stream: a folder of frames or a video file.
+    #[arg(long)]
+    pub thermal: PathBuf,
+    /// RGB stream: a folder of frames or a video file.
+    #[arg(long)]
+    pub rgb: PathBuf,
+    /// Output folder: composites/, thumbs/, report.html, run.sqlite.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Run database (default: OUT/run.sqlite).
+    #[arg(long)]
+    pub db: Option<PathBuf>,
+    /// Frame times of the thermal stream (CSV `path,timestamp`, seconds).
+    #[arg(long)]
+    pub thermal_times: Option<PathBuf>,
+    /// Frame times of the RGB stream (CSV `path,timestamp`, seconds).
+    #[arg(long)]
+    pub rgb_times: Option<PathBuf>,
+    /// Clock offset added to the thermal times, in milliseconds; default: estimated.
+    #[arg(long, allow_negative_numbers = true)]
+    pub offset_ms: Option<f64>,
+    /// Pairing tolerance in milliseconds; default: half the finer frame interval.
+    #[arg(long)]
+    pub tolerance_ms: Option<f64>,
+    /// Largest clock offset the estimate considers, in seconds.
+    #[arg(long, default_value_t = 10.0)]
+    pub max_offset_s: f64,
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
+    /// Pairs processed in parallel (decode, fuse and encode overlap); default: the CPU count.
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Composite format.
+    #[arg(long, value_enum, default_value_t = BatchFormat::Png)]
+    pub format: BatchFormat,
+    /// Thumbnail width for the HTML report (0: no thumbnails).
+    #[arg(long, default_value_t = 320)]
+    pub thumb_width: usize,
+    /// Do not write report.html.
+    #[arg(long)]
+    pub no_html: bool,
+    /// Also encode the composites, in time order, into this video (FFmpeg).
+    #[arg(long)]
+    pub video: Option<PathBuf>,
+    /// Process the K-th of N contiguous blocks of pairs (0 <= K < N); `auto/N` reads
+    /// JOB_COMPLETION_INDEX (Kubernetes) or SLURM_ARRAY_TASK_ID (Slurm).
+    #[arg(long)]
+    pub shard: Option<irfuse::batch::Shard>,
+    /// Flag a pair whose homography moved more than this from the previous pair's (RGB px, mean
+    /// corner distance); default: 5% of the RGB diagonal.
+    #[arg(long)]
+    pub max_jump: Option<f64>,
+    /// Do not use the previous pair's homography for failed pairs and jumps.
+    #[arg(long)]
+    pub no_temporal: bool,
+    /// Start over: delete the run database and redo every pair.
+    #[arg(long)]
+    pub force: bool,
+    /// Decode and encode only, no fusion (the baseline for measuring what fusion costs).
+    #[arg(long)]
+    pub io_only: bool,
+    /// Write the run summary as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub method: MethodArgs,
+    #[command(flatten)]
+    pub compose: ComposeArgs,
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub enum BatchFormat {
+    Png,
+    Jpg,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum DbCommand {
+    /// Print what a run database holds.
+    Summary {
+        db: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write report.html (and optionally the video) of a run database, e.g. after `db merge`.
+    Report {
+        db: PathBuf,
+        /// The batch output folder the database's paths are relative to (default: the
+        /// database's folder).
+        #[arg(long)]
+        dir: Option<PathBuf>,
+        /// Also encode the finished composites into this video (FFmpeg).
+        #[arg(long)]
+        video: Option<PathBuf>,
+    },
+    /// Join the databases of the shards of one flight into OUT (a new file).
+    Merge {
+        out: PathBuf,
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+    },
 }

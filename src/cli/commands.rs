@@ -21,6 +21,8 @@ pub fn dispatch(cli: Cli) -> Result<i32> {
         Command::Calibrate(a) => irfuse::calib::cli::run(&a).map(|_| 0),
         Command::Temps(a) => irfuse::radiometry_cli::run(&a).map(|_| 0),
         Command::Metrics(a) => irfuse::radiometry_cli::run_metrics(&a).map(|_| 0),
+        Command::Batch(a) => batch(&a),
+        Command::Db(c) => db(&c),
     }
 }
 
@@ -539,4 +541,132 @@ fn bench(a: &BenchArgs) -> Result<i32> {
         write::write_bytes_atomic(j, text.as_bytes())?;
     }
     Ok(0)
+}
+
+fn batch(a: &BatchArgs) -> Result<i32> {
+    use irfuse::batch::{BatchOptions, OutFormat, Outputs};
+    use std::io::IsTerminal;
+    for src in [&a.thermal, &a.rgb] {
+        if irfuse::io::write::same_file(&a.out, src) {
+            return Err(Error::InvalidInput(format!(
+                "--out {} is an input stream",
+                a.out.display()
+            )));
+        }
+    }
+    let template = fuse_job(&a.thermal, None, &a.method, &a.compose)?;
+    let pipeline = Pipeline::new(a.backend)?;
+    let jobs = a.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    if jobs == 0 {
+        return Err(Error::InvalidInput("--jobs must be at least 1".into()));
+    }
+    let opts = BatchOptions {
+        thermal: a.thermal.clone(),
+        rgb: a.rgb.clone(),
+        thermal_times: a.thermal_times.clone(),
+        rgb_times: a.rgb_times.clone(),
+        sync: irfuse::flight::SyncOptions {
+            offset: match a.offset_ms {
+                Some(ms) => irfuse::flight::Offset::Given(ms / 1e3),
+                None => irfuse::flight::Offset::Estimate,
+            },
+            tolerance_s: a.tolerance_ms.map(|ms| ms / 1e3),
+            max_offset_s: a.max_offset_s,
+        },
+        outputs: Outputs {
+            dir: a.out.clone(),
+            format: match a.format {
+                BatchFormat::Png => OutFormat::Png,
+                BatchFormat::Jpg => OutFormat::Jpeg,
+            },
+            thumb_width: a.thumb_width,
+            io_only: a.io_only,
+        },
+        db: a.db.clone(),
+        jobs,
+        shard: a.shard,
+        max_jump_px: a.max_jump,
+        temporal: !a.no_temporal,
+        force: a.force,
+        video: a.video.clone(),
+        html: !a.no_html,
+        progress_bar: std::io::stderr().is_terminal(),
+        command_line: std::env::args().collect::<Vec<_>>().join(" "),
+    };
+    let s = irfuse::batch::run(&pipeline, &template, &opts)?;
+    if let Some(j) = &a.json {
+        let text = serde_json::to_string_pretty(&s).unwrap_or_default();
+        write::write_bytes_atomic(j, text.as_bytes())?;
+    }
+    println!(
+        "batch: {} pairs ({} done, {} failed, {} flagged; {} processed now, {} already done); \
+         unpaired frames: {} thermal, {} rgb; offset {:.3} s ({}); {:.1} s",
+        s.pairs,
+        s.done,
+        s.failed,
+        s.flagged,
+        s.processed,
+        s.skipped,
+        s.unpaired_thermal,
+        s.unpaired_rgb,
+        s.offset_s,
+        if s.offset_estimated {
+            "estimated"
+        } else {
+            "given"
+        },
+        s.wall_s
+    );
+    println!("batch: database {}", s.db.display());
+    if let Some(h) = &s.html {
+        println!("batch: report {}", h.display());
+    }
+    Ok(if s.failed > 0 { 1 } else { 0 })
+}
+
+fn db(c: &DbCommand) -> Result<i32> {
+    match c {
+        DbCommand::Summary { db, json } => {
+            let d = irfuse::rundb::RunDb::open(db)?;
+            let s = irfuse::rundb::summary(&d)?;
+            if *json {
+                println!("{}", serde_json::to_string_pretty(&s).unwrap_or_default());
+            } else {
+                print!("{}", s.text);
+            }
+            Ok(0)
+        }
+        DbCommand::Report { db, dir, video } => {
+            let d = irfuse::rundb::RunDb::open(db)?;
+            let dir = dir.clone().unwrap_or_else(|| {
+                db.parent()
+                    .filter(|p| !p.as_os_str().is_empty())
+                    .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+            });
+            let html = irfuse::batch::write_html(&d, &dir)?;
+            println!("db report: {}", html.display());
+            if let Some(v) = video {
+                irfuse::batch::write_video(&d.pairs()?, &dir, v)?;
+                println!("db report: {}", v.display());
+            }
+            Ok(0)
+        }
+        DbCommand::Merge { out, inputs } => {
+            let s = irfuse::rundb::merge(out, inputs)?;
+            for (p, n) in &s.inputs {
+                println!("db merge: {} pairs from {}", n, p.display());
+            }
+            println!(
+                "db merge: {} pairs ({} done) in {}",
+                s.pairs,
+                s.done,
+                out.display()
+            );
+            Ok(0)
+        }
+    }
 }

@@ -8,6 +8,7 @@ use crate::radiometry::{raw_to_celsius, RadiometricParams};
 use crate::{Error, Result};
 use std::path::Path;
 
+#[derive(Clone)]
 pub struct ThermalInput {
     /// The frame the engine registers and colours (8-bit, percentile-stretched when 16-bit).
     pub gray: Gray8,

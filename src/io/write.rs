@@ -84,14 +84,50 @@ fn encode(
 /// Encodes `img` in the format named by the extension of `path` (png; jpg/jpeg at quality
 /// [`JPEG_QUALITY`]; tif/tiff) and writes it atomically, creating missing parent directories.
 pub fn write_image_atomic(path: &Path, img: &Rgb8) -> Result<()> {
-    let bytes = encode(
+    write_bytes_atomic(path, &encode_image(path, img)?)
+}
+
+/// The bytes [`write_image_atomic`] would write.
+pub fn encode_image(path: &Path, img: &Rgb8) -> Result<Vec<u8>> {
+    encode(
         path,
         &img.data,
         img.width,
         img.height,
         ExtendedColorType::Rgb8,
-    )?;
-    write_bytes_atomic(path, &bytes)
+    )
+}
+
+/// A fresh temporary name beside `path` of the kind the atomic writers use.
+pub fn temp_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_else(|| "out".into());
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    dir.join(format!(
+        ".{name}.tmp-{}-{}",
+        std::process::id(),
+        SEQ.fetch_add(1, Ordering::Relaxed)
+    ))
+}
+
+/// Removes the temporary files that a killed writer left in `dir` (never a final name).
+pub fn remove_stale_temporaries(dir: &Path) -> usize {
+    let Ok(rd) = fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut n = 0;
+    for e in rd.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        if name.starts_with('.') && name.contains(".tmp-") && fs::remove_file(e.path()).is_ok() {
+            n += 1;
+        }
+    }
+    n
 }
 
 /// As [`write_image_atomic`], for a single-channel image.
@@ -184,7 +220,8 @@ pub fn ensure_distinct(output: &Path, inputs: &[&Path]) -> Result<()> {
     Ok(())
 }
 
-fn same_file(a: &Path, b: &Path) -> bool {
+/// True when `a` and `b` name the same existing file (paths, symlinks or hard links).
+pub fn same_file(a: &Path, b: &Path) -> bool {
     if a == b {
         return true;
     }

@@ -1,0 +1,466 @@
+//! `irfuse batch`: a whole flight through the engine. The frames of both streams are
+//! synchronised (METHOD 2.1) into a run database; the pairs still to do flow through a bounded
+//! pipeline — a reader (decoding video streams in order), `jobs` workers (decode files, fuse,
+//! encode) and the finaliser on the calling thread, which takes the pairs back in time order,
+//! applies the temporal checks and records each pair in its own transaction. A bounded number of
+//! pairs is ever in flight, so memory stays flat however long the flight.
+mod html;
+pub mod plan;
+mod progress;
+pub mod temporal;
+mod video;
+pub mod worker;
+
+pub use html::write_html;
+pub use plan::Shard;
+pub use video::write_video;
+pub use worker::{OutFormat, Outputs};
+
+use crate::flight::{self, FrameLoc, Pair, Stream, SyncOptions};
+use crate::fuse::{FuseJob, LoadedPair};
+use crate::image::Rgb8;
+use crate::io::thermal::ThermalInput;
+use crate::pipeline::{Pipeline, Prior};
+use crate::rundb::{PairResult, RunDb};
+use crate::{Error, Result};
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::sync::Mutex;
+use std::time::Instant;
+use worker::{Outcome, Work};
+
+pub struct BatchOptions {
+    pub thermal: PathBuf,
+    pub rgb: PathBuf,
+    pub thermal_times: Option<PathBuf>,
+    pub rgb_times: Option<PathBuf>,
+    pub sync: SyncOptions,
+    pub outputs: Outputs,
+    /// Default: `<out>/run.sqlite`.
+    pub db: Option<PathBuf>,
+    pub jobs: usize,
+    pub shard: Option<Shard>,
+    /// Largest accepted change of H between consecutive pairs (RGB px, mean corner distance);
+    /// None: 5% of the RGB diagonal.
+    pub max_jump_px: Option<f64>,
+    /// Use the previous pair's H for failed pairs and jumps.
+    pub temporal: bool,
+    /// Start over: delete the database and redo every pair.
+    pub force: bool,
+    pub video: Option<PathBuf>,
+    pub html: bool,
+    /// Draw a progress bar (a terminal); otherwise print a plain line now and then.
+    pub progress_bar: bool,
+    pub command_line: String,
+}
+
+/// What a batch run did.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct BatchSummary {
+    pub pairs: usize,
+    pub skipped: usize,
+    pub processed: usize,
+    pub done: usize,
+    pub failed: usize,
+    pub flagged: usize,
+    pub unpaired_thermal: usize,
+    pub unpaired_rgb: usize,
+    pub offset_s: f64,
+    pub offset_estimated: bool,
+    pub wall_s: f64,
+    pub decode_ms: f64,
+    pub compute_ms: f64,
+    pub encode_ms: f64,
+    pub peak_rss_kb: Option<u64>,
+    pub db: PathBuf,
+    pub html: Option<PathBuf>,
+    pub video: Option<PathBuf>,
+}
+
+/// Peak resident memory of this process (Linux), for the run record and the memory test.
+pub fn peak_rss_kb() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    s.lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+}
+
+fn remove_db(path: &Path) -> Result<()> {
+    for suffix in ["", "-wal", "-shm"] {
+        let mut p = path.as_os_str().to_owned();
+        p.push(suffix);
+        let p = PathBuf::from(p);
+        if p.exists() {
+            std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
+        }
+    }
+    Ok(())
+}
+
+pub fn run(pipeline: &Pipeline, template: &FuseJob, o: &BatchOptions) -> Result<BatchSummary> {
+    let t_run = Instant::now();
+    let thermal = flight::open_stream(&o.thermal, o.thermal_times.as_deref())?;
+    let rgb = flight::open_stream(&o.rgb, o.rgb_times.as_deref())?;
+    let sync = flight::synchronise(&thermal, &rgb, &o.sync)?;
+    plan::check_ids(&sync)?;
+    let options = serde_json::json!({
+        "fuse": template.options_json,
+        "format": o.outputs.format,
+        "thumb_width": o.outputs.thumb_width,
+        "io_only": o.outputs.io_only,
+        "temporal": o.temporal,
+        "max_jump_px": o.max_jump_px,
+        "calib": template.calib.as_ref().map(|p| p.display().to_string()),
+    });
+    let record = plan::flight_record(&thermal, &rgb, &sync, &options, o.shard);
+    let db_path =
+        o.db.clone()
+            .unwrap_or_else(|| o.outputs.dir.join("run.sqlite"));
+    std::fs::create_dir_all(&o.outputs.dir).map_err(|e| Error::io(&o.outputs.dir, e))?;
+    if o.force {
+        remove_db(&db_path)?;
+    }
+    let mut db = RunDb::create_or_open(&db_path, &record)?;
+    if db.meta("shard")?.as_deref()
+        != record
+            .meta
+            .iter()
+            .find(|m| m.0 == "shard")
+            .map(|m| m.1.as_str())
+    {
+        return Err(Error::InvalidInput(format!(
+            "{}: this database belongs to another shard; use another --db",
+            db_path.display()
+        )));
+    }
+    for sub in ["composites", "thumbs"] {
+        crate::io::write::remove_stale_temporaries(&o.outputs.dir.join(sub));
+    }
+
+    let seq_of: HashMap<&str, usize> = sync
+        .pairs
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p.id.as_str(), i))
+        .collect();
+    let range = o
+        .shard
+        .map_or(0..sync.pairs.len(), |s| s.range(sync.pairs.len()));
+    let statuses = db.statuses()?;
+    let finished = |p: &Pair| -> bool {
+        let Some((status, output)) = statuses.get(&p.id) else {
+            return false;
+        };
+        let thumb_ok =
+            o.outputs.thumb_width == 0 || o.outputs.dir.join(o.outputs.thumb_rel(&p.id)).is_file();
+        status == "done"
+            && output
+                .as_ref()
+                .is_some_and(|out| o.outputs.dir.join(out).is_file())
+            && thumb_ok
+    };
+    let todo: Vec<Pair> = sync.pairs[range.clone()]
+        .iter()
+        .filter(|p| o.force || !finished(p))
+        .cloned()
+        .collect();
+    let todo_ids: std::collections::HashSet<&str> = todo.iter().map(|p| p.id.as_str()).collect();
+    let mut refs: BTreeMap<usize, (String, [[f64; 3]; 3])> = db
+        .done_homographies()?
+        .into_iter()
+        .filter(|(_, (id, _))| !todo_ids.contains(id.as_str()))
+        .collect();
+
+    let run_id = db.begin_run(
+        &o.command_line,
+        &format!("{:?}", pipeline.backend().kind()).to_lowercase(),
+        &pipeline.backend().adapter(),
+        o.jobs,
+        o.shard.map(|s| s.to_string()).as_deref(),
+    )?;
+    let mut summary = BatchSummary {
+        pairs: range.len(),
+        skipped: range.len() - todo.len(),
+        unpaired_thermal: sync.unpaired_thermal.len(),
+        unpaired_rgb: sync.unpaired_rgb.len(),
+        offset_s: sync.offset_s,
+        offset_estimated: sync.offset_estimated,
+        db: db_path.clone(),
+        ..Default::default()
+    };
+    let mut progress = progress::Progress::new(todo.len(), o.progress_bar);
+    let jobs = o.jobs.max(1);
+    let in_flight = 2 * jobs + 2;
+    let mut record_error: Option<Error> = None;
+
+    let (work_tx, work_rx) = mpsc::sync_channel::<Work>(jobs);
+    let work_rx = Mutex::new(work_rx);
+    let (out_tx, out_rx) = mpsc::channel::<Outcome>();
+    let (tok_tx, tok_rx) = mpsc::sync_channel::<()>(in_flight);
+    for _ in 0..in_flight {
+        let _ = tok_tx.send(());
+    }
+    std::thread::scope(|scope| {
+        let todo_ref = &todo;
+        let (thermal_ref, rgb_ref) = (&thermal, &rgb);
+        scope.spawn(move || {
+            let mut readers = StreamReaders::new(thermal_ref, rgb_ref);
+            for (pos, pair) in todo_ref.iter().enumerate() {
+                if tok_rx.recv().is_err() {
+                    return;
+                }
+                let frames = readers
+                    .needs_reader(pair)
+                    .then(|| readers.load(pair, template));
+                let w = Work {
+                    pos,
+                    pair: pair.clone(),
+                    frames,
+                };
+                if work_tx.send(w).is_err() {
+                    return;
+                }
+            }
+        });
+        for _ in 0..jobs {
+            let out_tx = out_tx.clone();
+            let work_rx = &work_rx;
+            let outputs = &o.outputs;
+            scope.spawn(move || loop {
+                let next = work_rx.lock().map(|rx| rx.recv());
+                let Ok(Ok(w)) = next else {
+                    return;
+                };
+                if out_tx
+                    .send(worker::process(pipeline, template, outputs, w))
+                    .is_err()
+                {
+                    return;
+                }
+            });
+        }
+        drop(out_tx);
+
+        let mut pending: BTreeMap<usize, Outcome> = BTreeMap::new();
+        let mut next = 0;
+        for outcome in out_rx {
+            pending.insert(outcome.pos, outcome);
+            while let Some(oc) = pending.remove(&next) {
+                next += 1;
+                let seq = seq_of.get(oc.pair.id.as_str()).copied().unwrap_or(0);
+                let result = finalise(pipeline, template, o, oc, seq, &refs);
+                summary.decode_ms += result.0.decode_ms;
+                summary.compute_ms += result.0.compute_ms;
+                summary.encode_ms += result.0.encode_ms;
+                if let Err(e) = db.record(&result.0, run_id) {
+                    record_error.get_or_insert(e);
+                }
+                match result.0.status.as_str() {
+                    "done" => summary.done += 1,
+                    _ => summary.failed += 1,
+                }
+                if result.0.flag.is_some() {
+                    summary.flagged += 1;
+                }
+                if let Some(h) = result.1 {
+                    refs.insert(seq, (result.0.id.clone(), h));
+                }
+                summary.processed += 1;
+                progress.tick(summary.failed);
+                let _ = tok_tx.send(());
+            }
+            if record_error.is_some() {
+                break;
+            }
+        }
+    });
+    progress.finish(summary.failed);
+    if let Some(e) = record_error {
+        return Err(e);
+    }
+    // Counts over the whole shard, previous runs included: the exit code speaks for the flight.
+    let stored = db.pairs()?;
+    summary.done = stored.iter().filter(|p| p.status == "done").count();
+    summary.failed = stored.iter().filter(|p| p.status == "failed").count();
+    summary.flagged = stored.iter().filter(|p| p.flagged).count();
+    if o.html {
+        summary.html = Some(write_html(&db, &o.outputs.dir)?);
+    }
+    if let Some(v) = &o.video {
+        video::write_video(&stored, &o.outputs.dir, v)?;
+        summary.video = Some(v.clone());
+    }
+    summary.wall_s = t_run.elapsed().as_secs_f64();
+    summary.peak_rss_kb = peak_rss_kb();
+    db.finish_run(
+        run_id,
+        summary.processed,
+        summary.done,
+        summary.failed,
+        summary.wall_s,
+        summary.peak_rss_kb,
+    )?;
+    Ok(summary)
+}
+
+/// The temporal checks of [`temporal`] on one pair, in time order. Returns what to record and
+/// the homography (row-major) this pair passes on to the next.
+fn finalise(
+    pipeline: &Pipeline,
+    template: &FuseJob,
+    o: &BatchOptions,
+    oc: Outcome,
+    seq: usize,
+    refs: &BTreeMap<usize, (String, [[f64; 3]; 3])>,
+) -> (PairResult, Option<[[f64; 3]; 3]>) {
+    let Outcome {
+        pair,
+        mut result,
+        h,
+        thermal_size,
+        frames,
+        ..
+    } = oc;
+    let reference = refs.range(..seq).next_back().map(|(_, r)| r.clone());
+    let (Some((ref_id, ref_rows)), Some(frames), true) = (reference, frames, o.temporal) else {
+        let rows = result.h;
+        return (result, rows);
+    };
+    let ref_h = crate::eval::to_matrix(&ref_rows);
+    let prior = Prior {
+        homography: ref_h,
+        source: format!("temporal prior (pair {ref_id})"),
+    };
+    let max_jump = o
+        .max_jump_px
+        .unwrap_or_else(|| temporal::default_max_jump((frames.rgb.width, frames.rgb.height)));
+    let retry = |fallback: bool| {
+        worker::fuse_and_write(
+            pipeline,
+            template,
+            &o.outputs,
+            &pair,
+            &frames,
+            Some((&prior, fallback)),
+        )
+    };
+    let add_time = |r: &mut PairResult, before: &PairResult| {
+        r.decode_ms = before.decode_ms;
+        r.compute_ms += before.compute_ms;
+    };
+    if result.status == "failed" && result.stage.as_deref() == Some("registration") {
+        let (mut r2, h2) = retry(!template.no_fallback);
+        if r2.status == "done" {
+            add_time(&mut r2, &result);
+            r2.prior_from = Some(ref_id.clone());
+            r2.jump_px = h2.map(|h| temporal::jump_px(&h, &ref_h, thermal_size));
+            r2.flag = Some(match r2.registration.as_deref() {
+                Some("prior") => format!(
+                    "registration failed ({}); pair {ref_id}'s homography used",
+                    result.reason.as_deref().unwrap_or("?")
+                ),
+                _ => format!("registered with pair {ref_id}'s homography as prior"),
+            });
+            let rows = r2.h;
+            return (r2, rows);
+        }
+        return (result, None);
+    }
+    let Some(hm) = h else {
+        return (result, None);
+    };
+    let jump = temporal::jump_px(&hm, &ref_h, thermal_size);
+    result.jump_px = Some(jump);
+    if jump > max_jump {
+        let (mut r2, h2) = retry(false);
+        if r2.status == "done" && r2.registration.as_deref() == Some("features+prior") {
+            add_time(&mut r2, &result);
+            r2.prior_from = Some(ref_id.clone());
+            r2.jump_px = h2.map(|h| temporal::jump_px(&h, &ref_h, thermal_size));
+            r2.flag = Some(format!(
+                "jump of {jump:.1} px from pair {ref_id}: re-registered with its homography as prior"
+            ));
+            let rows = r2.h;
+            return (r2, rows);
+        }
+        // The independent result stands (the camera may really have moved), flagged. A retry
+        // that wrote other outputs is undone by writing the independent ones again.
+        if r2.status == "done" {
+            let (mut r3, _) =
+                worker::fuse_and_write(pipeline, template, &o.outputs, &pair, &frames, None);
+            add_time(&mut r3, &result);
+            result = r3;
+        }
+        result.jump_px = Some(jump);
+        result.flag = Some(format!("jump of {jump:.1} px from pair {ref_id}"));
+    }
+    let rows = result.h;
+    (result, rows)
+}
+
+/// Decodes the frames of video streams in order (one ffmpeg process per stream, restarted only
+/// if a pair asks for an earlier frame); image files are left to the workers.
+struct StreamReaders<'a> {
+    thermal: &'a Stream,
+    rgb: &'a Stream,
+    readers: [Option<(flight::FrameReader, usize)>; 2],
+}
+
+impl<'a> StreamReaders<'a> {
+    fn new(thermal: &'a Stream, rgb: &'a Stream) -> Self {
+        StreamReaders {
+            thermal,
+            rgb,
+            readers: [None, None],
+        }
+    }
+
+    fn needs_reader(&self, pair: &Pair) -> bool {
+        matches!(pair.thermal.loc, FrameLoc::Video { .. })
+            || matches!(pair.rgb.loc, FrameLoc::Video { .. })
+    }
+
+    fn video_frame(&mut self, which: usize, frame: &flight::Frame) -> Result<Rgb8> {
+        let stream = if which == 0 { self.thermal } else { self.rgb };
+        let slot = &mut self.readers[which];
+        if slot.as_ref().is_some_and(|(_, last)| frame.index < *last) {
+            *slot = None;
+        }
+        if slot.is_none() {
+            *slot = Some((flight::FrameReader::new(stream)?, 0));
+        }
+        let (reader, last) = slot.as_mut().expect("reader just set");
+        *last = frame.index;
+        reader.read(frame)
+    }
+
+    fn load(&mut self, pair: &Pair, template: &FuseJob) -> Result<LoadedPair> {
+        let t = Instant::now();
+        let thermal = match &pair.thermal.loc {
+            FrameLoc::File(p) => crate::io::thermal::load_thermal_input(p)?,
+            FrameLoc::Video { .. } => {
+                let img = self.video_frame(0, &pair.thermal)?;
+                ThermalInput {
+                    gray: crate::cpu::gray::gray_of(&img),
+                    kind: "video",
+                    celsius: None,
+                    visible: None,
+                    alignment: None,
+                    notes: Vec::new(),
+                }
+            }
+        };
+        let rgb = match &pair.rgb.loc {
+            FrameLoc::File(p) => crate::io::read::load_rgb(p)?,
+            FrameLoc::Video { .. } => self.video_frame(1, &pair.rgb)?,
+        };
+        let mut job = template.clone();
+        if let FrameLoc::File(p) = &pair.thermal.loc {
+            job.thermal = p.clone();
+        }
+        let mut loaded = crate::fuse::prepare(thermal, Some((rgb, pair.rgb.name.clone())), &job)?;
+        loaded.decode_ms = t.elapsed().as_secs_f64() * 1e3;
+        Ok(loaded)
+    }
+}

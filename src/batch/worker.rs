@@ -1,0 +1,260 @@
+//! One pair through the engine: decode (unless a video reader already did), fuse, encode and
+//! write the composite and its thumbnail. Never panics on bad input: every failure becomes a
+//! `failed` result with its stage and reason.
+use crate::flight::{FrameLoc, Pair};
+use crate::fuse::{self, FuseJob, LoadedPair};
+use crate::geometry::Homography;
+use crate::image::Rgb8;
+use crate::io::write;
+use crate::pipeline::Pipeline;
+use crate::rundb::PairResult;
+use crate::{Error, Result};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Composite file format of a batch.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum OutFormat {
+    Png,
+    Jpeg,
+}
+
+impl OutFormat {
+    pub fn extension(self) -> &'static str {
+        match self {
+            OutFormat::Png => "png",
+            OutFormat::Jpeg => "jpg",
+        }
+    }
+}
+
+/// Where and how a batch writes its images.
+#[derive(Clone, Debug)]
+pub struct Outputs {
+    pub dir: PathBuf,
+    pub format: OutFormat,
+    /// Thumbnail width for the HTML report; 0 writes none.
+    pub thumb_width: usize,
+    /// Decode and encode only (the RGB frame is written as the "composite"): the baseline that
+    /// the cost of fusion is measured against.
+    pub io_only: bool,
+}
+
+impl Outputs {
+    pub fn composite_rel(&self, id: &str) -> String {
+        format!("composites/{id}.{}", self.format.extension())
+    }
+
+    pub fn thumb_rel(&self, id: &str) -> String {
+        format!("thumbs/{id}.jpg")
+    }
+}
+
+/// A pair on its way to a worker; `frames` is set when a stream reader decoded them already.
+pub struct Work {
+    pub pos: usize,
+    pub pair: Pair,
+    pub frames: Option<Result<LoadedPair>>,
+}
+
+/// A processed pair on its way to the finaliser, with its frames kept for a temporal retry.
+pub struct Outcome {
+    pub pos: usize,
+    pub pair: Pair,
+    pub result: PairResult,
+    pub h: Option<Homography>,
+    pub thermal_size: (usize, usize),
+    pub frames: Option<LoadedPair>,
+}
+
+fn failed(id: &str, stage: &str, reason: String) -> PairResult {
+    PairResult {
+        id: id.to_string(),
+        status: "failed".into(),
+        stage: Some(stage.into()),
+        reason: Some(reason),
+        ..Default::default()
+    }
+}
+
+fn file_of(loc: &FrameLoc) -> Option<&Path> {
+    match loc {
+        FrameLoc::File(p) => Some(p),
+        FrameLoc::Video { .. } => None,
+    }
+}
+
+/// Decodes the two files of `pair` (both streams must be image folders).
+pub fn load_files(pair: &Pair, template: &FuseJob) -> Result<LoadedPair> {
+    let (Some(t), Some(r)) = (file_of(&pair.thermal.loc), file_of(&pair.rgb.loc)) else {
+        return Err(Error::Processing(format!(
+            "pair {}: a video frame reached the file loader",
+            pair.id
+        )));
+    };
+    let mut job = template.clone();
+    job.thermal = t.to_path_buf();
+    job.rgb = Some(r.to_path_buf());
+    fuse::load_pair(&job)
+}
+
+pub fn process(pipeline: &Pipeline, template: &FuseJob, out: &Outputs, w: Work) -> Outcome {
+    let id = w.pair.id.clone();
+    let t = Instant::now();
+    let loaded = match w.frames {
+        Some(f) => f,
+        None => load_files(&w.pair, template),
+    };
+    let decode_ms = t.elapsed().as_secs_f64() * 1e3;
+    let frames = match loaded {
+        Ok(mut f) => {
+            f.decode_ms = f.decode_ms.max(decode_ms);
+            f
+        }
+        Err(e) => {
+            return Outcome {
+                pos: w.pos,
+                pair: w.pair,
+                result: failed(&id, "decode", e.to_string()),
+                h: None,
+                thermal_size: (0, 0),
+                frames: None,
+            }
+        }
+    };
+    let (result, h) = fuse_and_write(pipeline, template, out, &w.pair, &frames, None);
+    Outcome {
+        pos: w.pos,
+        thermal_size: (frames.thermal.gray.width, frames.thermal.gray.height),
+        pair: w.pair,
+        result,
+        h,
+        frames: Some(frames),
+    }
+}
+
+/// Fuses `frames` (with `prior` replacing the job's own when given) and writes the outputs.
+pub fn fuse_and_write(
+    pipeline: &Pipeline,
+    template: &FuseJob,
+    out: &Outputs,
+    pair: &Pair,
+    frames: &LoadedPair,
+    prior: Option<(&crate::pipeline::Prior, bool)>,
+) -> (PairResult, Option<Homography>) {
+    let id = pair.id.as_str();
+    let mut frames = frames.clone();
+    if let Some((p, fallback)) = prior {
+        frames.register.prior = Some(p.clone());
+        frames.register.fallback_prior = fallback;
+    }
+    let decode_ms = frames.decode_ms;
+    if out.io_only {
+        let t = Instant::now();
+        return match write_outputs(out, id, &frames.rgb) {
+            Ok(()) => (
+                PairResult {
+                    id: id.into(),
+                    status: "done".into(),
+                    registration: Some("io-only".into()),
+                    output: Some(out.composite_rel(id)),
+                    thumbnail: (out.thumb_width > 0).then(|| out.thumb_rel(id)),
+                    decode_ms,
+                    encode_ms: t.elapsed().as_secs_f64() * 1e3,
+                    ..Default::default()
+                },
+                None,
+            ),
+            Err(e) => (failed(id, "encode", e.to_string()), None),
+        };
+    }
+    let t = Instant::now();
+    let fused = match fuse::fuse_frames(pipeline, frames, &pair.thermal.name, template) {
+        Ok(f) => f,
+        Err(e) => return (failed(id, "compose", e.to_string()), None),
+    };
+    let compute_ms = t.elapsed().as_secs_f64() * 1e3;
+    let rep = &fused.report;
+    let report_json = serde_json::to_value(rep).ok();
+    let mut r = PairResult {
+        id: id.into(),
+        registration: Some(rep.registration.clone()),
+        keypoints: Some((rep.keypoints.src, rep.keypoints.dst)),
+        matches: Some(rep.matches),
+        inliers: Some(rep.inliers),
+        rms_px: Some(rep.reprojection_error_px.rms).filter(|v| v.is_finite()),
+        median_px: Some(rep.reprojection_error_px.median).filter(|v| v.is_finite()),
+        weights: rep.overlay.as_ref().map(|o| (o.alpha, o.beta, o.gamma)),
+        valid_fraction: rep.overlay.as_ref().map(|o| o.valid_fraction),
+        metrics: report_json.as_ref().and_then(|v| v.get("metrics").cloned()),
+        decode_ms,
+        compute_ms,
+        report: report_json,
+        ..Default::default()
+    };
+    let Some(img) = &fused.composite else {
+        r.status = "failed".into();
+        r.stage = Some("registration".into());
+        r.reason = fused.failed.clone();
+        return (r, None);
+    };
+    r.h = Some(rep.homography);
+    let t = Instant::now();
+    if let Err(e) = write_outputs(out, id, img) {
+        let mut f = failed(id, "encode", e.to_string());
+        f.decode_ms = decode_ms;
+        f.compute_ms = compute_ms;
+        return (f, None);
+    }
+    r.encode_ms = t.elapsed().as_secs_f64() * 1e3;
+    r.status = "done".into();
+    r.output = Some(out.composite_rel(id));
+    r.thumbnail = (out.thumb_width > 0).then(|| out.thumb_rel(id));
+    (r, Some(fused.registration.homography))
+}
+
+fn write_outputs(out: &Outputs, id: &str, img: &Rgb8) -> Result<()> {
+    let path = out.dir.join(out.composite_rel(id));
+    write::write_bytes_atomic(&path, &write::encode_image(&path, img)?)?;
+    if out.thumb_width > 0 {
+        let thumb = thumbnail(img, out.thumb_width);
+        write::write_image_atomic(&out.dir.join(out.thumb_rel(id)), &thumb)?;
+    }
+    Ok(())
+}
+
+/// A box-filtered reduction to `width` (aspect kept): thumbnails need no better.
+pub fn thumbnail(img: &Rgb8, width: usize) -> Rgb8 {
+    if img.width <= width || img.width == 0 {
+        return img.clone();
+    }
+    let height = (img.height * width / img.width).max(1);
+    let mut out = Rgb8::new(width, height);
+    for y in 0..height {
+        let (y0, y1) = (
+            y * img.height / height,
+            ((y + 1) * img.height / height).max(y * img.height / height + 1),
+        );
+        for x in 0..width {
+            let (x0, x1) = (
+                x * img.width / width,
+                ((x + 1) * img.width / width).max(x * img.width / width + 1),
+            );
+            let mut acc = [0u32; 3];
+            for yy in y0..y1 {
+                let row = &img.data[(yy * img.width + x0) * 3..(yy * img.width + x1) * 3];
+                for px in row.chunks_exact(3) {
+                    acc[0] += px[0] as u32;
+                    acc[1] += px[1] as u32;
+                    acc[2] += px[2] as u32;
+                }
+            }
+            let n = ((y1 - y0) * (x1 - x0)) as u32;
+            let o = (y * width + x) * 3;
+            for c in 0..3 {
+                out.data[o + c] = ((acc[c] + n / 2) / n) as u8;
+            }
+        }
+    }
+    out
+}

@@ -1,0 +1,147 @@
+use super::*;
+
+fn flight(n: usize, fp: &str) -> FlightRecord {
+    FlightRecord {
+        fingerprint: fp.into(),
+        meta: vec![("offset_s".into(), "0.250000".into())],
+        frames: (0..n + 1)
+            .map(|i| FrameRow {
+                stream: "thermal",
+                idx: i,
+                name: format!("t{i}.png"),
+                location: format!("/f/t{i}.png"),
+                t: i as f64,
+                pair_id: (i < n).then(|| format!("p{i}")),
+            })
+            .collect(),
+        pairs: (0..n)
+            .map(|i| PairRow {
+                id: format!("p{i}"),
+                seq: i,
+                t: i as f64 + 0.25,
+                thermal: format!("t{i}.png"),
+                rgb: format!("v{i}.png"),
+                thermal_idx: i,
+                rgb_idx: i,
+                dt: 0.01,
+                offset_s: 0.25,
+            })
+            .collect(),
+    }
+}
+
+fn done(id: &str, inliers: usize) -> PairResult {
+    PairResult {
+        id: id.into(),
+        status: "done".into(),
+        registration: Some("features".into()),
+        h: Some([[1.0, 0.0, 2.0], [0.0, 1.0, 3.0], [0.0, 0.0, 1.0]]),
+        inliers: Some(inliers),
+        rms_px: Some(0.5),
+        output: Some(format!("composites/{id}.png")),
+        ..Default::default()
+    }
+}
+
+#[test]
+fn records_survive_reopening_and_another_flight_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.sqlite");
+    let mut db = RunDb::create_or_open(&path, &flight(3, "abc")).unwrap();
+    let run = db.begin_run("batch", "cpu", "cpu", 1, None).unwrap();
+    db.record(&done("p1", 40), run).unwrap();
+    let mut failed = PairResult {
+        id: "p2".into(),
+        status: "failed".into(),
+        stage: Some("decode".into()),
+        reason: Some("truncated".into()),
+        ..Default::default()
+    };
+    db.record(&failed, run).unwrap();
+    db.finish_run(run, 2, 1, 1, 0.5, Some(1000)).unwrap();
+    drop(db);
+
+    let db = RunDb::create_or_open(&path, &flight(3, "abc")).unwrap();
+    let st = db.statuses().unwrap();
+    assert_eq!(st["p0"].0, "pending");
+    assert_eq!(st["p1"], ("done".into(), Some("composites/p1.png".into())));
+    assert_eq!(st["p2"].0, "failed");
+    let hs = db.done_homographies().unwrap();
+    assert_eq!(hs.len(), 1);
+    assert_eq!(hs[&1].1[0][2], 2.0);
+    let s = summary(&db).unwrap();
+    assert_eq!((s.pairs, s.done, s.failed, s.pending), (3, 1, 1, 1));
+    assert_eq!(s.unpaired_thermal, 1);
+    assert_eq!(s.failures, vec![("decode: truncated".to_string(), 1)]);
+    assert!(s.text.contains("1 done, 1 failed, 1 pending"));
+    drop(db);
+
+    let err = RunDb::create_or_open(&path, &flight(3, "other"))
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("another flight"), "{err}");
+    failed.id = "nope".into();
+    let mut db = RunDb::open(&path).unwrap();
+    assert!(db.record(&failed, 1).is_err());
+}
+
+#[test]
+fn a_file_that_is_not_a_run_database_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("x.sqlite");
+    std::fs::write(&p, b"not sqlite at all, just text").unwrap();
+    assert!(RunDb::open(&p).is_err());
+    assert!(RunDb::open(&dir.path().join("missing.sqlite")).is_err());
+}
+
+#[test]
+fn merge_joins_shards_and_keeps_the_better_state() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a.sqlite"), dir.path().join("b.sqlite"));
+    let mut fa = flight(4, "fp");
+    fa.pairs.truncate(2);
+    let mut fb = flight(4, "fp");
+    fb.pairs.drain(..1);
+    let mut da = RunDb::create_or_open(&a, &fa).unwrap();
+    da.record(&done("p0", 10), 1).unwrap();
+    da.record(&done("p1", 11), 1).unwrap();
+    let mut db = RunDb::create_or_open(&b, &fb).unwrap();
+    // p1 failed in b: a's finished copy must win whatever the order.
+    db.record(
+        &PairResult {
+            id: "p1".into(),
+            status: "failed".into(),
+            stage: Some("registration".into()),
+            ..Default::default()
+        },
+        1,
+    )
+    .unwrap();
+    db.record(&done("p3", 13), 1).unwrap();
+    drop((da, db));
+    for (name, order) in [("m1.sqlite", [&b, &a]), ("m2.sqlite", [&a, &b])] {
+        let out = dir.path().join(name);
+        let inputs: Vec<PathBuf> = order.iter().map(|p| p.to_path_buf()).collect();
+        let s = merge(&out, &inputs).unwrap();
+        assert_eq!((s.pairs, s.done), (4, 3));
+        let m = RunDb::open(&out).unwrap();
+        let st = m.statuses().unwrap();
+        assert_eq!(st["p1"].0, "done");
+        assert_eq!(st["p2"].0, "pending");
+    }
+    let mut other = flight(2, "zzz");
+    other.pairs.truncate(1);
+    let c = dir.path().join("c.sqlite");
+    drop(RunDb::create_or_open(&c, &other).unwrap());
+    let err = merge(&dir.path().join("m3.sqlite"), &[a.clone(), c]).unwrap_err();
+    assert!(err.to_string().contains("another flight"), "{err}");
+    assert!(!dir.path().join("m3.sqlite").exists());
+    assert!(merge(&a, &[a.clone()]).is_err());
+}
+
+#[test]
+fn fingerprints_are_stable() {
+    assert_eq!(fingerprint("abc"), fingerprint("abc"));
+    assert_ne!(fingerprint("abc"), fingerprint("abd"));
+    assert_eq!(fingerprint(""), "cbf29ce484222325");
+}
