@@ -18,8 +18,6 @@ pub use worker::{OutFormat, Outputs};
 
 use crate::flight::{self, FrameLoc, Pair, Stream, SyncOptions};
 use crate::fuse::{FuseJob, LoadedPair};
-use crate::image::Rgb8;
-use crate::io::thermal::ThermalInput;
 use crate::pipeline::{Pipeline, Prior};
 use crate::rundb::{PairResult, RunDb};
 use crate::{Error, Result};
@@ -137,6 +135,7 @@ pub fn run(pipeline: &Pipeline, template: &FuseJob, o: &BatchOptions) -> Result<
     for sub in ["composites", "thumbs"] {
         crate::io::write::remove_stale_temporaries(&o.outputs.dir.join(sub));
     }
+    drop(record);
 
     let seq_of: HashMap<&str, usize> = sync
         .pairs
@@ -165,6 +164,7 @@ pub fn run(pipeline: &Pipeline, template: &FuseJob, o: &BatchOptions) -> Result<
         .filter(|p| o.force || !finished(p))
         .cloned()
         .collect();
+    drop(statuses);
     let todo_ids: std::collections::HashSet<&str> = todo.iter().map(|p| p.id.as_str()).collect();
     let mut refs: BTreeMap<usize, (String, [[f64; 3]; 3])> = db
         .done_homographies()?
@@ -400,19 +400,17 @@ fn finalise(
 }
 
 /// Decodes the frames of video streams in order (one ffmpeg process per stream, restarted only
-/// if a pair asks for an earlier frame); image files are left to the workers.
-struct StreamReaders<'a> {
-    thermal: &'a Stream,
-    rgb: &'a Stream,
-    readers: [Option<(flight::FrameReader, usize)>; 2],
+/// if a pair asks for an earlier frame); pairs of two image files are left to the workers.
+struct StreamReaders {
+    thermal: flight::FrameReader,
+    rgb: flight::FrameReader,
 }
 
-impl<'a> StreamReaders<'a> {
-    fn new(thermal: &'a Stream, rgb: &'a Stream) -> Self {
+impl StreamReaders {
+    fn new(thermal: &Stream, rgb: &Stream) -> Self {
         StreamReaders {
-            thermal,
-            rgb,
-            readers: [None, None],
+            thermal: flight::FrameReader::new(thermal),
+            rgb: flight::FrameReader::new(rgb),
         }
     }
 
@@ -421,40 +419,10 @@ impl<'a> StreamReaders<'a> {
             || matches!(pair.rgb.loc, FrameLoc::Video { .. })
     }
 
-    fn video_frame(&mut self, which: usize, frame: &flight::Frame) -> Result<Rgb8> {
-        let stream = if which == 0 { self.thermal } else { self.rgb };
-        let slot = &mut self.readers[which];
-        if slot.as_ref().is_some_and(|(_, last)| frame.index < *last) {
-            *slot = None;
-        }
-        if slot.is_none() {
-            *slot = Some((flight::FrameReader::new(stream)?, 0));
-        }
-        let (reader, last) = slot.as_mut().expect("reader just set");
-        *last = frame.index;
-        reader.read(frame)
-    }
-
     fn load(&mut self, pair: &Pair, template: &FuseJob) -> Result<LoadedPair> {
         let t = Instant::now();
-        let thermal = match &pair.thermal.loc {
-            FrameLoc::File(p) => crate::io::thermal::load_thermal_input(p)?,
-            FrameLoc::Video { .. } => {
-                let img = self.video_frame(0, &pair.thermal)?;
-                ThermalInput {
-                    gray: crate::cpu::gray::gray_of(&img),
-                    kind: "video",
-                    celsius: None,
-                    visible: None,
-                    alignment: None,
-                    notes: Vec::new(),
-                }
-            }
-        };
-        let rgb = match &pair.rgb.loc {
-            FrameLoc::File(p) => crate::io::read::load_rgb(p)?,
-            FrameLoc::Video { .. } => self.video_frame(1, &pair.rgb)?,
-        };
+        let thermal = self.thermal.read_thermal(&pair.thermal)?;
+        let rgb = self.rgb.read(&pair.rgb)?;
         let mut job = template.clone();
         if let FrameLoc::File(p) = &pair.thermal.loc {
             job.thermal = p.clone();

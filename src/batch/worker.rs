@@ -175,7 +175,11 @@ pub fn fuse_and_write(
     };
     let compute_ms = t.elapsed().as_secs_f64() * 1e3;
     let rep = &fused.report;
-    let report_json = serde_json::to_value(rep).ok();
+    // The options are the run's (meta.options), not repeated in every pair's row.
+    let mut report_json = serde_json::to_value(rep).ok();
+    if let Some(o) = report_json.as_mut().and_then(|v| v.as_object_mut()) {
+        o.remove("options");
+    }
     let mut r = PairResult {
         id: id.into(),
         registration: Some(rep.registration.clone()),
