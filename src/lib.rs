@@ -12,6 +12,7 @@ pub mod error;
 pub mod eval;
 pub mod eval_crossmodal;
 pub mod features;
+pub mod flight;
 pub mod fuse;
 pub mod geometry;
 pub mod gpu;

@@ -1,0 +1,118 @@
+//! Decoding the frames of a stream, one at a time.
+use super::video::{Decoder, FFMPEG};
+use super::{Frame, FrameLoc, SourceKind, Stream};
+use crate::image::Rgb8;
+use crate::io::thermal::{load_thermal_input, ThermalInput};
+use crate::{Error, Result};
+use std::path::PathBuf;
+
+/// Decodes the frames of one stream. Files are read on demand. A video is read by one `ffmpeg`
+/// process, started on the first request: frames not asked for are read into a scratch buffer and
+/// dropped, so memory stays at about two frames whatever the video's length. Frames should be
+/// asked for in increasing index order; an earlier frame restarts `ffmpeg` from the beginning
+/// (correct, but slow).
+pub struct FrameReader {
+    source: PathBuf,
+    kind: SourceKind,
+    size: Option<(usize, usize)>,
+    expected: usize,
+    decoder: Option<Decoder>,
+    scratch: Vec<u8>,
+    restarts: usize,
+}
+
+impl FrameReader {
+    pub fn new(stream: &Stream) -> FrameReader {
+        // Frames left out by a times CSV are still in the video.
+        let expected = stream
+            .frames
+            .iter()
+            .map(|f| f.index + 1)
+            .max()
+            .unwrap_or(0)
+            .max(stream.frames.len() + stream.ignored.len());
+        FrameReader {
+            source: stream.source.clone(),
+            kind: stream.kind,
+            size: stream.size,
+            expected,
+            decoder: None,
+            scratch: Vec::new(),
+            restarts: 0,
+        }
+    }
+
+    /// How many times an out-of-order request restarted the decoder.
+    pub fn restarts(&self) -> usize {
+        self.restarts
+    }
+
+    /// The frame as RGB (a gray file is replicated into the three channels; 16-bit gray is
+    /// stretched as `io::read::load_rgb` does).
+    pub fn read(&mut self, f: &Frame) -> Result<Rgb8> {
+        match &f.loc {
+            FrameLoc::File(p) => crate::io::read::load_rgb(p),
+            FrameLoc::Video { path, index } => {
+                if *path != self.source || self.kind != SourceKind::Video {
+                    return Err(Error::InvalidInput(format!(
+                        "frame {} is not a frame of {}",
+                        f.name,
+                        self.source.display()
+                    )));
+                }
+                let (w, h) = self.size.ok_or_else(|| {
+                    Error::InvalidInput(format!("{}: video size unknown", self.source.display()))
+                })?;
+                let mut data = Vec::new();
+                self.decode(*index, &mut data)?;
+                Ok(Rgb8::from_vec(w, h, data))
+            }
+        }
+    }
+
+    /// The frame as the engine's thermal input: files through `io::thermal::load_thermal_input`
+    /// (FLIR, DJI, 16-bit and 8-bit), video frames as the integer luma of the decoded RGB
+    /// (`kind` "video").
+    pub fn read_thermal(&mut self, f: &Frame) -> Result<ThermalInput> {
+        match &f.loc {
+            FrameLoc::File(p) => load_thermal_input(p),
+            FrameLoc::Video { .. } => {
+                let rgb = self.read(f)?;
+                Ok(ThermalInput {
+                    gray: crate::cpu::gray::gray_of(&rgb),
+                    kind: "video",
+                    celsius: None,
+                    visible: None,
+                    alignment: None,
+                    notes: Vec::new(),
+                })
+            }
+        }
+    }
+
+    fn decode(&mut self, index: usize, out: &mut Vec<u8>) -> Result<()> {
+        let size = self.size.expect("checked by the caller");
+        if self
+            .decoder
+            .as_ref()
+            .is_some_and(|d| d.next_index() > index)
+        {
+            self.decoder = None;
+            self.restarts += 1;
+        }
+        if self.decoder.is_none() {
+            self.decoder = Some(Decoder::spawn(FFMPEG, &self.source, size, self.expected)?);
+        }
+        let d = self.decoder.as_mut().expect("just started");
+        let mut r = Ok(());
+        if d.next_index() < index {
+            r = d.read_to(index - 1, &mut self.scratch);
+        }
+        let r = r.and_then(|()| d.read_to(index, out));
+        if r.is_err() {
+            // A failed pipe is not resumable; the next request starts afresh.
+            self.decoder = None;
+        }
+        r
+    }
+}
