@@ -633,6 +633,59 @@ fn video_with_b_frames_and_a_times_csv() {
     assert!(m.contains("not a frame of"), "{m}");
 }
 
+#[test]
+fn a_sixteen_bit_gray_video_keeps_its_depth() {
+    assert!(
+        have_ffmpeg(),
+        "ffmpeg and ffprobe are needed (apt-get install ffmpeg)"
+    );
+    let d = tempfile::tempdir().unwrap();
+    // Three 16-bit frames with a hot spot: 8 bits would flatten the background's fine steps.
+    let (w, h) = (40usize, 30usize);
+    let mut pngs = Vec::new();
+    for k in 0..3u16 {
+        let data: Vec<u16> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as u16, (i / w) as u16);
+                if x == 5 + k && y == 5 {
+                    60_000
+                } else {
+                    20_000 + 7 * x + 11 * y + 3 * k
+                }
+            })
+            .collect();
+        let img =
+            image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w as u32, h as u32, data).unwrap();
+        let p = d.path().join(format!("f{k}.png"));
+        img.save(&p).unwrap();
+        pngs.push(p);
+    }
+    let v = d.path().join("t16.mkv");
+    let out = Command::new("ffmpeg")
+        .args(["-v", "error", "-framerate", "9", "-i"])
+        .arg(d.path().join("f%d.png"))
+        .args(["-c:v", "ffv1", "-pix_fmt", "gray16le"])
+        .arg(&v)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = open_stream(&v, None).unwrap();
+    assert_eq!(s.pixel_format.as_deref(), Some("gray16le"));
+    assert_eq!(s.frames.len(), 3);
+    let mut r = FrameReader::new(&s);
+    for (f, png) in s.frames.iter().zip(&pngs) {
+        let got = r.read_thermal(f).unwrap();
+        assert_eq!(got.kind, "video16");
+        let want = irfuse::io::thermal::load_thermal_input(png).unwrap();
+        assert_eq!(want.kind, "image16");
+        assert!(got.gray == want.gray, "{}", f.name);
+    }
+}
+
 /// `p` relative to the working directory when it can be written so (tests run from the crate
 /// root, the temporary directory is elsewhere), else as is.
 fn pathdiff(p: &Path) -> String {
@@ -680,6 +733,7 @@ fn sync_of_ten_thousand_frames_completes() {
         frames,
         size: None,
         fps: None,
+        pixel_format: None,
         ignored: vec![],
         notes: vec![],
     };

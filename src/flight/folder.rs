@@ -43,6 +43,7 @@ pub(crate) fn open_folder(dir: &Path, times_csv: Option<&Path>) -> Result<Stream
         frames: Vec::new(),
         size: None,
         fps: None,
+        pixel_format: None,
         ignored: Vec::new(),
         notes: Vec::new(),
     };

@@ -95,9 +95,11 @@ pub struct Stream {
     pub kind: SourceKind,
     pub time_source: TimeSource,
     pub frames: Vec<Frame>,
-    /// Video only: frame size (width, height) and the container's average frame rate.
+    /// Video only: frame size (width, height), the container's average frame rate, and FFmpeg's
+    /// name of the pixel format.
     pub size: Option<(usize, usize)>,
     pub fps: Option<f64>,
+    pub pixel_format: Option<String>,
     /// Frames of the source left out because the times CSV does not list them.
     pub ignored: Vec<String>,
     /// Caveats worth showing the user (coarse time resolution, frames sharing a time).

@@ -6,8 +6,8 @@
 //! the order (|dt|, i, j), i and j being positions in time order, each frame at most once: the
 //! closer of two thermal frames that want one RGB frame gets it (a tie goes to the earlier thermal
 //! frame) and the other falls back to its next-nearest candidate, or stays unpaired. Implemented
-//! with a heap that holds, for every unpaired thermal frame, its nearest free RGB frame on each
-//! side, so the cost is O((n + m) log(n + m)) whatever the tolerance.
+//! with a priority queue that holds, for every unpaired thermal frame, its nearest free RGB frame
+//! on each side, so the cost is O((n + m) log(n + m)) whatever the tolerance.
 use super::{frame_ids, Frame, Stream};
 use crate::{Error, Result};
 use serde::Serialize;
@@ -397,7 +397,7 @@ const MAX_REFINE: usize = 10;
 /// The offset search (docs/FLIGHTS.md, "Offset estimate"): bin every thermal–RGB difference
 /// within range, score each bin's window as the exact search would (Σ (1 − |d − o|/tol)), then
 /// refine the best local maxima by exact pairing, moving the offset to the mean dt of its pairs
-/// until the pairing no longer changes, and keep the best by [`rank`].
+/// until the pairing no longer changes, and keep the best by `rank`.
 pub(crate) fn estimate_offset(
     t: &[f64],
     u: &[f64],

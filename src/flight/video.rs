@@ -6,7 +6,8 @@
 //! out (passthrough neither drops nor duplicates frames to reach a constant rate, so the frame count
 //! equals the packet count).
 //!
-//! Decoding keeps the coded frame size (`-noautorotate`: a rotation tag is not applied).
+//! Decoding keeps the coded frame size (`-noautorotate`: a rotation tag is not applied). Videos
+//! in a gray format deeper than 8 bits are decoded as 16-bit gray, others as 8-bit RGB.
 use super::times::read_times_csv;
 use super::{video_frame_name, Frame, FrameLoc, SourceKind, Stream, TimeSource};
 use crate::io::read::MAX_SIDE;
@@ -57,6 +58,8 @@ pub struct VideoInfo {
     pub height: usize,
     /// The container's average frame rate, when it states one.
     pub fps: Option<f64>,
+    /// FFmpeg's name of the decoded pixel format (`yuv420p`, `gray16le`, ...).
+    pub pixel_format: Option<String>,
     /// Presentation timestamps in seconds, ascending: `pts[k]` is frame k's time.
     pub pts: Vec<f64>,
 }
@@ -122,7 +125,7 @@ pub(crate) fn probe_with(program: &str, path: &Path) -> Result<VideoInfo> {
     let v = probe_json(
         program,
         path,
-        "stream=width,height,avg_frame_rate:packet=pts_time",
+        "stream=width,height,avg_frame_rate,pix_fmt:packet=pts_time",
     )?;
     let stream = v["streams"]
         .get(0)
@@ -141,6 +144,7 @@ pub(crate) fn probe_with(program: &str, path: &Path) -> Result<VideoInfo> {
         )));
     };
     let fps = stream["avg_frame_rate"].as_str().and_then(parse_rate);
+    let pixel_format = stream["pix_fmt"].as_str().map(str::to_string);
     let packet_pts: Option<Vec<f64>> = v["packets"]
         .as_array()
         .map(|ps| {
@@ -172,8 +176,15 @@ pub(crate) fn probe_with(program: &str, path: &Path) -> Result<VideoInfo> {
         width: w as usize,
         height: h as usize,
         fps,
+        pixel_format,
         pts,
     })
+}
+
+/// A gray format deeper than 8 bits (`gray10le`, `gray16be`, `grayf32le`, `ya16le`, ...): such a
+/// video is decoded as 16-bit gray so that thermal counts keep their depth.
+pub fn is_deep_gray(pixel_format: &str) -> bool {
+    (pixel_format.starts_with("gray") && pixel_format != "gray") || pixel_format.starts_with("ya16")
 }
 
 fn frame_pts(program: &str, path: &Path) -> Result<Vec<f64>> {
@@ -202,6 +213,7 @@ pub(crate) fn open_video(path: &Path, times_csv: Option<&Path>) -> Result<Stream
         frames: Vec::new(),
         size: Some((info.width, info.height)),
         fps: info.fps,
+        pixel_format: info.pixel_format.clone(),
         ignored: Vec::new(),
         notes: Vec::new(),
     };
@@ -276,7 +288,31 @@ pub(crate) fn open_video(path: &Path, times_csv: Option<&Path>) -> Result<Stream
     Ok(stream)
 }
 
-/// One running `ffmpeg` that writes the frames of a video as packed RGB, in order.
+/// What the decoder pipe carries per pixel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum PipeFormat {
+    Rgb24,
+    /// 16-bit gray, native byte order.
+    Gray16,
+}
+
+impl PipeFormat {
+    fn name(self) -> &'static str {
+        match self {
+            PipeFormat::Rgb24 => "rgb24",
+            PipeFormat::Gray16 if cfg!(target_endian = "little") => "gray16le",
+            PipeFormat::Gray16 => "gray16be",
+        }
+    }
+    fn bytes_per_pixel(self) -> usize {
+        match self {
+            PipeFormat::Rgb24 => 3,
+            PipeFormat::Gray16 => 2,
+        }
+    }
+}
+
+/// One running `ffmpeg` that writes the frames of a video, in order, as packed pixels.
 pub(crate) struct Decoder {
     path: PathBuf,
     child: Child,
@@ -293,6 +329,7 @@ impl Decoder {
         program: &str,
         path: &Path,
         size: (usize, usize),
+        format: PipeFormat,
         expected: usize,
     ) -> Result<Self> {
         // -noautorotate: frames keep the coded size that ffprobe reports, so the byte count per
@@ -302,7 +339,10 @@ impl Decoder {
             .arg(path)
             .args(["-map", "0:v:0", "-an", "-sn", "-dn"])
             .args([passthrough_option(), "passthrough"])
-            .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+            // The probed size, forced: a stream that changes size midway is scaled rather than
+            // misread as a shifted byte stream.
+            .args(["-s", &format!("{}x{}", size.0, size.1)])
+            .args(["-f", "rawvideo", "-pix_fmt", format.name(), "-"])
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -331,7 +371,7 @@ impl Decoder {
             stdout,
             stderr: Some(stderr),
             next: 0,
-            frame_bytes: size.0 * size.1 * 3,
+            frame_bytes: size.0 * size.1 * format.bytes_per_pixel(),
             expected,
         })
     }
@@ -422,6 +462,16 @@ mod tests {
     }
 
     #[test]
+    fn deep_gray_formats() {
+        for f in ["gray16le", "gray10be", "grayf32le", "ya16le"] {
+            assert!(is_deep_gray(f), "{f}");
+        }
+        for f in ["gray", "yuv420p", "rgb24", "ya8", "bgr0"] {
+            assert!(!is_deep_gray(f), "{f}");
+        }
+    }
+
+    #[test]
     fn rates() {
         assert_eq!(parse_rate("30000/1001"), Some(30000.0 / 1001.0));
         assert_eq!(parse_rate("25"), Some(25.0));
@@ -439,9 +489,15 @@ mod tests {
             m.contains("irfuse-no-such-ffprobe") && m.contains("apt-get install ffmpeg"),
             "{m}"
         );
-        let e = Decoder::spawn("irfuse-no-such-ffmpeg", Path::new("v.mp4"), (2, 2), 1)
-            .err()
-            .unwrap();
+        let e = Decoder::spawn(
+            "irfuse-no-such-ffmpeg",
+            Path::new("v.mp4"),
+            (2, 2),
+            PipeFormat::Rgb24,
+            1,
+        )
+        .err()
+        .unwrap();
         assert!(e.to_string().contains("apt-get install ffmpeg"), "{e}");
     }
 }
