@@ -30,8 +30,16 @@ fn main() {
             truth.offset_s,
             truth.thermal.display(),
             truth.rgb.display(),
-            truth.thermal_times.as_ref().map(|p| p.display().to_string()).unwrap_or_default(),
-            truth.rgb_times.as_ref().map(|p| p.display().to_string()).unwrap_or_default(),
+            truth
+                .thermal_times
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default(),
+            truth
+                .rgb_times
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default(),
         ),
         Err(e) => {
             eprintln!("synth_flight: {e}");

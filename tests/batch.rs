@@ -118,7 +118,11 @@ fn a_flight_is_paired_fused_and_recorded_then_resumed() {
         .unwrap()
         .parse()
         .unwrap();
-    assert!((offset - t.offset_s).abs() < 0.01, "{offset} vs {}", t.offset_s);
+    assert!(
+        (offset - t.offset_s).abs() < 0.01,
+        "{offset} vs {}",
+        t.offset_s
+    );
     // Unpaired frames are listed, not dropped.
     let unpaired = |stream: &str| -> Vec<String> {
         let mut st = conn
@@ -147,7 +151,10 @@ fn a_flight_is_paired_fused_and_recorded_then_resumed() {
     }
     let files = files_under(&out);
     assert_eq!(
-        files.keys().filter(|k| k.starts_with("composites/")).count(),
+        files
+            .keys()
+            .filter(|k| k.starts_with("composites/"))
+            .count(),
         rows.len()
     );
     assert!(out.join("report.html").is_file());
@@ -170,7 +177,11 @@ fn a_flight_is_paired_fused_and_recorded_then_resumed() {
     assert!(s.status.success());
     let text = String::from_utf8_lossy(&s.stdout);
     assert!(
-        text.contains(&format!("pairs: {} ({} done, 0 failed", rows.len(), rows.len())),
+        text.contains(&format!(
+            "pairs: {} ({} done, 0 failed",
+            rows.len(),
+            rows.len()
+        )),
         "{text}"
     );
     drop(st);
@@ -198,7 +209,9 @@ fn a_killed_run_resumes_to_what_a_clean_run_gives() {
     };
     let t = flight(dir.path(), &spec);
     let clean = dir.path().join("clean");
-    assert!(run(batch_cmd(&t, &clean, &["--jobs", "2"])).status.success());
+    assert!(run(batch_cmd(&t, &clean, &["--jobs", "2"]))
+        .status
+        .success());
 
     let out = dir.path().join("killed");
     let db = out.join("run.sqlite");
@@ -214,9 +227,11 @@ fn a_killed_run_resumes_to_what_a_clean_run_gives() {
         let done = Connection::open(&db)
             .ok()
             .and_then(|c| {
-                c.query_row("SELECT COUNT(*) FROM pairs WHERE status = 'done'", [], |r| {
-                    r.get::<_, i64>(0)
-                })
+                c.query_row(
+                    "SELECT COUNT(*) FROM pairs WHERE status = 'done'",
+                    [],
+                    |r| r.get::<_, i64>(0),
+                )
                 .ok()
             })
             .unwrap_or(0);
@@ -226,7 +241,10 @@ fn a_killed_run_resumes_to_what_a_clean_run_gives() {
     }
     child.kill().unwrap();
     let status = child.wait().unwrap();
-    assert!(!status.success(), "the run finished before it could be killed");
+    assert!(
+        !status.success(),
+        "the run finished before it could be killed"
+    );
     let pending = count(&db, "SELECT COUNT(*) FROM pairs WHERE status <> 'done'");
     assert!(pending > 0, "nothing was left to resume");
     // Whatever is under a final name is complete: it decodes.
@@ -269,7 +287,11 @@ fn a_truncated_frame_fails_alone() {
     std::fs::write(&bad, &bytes[..bytes.len() / 2]).unwrap();
     let out = dir.path().join("out");
     let o = run(batch_cmd(&t, &out, &[]));
-    assert_eq!(o.status.code(), Some(1), "a failed pair makes the exit code 1");
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "a failed pair makes the exit code 1"
+    );
     let db = out.join("run.sqlite");
     let conn = Connection::open(&db).unwrap();
     let (thermal, stage): (String, String) = conn
@@ -279,7 +301,10 @@ fn a_truncated_frame_fails_alone() {
             |r| Ok((r.get(0)?, r.get(1)?)),
         )
         .unwrap();
-    assert_eq!((thermal.as_str(), stage.as_str()), (bad_name.as_str(), "decode"));
+    assert_eq!(
+        (thermal.as_str(), stage.as_str()),
+        (bad_name.as_str(), "decode")
+    );
     assert_eq!(
         count(&db, "SELECT COUNT(*) FROM pairs WHERE status = 'done'") as usize,
         t.pairs.len() - 1
@@ -379,7 +404,10 @@ fn video_streams_in_and_a_composite_video_out() {
         .arg(&video)
         .output()
         .expect("ffprobe (Debian package ffmpeg)");
-    let frames: usize = String::from_utf8_lossy(&probe.stdout).trim().parse().unwrap();
+    let frames: usize = String::from_utf8_lossy(&probe.stdout)
+        .trim()
+        .parse()
+        .unwrap();
     assert!(
         frames >= got.len(),
         "{frames} video frames for {} pairs",
@@ -393,7 +421,9 @@ fn chromium() -> PathBuf {
             return PathBuf::from(c);
         }
     }
-    panic!("no Chromium found: install it (Debian: apt-get install chromium); scripts/test.sh does");
+    panic!(
+        "no Chromium found: install it (Debian: apt-get install chromium); scripts/test.sh does"
+    );
 }
 
 #[test]
@@ -440,12 +470,18 @@ fn the_html_report_renders_in_a_browser_with_every_thumbnail() {
         .output()
         .unwrap();
     let dom = String::from_utf8_lossy(&dom.stdout);
-    assert!(dom.contains("data-broken=\"0\""), "images failed to load: {dom:.400}");
+    assert!(
+        dom.contains("data-broken=\"0\""),
+        "images failed to load: {dom:.400}"
+    );
     assert!(
         dom.contains(&format!("data-images=\"{done}\"")),
         "{dom:.400}"
     );
-    let artefacts = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/target/test-artifacts"));
+    let artefacts = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/target/test-artifacts"
+    ));
     std::fs::create_dir_all(&artefacts).unwrap();
     let shot = artefacts.join("batch-report.png");
     let _ = std::fs::remove_file(&shot);
@@ -486,7 +522,15 @@ fn memory_does_not_grow_with_the_flight() {
         let o = run(batch_cmd(
             &t,
             &out,
-            &["--jobs", "2", "--no-html", "--thumb-width", "0", "--keypoints", "300"],
+            &[
+                "--jobs",
+                "2",
+                "--no-html",
+                "--thumb-width",
+                "0",
+                "--keypoints",
+                "300",
+            ],
         ));
         assert!(o.status.code().is_some_and(|c| c <= 1));
         let db = out.join("run.sqlite");
@@ -496,11 +540,95 @@ fn memory_does_not_grow_with_the_flight() {
         );
         peaks.push(peak_rss(&db));
     }
-    eprintln!("peak RSS: 200 pairs {} kB, 2000 pairs {} kB", peaks[0], peaks[1]);
+    eprintln!(
+        "peak RSS: 200 pairs {} kB, 2000 pairs {} kB",
+        peaks[0], peaks[1]
+    );
     assert!(
         peaks[1] < peaks[0] + peaks[0] / 4 + 16 * 1024,
         "peak memory grew from {} kB to {} kB",
         peaks[0],
         peaks[1]
     );
+}
+
+#[test]
+fn the_previous_pair_carries_a_frame_that_cannot_register() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = FlightSpec {
+        captures: 10,
+        ..FlightSpec::default()
+    };
+    let t = flight(dir.path(), &spec);
+    // A featureless RGB frame (lens cap, fog): features cannot register it.
+    let (_, rgb_name) = t.pairs[4].clone();
+    let flat = image::RgbImage::from_pixel(
+        spec.rgb_size.0 as u32,
+        spec.rgb_size.1 as u32,
+        image::Rgb([90, 90, 90]),
+    );
+    flat.save(t.rgb.join(&rgb_name)).unwrap();
+    let out = dir.path().join("out");
+    assert!(run(batch_cmd(&t, &out, &[])).status.success());
+    let conn = Connection::open(out.join("run.sqlite")).unwrap();
+    let rows: Vec<(String, String, Option<String>, Option<String>)> = conn
+        .prepare("SELECT id, registration, prior_from, flag FROM pairs ORDER BY seq")
+        .unwrap()
+        .query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect();
+    assert_eq!(rows[4].1, "prior");
+    assert_eq!(rows[4].2.as_deref(), Some(rows[3].0.as_str()));
+    assert!(rows[4]
+        .3
+        .as_deref()
+        .unwrap()
+        .contains("registration failed"));
+    for (i, r) in rows.iter().enumerate().filter(|(i, _)| *i != 4) {
+        assert_eq!(r.1, "features", "pair {i}");
+        assert!(r.3.is_none(), "pair {i}: {:?}", r.3);
+    }
+    // Without the temporal prior the same pair fails, and the exit code says so.
+    let out2 = dir.path().join("out2");
+    assert_eq!(
+        run(batch_cmd(&t, &out2, &["--no-temporal"])).status.code(),
+        Some(1)
+    );
+}
+
+#[test]
+fn a_jump_is_re_registered_with_the_previous_pair_and_flagged() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = FlightSpec {
+        captures: 6,
+        ..FlightSpec::default()
+    };
+    let t = flight(dir.path(), &spec);
+    let out = dir.path().join("out");
+    // A threshold every pair exceeds: each is re-registered with its predecessor as prior.
+    assert!(run(batch_cmd(&t, &out, &["--max-jump", "0.000001"]))
+        .status
+        .success());
+    let conn = Connection::open(out.join("run.sqlite")).unwrap();
+    type Row = (String, Option<String>, Option<f64>, Option<String>);
+    let rows: Vec<Row> = conn
+        .prepare("SELECT registration, prior_from, jump_px, flag FROM pairs ORDER BY seq")
+        .unwrap()
+        .query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect();
+    assert_eq!(rows[0].0, "features");
+    assert!(rows[0].2.is_none() && rows[0].3.is_none());
+    for r in &rows[1..] {
+        assert_eq!(r.0, "features+prior");
+        assert!(r.1.is_some());
+        assert!(r.2.unwrap() < 8.0, "the rig's H barely moves: {:?}", r.2);
+        assert!(
+            r.3.as_deref().unwrap().contains("re-registered"),
+            "{:?}",
+            r.3
+        );
+    }
 }

@@ -166,7 +166,7 @@ pub fn run(pipeline: &Pipeline, template: &FuseJob, o: &BatchOptions) -> Result<
         .collect();
     drop(statuses);
     let todo_ids: std::collections::HashSet<&str> = todo.iter().map(|p| p.id.as_str()).collect();
-    let mut refs: BTreeMap<usize, (String, [[f64; 3]; 3])> = db
+    let mut refs: BTreeMap<usize, (String, crate::rundb::Rows3)> = db
         .done_homographies()?
         .into_iter()
         .filter(|(_, (id, _))| !todo_ids.contains(id.as_str()))
@@ -312,8 +312,8 @@ fn finalise(
     o: &BatchOptions,
     oc: Outcome,
     seq: usize,
-    refs: &BTreeMap<usize, (String, [[f64; 3]; 3])>,
-) -> (PairResult, Option<[[f64; 3]; 3]>) {
+    refs: &BTreeMap<usize, (String, crate::rundb::Rows3)>,
+) -> (PairResult, Option<crate::rundb::Rows3>) {
     let Outcome {
         pair,
         mut result,

@@ -255,8 +255,8 @@ pub fn thumbnail(img: &Rgb8, width: usize) -> Rgb8 {
             }
             let n = ((y1 - y0) * (x1 - x0)) as u32;
             let o = (y * width + x) * 3;
-            for c in 0..3 {
-                out.data[o + c] = ((acc[c] + n / 2) / n) as u8;
+            for (dst, a) in out.data[o..o + 3].iter_mut().zip(acc) {
+                *dst = ((a + n / 2) / n) as u8;
             }
         }
     }

@@ -101,6 +101,9 @@ pub struct StoredPair {
     pub thumbnail: Option<String>,
 }
 
+/// A homography as stored: row-major 3×3.
+pub type Rows3 = [[f64; 3]; 3];
+
 pub struct RunDb {
     conn: Connection,
     path: PathBuf,
@@ -320,7 +323,7 @@ impl RunDb {
     }
 
     /// Homographies of the finished pairs by sequence number: the temporal priors of a resumed run.
-    pub fn done_homographies(&self) -> Result<BTreeMap<usize, (String, [[f64; 3]; 3])>> {
+    pub fn done_homographies(&self) -> Result<BTreeMap<usize, (String, Rows3)>> {
         Ok(self
             .pairs()?
             .into_iter()

@@ -136,7 +136,7 @@ fn merge_joins_shards_and_keeps_the_better_state() {
     let err = merge(&dir.path().join("m3.sqlite"), &[a.clone(), c]).unwrap_err();
     assert!(err.to_string().contains("another flight"), "{err}");
     assert!(!dir.path().join("m3.sqlite").exists());
-    assert!(merge(&a, &[a.clone()]).is_err());
+    assert!(merge(&a, std::slice::from_ref(&a)).is_err());
 }
 
 #[test]
