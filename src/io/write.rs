@@ -71,14 +71,42 @@ fn encode(
     let h32 = u32::try_from(h).map_err(|_| too_big())?;
     let mut buf = Vec::new();
     let r = match fmt {
-        Format::Png => PngEncoder::new(&mut buf).write_image(data, w32, h32, color),
-        Format::Jpeg => {
-            JpegEncoder::new_with_quality(&mut buf, JPEG_QUALITY).write_image(data, w32, h32, color)
-        }
+        // Fast deflate: about 30× faster than the default level on a 1080p composite for a few
+        // percent more bytes, which is the right trade for flights of thousands of frames.
+        Format::Png => PngEncoder::new_with_quality(
+            &mut buf,
+            image::codecs::png::CompressionType::Fast,
+            image::codecs::png::FilterType::Adaptive,
+        )
+        .write_image(data, w32, h32, color),
+        Format::Jpeg => match fast_jpeg(data, w, h, color) {
+            Some(bytes) => {
+                buf = bytes;
+                Ok(())
+            }
+            None => JpegEncoder::new_with_quality(&mut buf, JPEG_QUALITY)
+                .write_image(data, w32, h32, color),
+        },
         Format::Tiff => TiffEncoder::new(Cursor::new(&mut buf)).write_image(data, w32, h32, color),
     };
     r.map_err(|e| Error::Processing(format!("{}: cannot encode image: {e}", path.display())))?;
     Ok(buf)
+}
+
+/// JPEG through `jpeg-encoder` (AVX2 when the CPU has it; several times faster than the
+/// `image` encoder on a 1080p composite). None when it cannot take the image (sides beyond
+/// 65535), which then goes to the `image` encoder.
+fn fast_jpeg(data: &[u8], w: usize, h: usize, color: ExtendedColorType) -> Option<Vec<u8>> {
+    let ct = match color {
+        ExtendedColorType::Rgb8 => jpeg_encoder::ColorType::Rgb,
+        ExtendedColorType::L8 => jpeg_encoder::ColorType::Luma,
+        _ => return None,
+    };
+    let (w16, h16) = (u16::try_from(w).ok()?, u16::try_from(h).ok()?);
+    let mut out = Vec::new();
+    let enc = jpeg_encoder::Encoder::new(&mut out, JPEG_QUALITY);
+    enc.encode(data, w16, h16, ct).ok()?;
+    Some(out)
 }
 
 /// Encodes `img` in the format named by the extension of `path` (png; jpg/jpeg at quality
