@@ -77,6 +77,7 @@ pub fn load_pair(job: &FuseJob) -> Result<LoadedPair> {
         // The calibration prior maps undistorted thermal pixels.
         let rig = crate::calib::read_rig(path)?;
         thermal.gray = crate::calib::undistort_thermal(&rig, &thermal.gray);
+        thermal.values.plane = crate::calib::undistort_thermal_values(&rig, &thermal.values.plane);
     }
     Ok(LoadedPair {
         thermal,
@@ -121,13 +122,25 @@ pub fn fuse_frames(
     let mut composite = None;
     if failed.is_none() {
         let t = Instant::now();
-        let (c, overlay) = pipeline.compose(&thermal.gray, &rgb, &reg.homography, &job.compose)?;
-        report.timings_ms.warp_blend = t.elapsed().as_secs_f64() * 1e3;
-        report.overlay = Some(overlay);
+        let r = crate::compose::render::render(
+            pipeline,
+            &thermal.values,
+            &rgb,
+            &reg.homography,
+            &job.compose,
+        )?;
+        report.timings_ms.metrics = r.metrics_ms;
+        report.timings_ms.warp_blend = t.elapsed().as_secs_f64() * 1e3 - r.metrics_ms;
+        report.overlay = Some(r.overlay);
+        report.fusion = Some(r.fusion);
+        report.span = Some(r.span);
+        report.isotherm = r.isotherm;
+        report.legend = r.legend;
+        report.metrics = r.metrics;
+        composite = Some(r.image);
         for (stage, ms) in pipeline.backend().stage_timings() {
             *report.timings_ms.gpu.entry(stage).or_default() += ms;
         }
-        composite = Some(c.image);
     }
     report.timings_ms.total = decode_ms + t_total.elapsed().as_secs_f64() * 1e3;
     Ok(Fused {

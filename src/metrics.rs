@@ -22,12 +22,13 @@
 //! The masked variant counts only pixels where the mask is non-zero (pairs and windows only
 //! when all their pixels are valid), so warped images with empty corners can be scored.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::image::Gray8;
+use rayon::prelude::*;
 
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FusionMetrics {
     pub en: f64,
     pub sd: f64,
@@ -76,8 +77,7 @@ pub fn fusion_metrics_masked(
             "metrics: the mask selects no pixel".into(),
         ));
     }
-    let ssim_fa = ssim_masked(fused, thermal, &valid)?;
-    let ssim_fb = ssim_masked(fused, visible, &valid)?;
+    let (ssim_fa, ssim_fb) = ssim_pair_masked(fused, thermal, visible, &valid)?;
     Ok(FusionMetrics {
         en: entropy_masked(fused, &valid),
         sd: std_dev_masked(fused, &valid),
@@ -206,71 +206,98 @@ fn mutual_information_masked(a: &Gray8, b: &Gray8, valid: &[bool]) -> f64 {
     (h_of(&ha, n) + h_of(&hb, n) - h_of(&joint, n)).max(0.0)
 }
 
-fn corr(x: &[f64], y: &[f64]) -> f64 {
-    let n = x.len() as f64;
-    let mx = x.iter().sum::<f64>() / n;
-    let my = y.iter().sum::<f64>() / n;
-    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
-    for (a, b) in x.iter().zip(y) {
-        sxy += (a - mx) * (b - my);
-        sxx += (a - mx) * (a - mx);
-        syy += (b - my) * (b - my);
-    }
-    let d = (sxx * syy).sqrt();
-    // A constant signal carries no correlation; 0 rather than NaN keeps the JSON numeric.
-    if d > 0.0 {
-        sxy / d
-    } else {
-        0.0
-    }
-}
-
 /// Sum of the correlations of differences (Aslantas & Bendes 2015).
 pub fn scd(fused: &Gray8, a: &Gray8, b: &Gray8) -> f64 {
     scd_masked(fused, a, b, &all(fused))
 }
 
 fn scd_masked(f: &Gray8, a: &Gray8, b: &Gray8, valid: &[bool]) -> f64 {
-    let pick = |img: &Gray8| -> Vec<f64> {
-        img.data
+    // corr(F − B, A) + corr(F − A, B), two passes (means, then centred sums) over the valid
+    // pixels without materialising the differences.
+    let px = || {
+        f.data
             .iter()
+            .zip(&a.data)
+            .zip(&b.data)
             .zip(valid)
             .filter(|p| *p.1)
-            .map(|p| *p.0 as f64)
-            .collect()
+            .map(|(((&f, &a), &b), _)| (f as f64, a as f64, b as f64))
     };
-    let (f, a, b) = (pick(f), pick(a), pick(b));
-    let fb: Vec<f64> = f.iter().zip(&b).map(|(x, y)| x - y).collect();
-    let fa: Vec<f64> = f.iter().zip(&a).map(|(x, y)| x - y).collect();
-    corr(&fb, &a) + corr(&fa, &b)
+    let (mut n, mut sfb, mut sfa, mut sa, mut sb) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for (f, a, b) in px() {
+        n += 1.0;
+        sfb += f - b;
+        sfa += f - a;
+        sa += a;
+        sb += b;
+    }
+    let (mfb, mfa, ma, mb) = (sfb / n, sfa / n, sa / n, sb / n);
+    let mut c1 = [0.0f64; 3];
+    let mut c2 = [0.0f64; 3];
+    for (f, a, b) in px() {
+        let (x1, y1) = (f - b - mfb, a - ma);
+        let (x2, y2) = (f - a - mfa, b - mb);
+        c1[0] += x1 * y1;
+        c1[1] += x1 * x1;
+        c1[2] += y1 * y1;
+        c2[0] += x2 * y2;
+        c2[1] += x2 * x2;
+        c2[2] += y2 * y2;
+    }
+    let r = |c: [f64; 3]| {
+        let d = (c[1] * c[2]).sqrt();
+        // A constant signal carries no correlation; 0 rather than NaN keeps the JSON numeric.
+        if d > 0.0 {
+            c[0] / d
+        } else {
+            0.0
+        }
+    };
+    r(c1) + r(c2)
 }
 
 /// Sobel magnitude and orientation atan(gy/gx) with replicated borders.
 fn sobel(img: &Gray8) -> (Vec<f64>, Vec<f64>) {
     let (w, h) = (img.width, img.height);
-    let px = |x: isize, y: isize| {
-        let x = x.clamp(0, w as isize - 1) as usize;
-        let y = y.clamp(0, h as isize - 1) as usize;
-        img.data[y * w + x] as f64
-    };
     let mut g = vec![0.0; w * h];
     let mut a = vec![0.0; w * h];
-    for y in 0..h as isize {
-        for x in 0..w as isize {
-            let gx = (px(x + 1, y - 1) + 2.0 * px(x + 1, y) + px(x + 1, y + 1))
-                - (px(x - 1, y - 1) + 2.0 * px(x - 1, y) + px(x - 1, y + 1));
-            let gy = (px(x - 1, y + 1) + 2.0 * px(x, y + 1) + px(x + 1, y + 1))
-                - (px(x - 1, y - 1) + 2.0 * px(x, y - 1) + px(x + 1, y - 1));
-            let i = y as usize * w + x as usize;
-            g[i] = (gx * gx + gy * gy).sqrt();
-            a[i] = if gx == 0.0 {
-                // atan(±∞); a flat pixel has weight 0, its angle is irrelevant
-                std::f64::consts::FRAC_PI_2 * gy.signum()
-            } else {
-                (gy / gx).atan()
-            };
+    if w == 0 || h == 0 {
+        return (g, a);
+    }
+    // A copy with one replicated pixel on every side, so the 3×3 taps index without clamping.
+    let pw = w + 2;
+    let mut pad = vec![0u8; pw * (h + 2)];
+    for (py, prow) in pad.chunks_exact_mut(pw).enumerate() {
+        let sy = py.saturating_sub(1).min(h - 1);
+        for (px, v) in prow.iter_mut().enumerate() {
+            *v = img.data[sy * w + px.saturating_sub(1).min(w - 1)];
         }
     }
+    g.par_chunks_mut(w)
+        .zip(a.par_chunks_mut(w))
+        .enumerate()
+        .for_each(|(y, (grow, arow))| {
+            let (up, mid, dn) = (
+                &pad[y * pw..(y + 1) * pw],
+                &pad[(y + 1) * pw..(y + 2) * pw],
+                &pad[(y + 2) * pw..(y + 3) * pw],
+            );
+            for x in 0..w {
+                // Padded column x + 1 is image column x.
+                let p = |r: &[u8], dx: usize| r[x + dx] as f64;
+                let gx = (p(up, 2) + 2.0 * p(mid, 2) + p(dn, 2))
+                    - (p(up, 0) + 2.0 * p(mid, 0) + p(dn, 0));
+                let gy = (p(dn, 0) + 2.0 * p(dn, 1) + p(dn, 2))
+                    - (p(up, 0) + 2.0 * p(up, 1) + p(up, 2));
+                grow[x] = (gx * gx + gy * gy).sqrt();
+                arow[x] = if gx == 0.0 {
+                    // atan(±∞); a flat pixel has weight 0, its angle is irrelevant
+                    std::f64::consts::FRAC_PI_2 * gy.signum()
+                } else {
+                    (gy / gx).atan()
+                };
+            }
+        });
     (g, a)
 }
 
@@ -299,14 +326,25 @@ fn qabf_masked(a: &Gray8, b: &Gray8, f: &Gray8, valid: &[bool]) -> f64 {
         let o = ((as_ - af).abs() - half_pi).abs() / half_pi;
         GG / (1.0 + (KG * (g - SG)).exp()) * GA / (1.0 + (KA * (o - SA)).exp())
     };
-    let (mut num, mut den) = (0.0, 0.0);
-    for i in 0..f.data.len() {
-        if !valid[i] {
-            continue;
-        }
-        num += q(ga[i], aa[i], gf[i], af[i]) * ga[i] + q(gb[i], ab[i], gf[i], af[i]) * gb[i];
-        den += ga[i] + gb[i];
-    }
+    // Sums per row in parallel, then over rows in order: the same for any thread count.
+    let w = f.width.max(1);
+    let rows: Vec<(f64, f64)> = (0..f.height)
+        .into_par_iter()
+        .map(|y| {
+            let (mut num, mut den) = (0.0, 0.0);
+            for i in y * w..(y + 1) * w {
+                if !valid[i] {
+                    continue;
+                }
+                num += q(ga[i], aa[i], gf[i], af[i]) * ga[i] + q(gb[i], ab[i], gf[i], af[i]) * gb[i];
+                den += ga[i] + gb[i];
+            }
+            (num, den)
+        })
+        .collect();
+    let (num, den) = rows
+        .iter()
+        .fold((0.0, 0.0), |(n, d), &(a, b)| (n + a, d + b));
     // No edge anywhere in either source: nothing to preserve, nothing lost.
     if den > 0.0 {
         num / den
@@ -338,76 +376,119 @@ pub fn ssim(a: &Gray8, b: &Gray8) -> Result<f64> {
 }
 
 fn ssim_masked(a: &Gray8, b: &Gray8, valid: &[bool]) -> Result<f64> {
-    let (w, h) = (a.width, a.height);
+    check_ssim_size(a.width, a.height)?;
+    let k = gauss11();
+    let mu_a = filt11(a.width, a.height, &k, |i| a.data[i] as f64);
+    let aa = filt11(a.width, a.height, &k, |i| sq(a.data[i]));
+    ssim_from(&mu_a, &aa, b, a, valid, &k)
+}
+
+/// SSIM(F, A) and SSIM(F, B), sharing F's moments.
+fn ssim_pair_masked(f: &Gray8, a: &Gray8, b: &Gray8, valid: &[bool]) -> Result<(f64, f64)> {
+    check_ssim_size(f.width, f.height)?;
+    let k = gauss11();
+    let mu_f = filt11(f.width, f.height, &k, |i| f.data[i] as f64);
+    let ff = filt11(f.width, f.height, &k, |i| sq(f.data[i]));
+    Ok((
+        ssim_from(&mu_f, &ff, a, f, valid, &k)?,
+        ssim_from(&mu_f, &ff, b, f, valid, &k)?,
+    ))
+}
+
+fn check_ssim_size(w: usize, h: usize) -> Result<()> {
     if w < 11 || h < 11 {
         return Err(Error::InvalidInput(format!(
             "ssim: {w}x{h} is smaller than the 11x11 window"
         )));
     }
-    let k = gauss11();
+    Ok(())
+}
+
+#[inline]
+fn sq(v: u8) -> f64 {
+    let v = v as f64;
+    v * v
+}
+
+/// Separable 'valid' Gaussian filtering of the moment image `v(i)`: (W−10)×(H−10) window sums,
+/// each row's taps added in order (rows run in parallel; the result does not depend on it).
+fn filt11(w: usize, h: usize, k: &[f64; 11], v: impl Fn(usize) -> f64 + Sync) -> Vec<f64> {
     let (ow, oh) = (w - 10, h - 10);
-    // Separable 'valid' filtering of the five moment images.
-    let filt = |f: &dyn Fn(usize) -> f64| -> Vec<f64> {
-        let mut tmp = vec![0.0; ow * h];
-        for y in 0..h {
-            for x in 0..ow {
-                let mut s = 0.0;
-                for (t, kv) in k.iter().enumerate() {
-                    s += kv * f(y * w + x + t);
-                }
-                tmp[y * ow + x] = s;
+    let mut tmp = vec![0.0; ow * h];
+    tmp.par_chunks_mut(ow).enumerate().for_each(|(y, row)| {
+        let src: Vec<f64> = (y * w..(y + 1) * w).map(&v).collect();
+        // Tap-major: each output still adds its taps in order 0..11, and the inner loop runs
+        // over x in vector lanes.
+        for (t, kv) in k.iter().enumerate() {
+            for (o, &sv) in row.iter_mut().zip(&src[t..]) {
+                *o += kv * sv;
             }
         }
-        let mut out = vec![0.0; ow * oh];
-        for y in 0..oh {
-            for x in 0..ow {
-                let mut s = 0.0;
-                for (t, kv) in k.iter().enumerate() {
-                    s += kv * tmp[(y + t) * ow + x];
-                }
-                out[y * ow + x] = s;
+    });
+    let mut out = vec![0.0; ow * oh];
+    out.par_chunks_mut(ow).enumerate().for_each(|(y, row)| {
+        for (t, kv) in k.iter().enumerate() {
+            let r = &tmp[(y + t) * ow..(y + t + 1) * ow];
+            for (o, &tv) in row.iter_mut().zip(r) {
+                *o += kv * tv;
             }
         }
-        out
-    };
-    let av = |i: usize| a.data[i] as f64;
-    let bv = |i: usize| b.data[i] as f64;
-    let mu_a = filt(&av);
-    let mu_b = filt(&bv);
-    let aa = filt(&|i| av(i) * av(i));
-    let bb = filt(&|i| bv(i) * bv(i));
-    let ab = filt(&|i| av(i) * bv(i));
-    // A window counts only when all its pixels are valid: count invalid pixels per window
-    // with a box sum.
-    let bad = {
-        let mut c = vec![0u32; ow * h];
-        for y in 0..h {
-            for x in 0..ow {
-                c[y * ow + x] = (0..11).filter(|t| !valid[y * w + x + t]).count() as u32;
+    });
+    out
+}
+
+/// Mean SSIM of `x` (moments `mu_x`, `xx` already filtered) against `y`, over the windows whose
+/// pixels are all valid.
+fn ssim_from(
+    mu_x: &[f64],
+    xx: &[f64],
+    y: &Gray8,
+    x: &Gray8,
+    valid: &[bool],
+    k: &[f64; 11],
+) -> Result<f64> {
+    let (w, h) = (y.width, y.height);
+    let (ow, oh) = (w - 10, h - 10);
+    let mu_y = filt11(w, h, k, |i| y.data[i] as f64);
+    let yy = filt11(w, h, k, |i| sq(y.data[i]));
+    let xy = filt11(w, h, k, |i| x.data[i] as f64 * y.data[i] as f64);
+    // A window counts only when all its pixels are valid: invalid pixels per window from a
+    // summed-area table.
+    let all_valid = valid.iter().all(|&v| v);
+    let mut bad = vec![0u32; (w + 1) * (h + 1)];
+    if !all_valid {
+        for yy_ in 0..h {
+            let mut row = 0u32;
+            for xx_ in 0..w {
+                row += !valid[yy_ * w + xx_] as u32;
+                bad[(yy_ + 1) * (w + 1) + xx_ + 1] = bad[yy_ * (w + 1) + xx_ + 1] + row;
             }
         }
-        let mut out = vec![0u32; ow * oh];
-        for y in 0..oh {
-            for x in 0..ow {
-                out[y * ow + x] = (0..11).map(|t| c[(y + t) * ow + x]).sum();
-            }
+    }
+    let window_ok = |wx: usize, wy: usize| {
+        all_valid || {
+            let s = w + 1;
+            let (x1, y1) = (wx + 11, wy + 11);
+            bad[y1 * s + x1] + bad[wy * s + wx] - bad[wy * s + x1] - bad[y1 * s + wx] == 0
         }
-        out
     };
     let c1 = (0.01f64 * 255.0).powi(2);
     let c2 = (0.03f64 * 255.0).powi(2);
     let (mut s, mut n) = (0.0, 0usize);
-    for i in 0..ow * oh {
-        if bad[i] != 0 {
-            continue;
+    for wy in 0..oh {
+        for wx in 0..ow {
+            if !window_ok(wx, wy) {
+                continue;
+            }
+            let i = wy * ow + wx;
+            let (ma, mb) = (mu_x[i], mu_y[i]);
+            let va = xx[i] - ma * ma;
+            let vb = yy[i] - mb * mb;
+            let cov = xy[i] - ma * mb;
+            s += ((2.0 * ma * mb + c1) * (2.0 * cov + c2))
+                / ((ma * ma + mb * mb + c1) * (va + vb + c2));
+            n += 1;
         }
-        let (ma, mb) = (mu_a[i], mu_b[i]);
-        let va = aa[i] - ma * ma;
-        let vb = bb[i] - mb * mb;
-        let cov = ab[i] - ma * mb;
-        s +=
-            ((2.0 * ma * mb + c1) * (2.0 * cov + c2)) / ((ma * ma + mb * mb + c1) * (va + vb + c2));
-        n += 1;
     }
     if n == 0 {
         return Err(Error::InvalidInput(

@@ -1,7 +1,10 @@
 //! The pipeline of METHOD Block 2: key points on both frames, matching, robust homography, then
 //! warp, palette and weighted overlay. The per-pixel stages run on a [`Backend`].
 use crate::backend::{self, Backend, BackendChoice};
-use crate::compose::{choose_weights, GammaMode, OverlayStats, OverlayWeights, Palette};
+use crate::compose::{
+    choose_weights, Color, FusionMode, GammaMode, Isotherm, OverlayStats, OverlayWeights, Palette,
+    Span,
+};
 use crate::eval::{corner_error, ErrorUnit};
 use crate::features::{DetectorOptions, Features, Keypoint};
 use crate::geometry::{self, Homography, Point, RansacConfig};
@@ -78,11 +81,26 @@ impl Default for RegisterOptions {
 
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct ComposeOptions {
-    /// A fixed α (0..=1); None chooses it by equal contributed variance.
+    /// A fixed α (0..=1); None chooses it by equal contributed variance. Weighted mode only.
     pub alpha: Option<f64>,
     #[serde(serialize_with = "ser_display")]
     pub gamma: GammaMode,
     pub palette: Palette,
+    /// How thermal and RGB are blended (`crate::compose::modes`).
+    pub mode: FusionMode,
+    /// k of the edges mode: the RGB detail's gain (0 = plain colourised thermal).
+    pub edge_strength: f64,
+    /// Which thermal values the palette's ends stand for (`crate::compose::span`).
+    pub span: Span,
+    /// Highlight pixels above / below / between values (`crate::compose::isotherm`).
+    pub isotherm: Option<Isotherm>,
+    pub isotherm_color: Color,
+    /// Draw the colour-bar legend onto the composite.
+    pub legend: bool,
+    /// Score the composite (EN, SD, SF, MI, SCD, Qabf, SSIM) into the report.
+    pub metrics: bool,
+    /// Longest side the metrics are computed at (2×2 halvings; 0 = full resolution).
+    pub metrics_max_side: usize,
 }
 
 fn ser_display<S: serde::Serializer, T: std::fmt::Debug>(
@@ -98,6 +116,14 @@ impl Default for ComposeOptions {
             alpha: None,
             gamma: GammaMode::Balanced,
             palette: Palette::Iron,
+            mode: FusionMode::Weighted,
+            edge_strength: 1.0,
+            span: Span::default(),
+            isotherm: None,
+            isotherm_color: Color::default(),
+            legend: false,
+            metrics: true,
+            metrics_max_side: 1024,
         }
     }
 }
@@ -370,6 +396,11 @@ impl Pipeline {
             timings_ms: reg.timings.clone(),
             inputs: Default::default(),
             temperature: None,
+            fusion: None,
+            span: None,
+            isotherm: None,
+            legend: None,
+            metrics: None,
             options: opts,
         }
     }

@@ -22,6 +22,19 @@ pub struct Report {
     /// Temperatures of the thermal frame, when the input is radiometric.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub temperature: Option<crate::io::thermal::TemperatureSummary>,
+    /// The fusion mode and its parameters.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub fusion: Option<crate::compose::render::FusionReport>,
+    /// The span the palette was mapped with.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub span: Option<crate::compose::span::ResolvedSpan>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub isotherm: Option<crate::compose::isotherm::IsothermReport>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub legend: Option<crate::compose::legend::LegendReport>,
+    /// Fusion-quality metrics of the composite over the valid area.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub metrics: Option<crate::compose::render::MetricsReport>,
     pub options: serde_json::Value,
 }
 
@@ -67,6 +80,9 @@ pub struct Timings {
     pub matching: f64,
     pub homography: f64,
     pub warp_blend: f64,
+    /// Fusion metrics of the composite (0 when not computed).
+    #[serde(default)]
+    pub metrics: f64,
     pub total: f64,
     /// Device time per GPU stage from timestamp queries (GPU backend on adapters that have them).
     #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty", default)]

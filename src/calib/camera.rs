@@ -1,7 +1,7 @@
 //! Pinhole camera with Brown–Conrady distortion (METHOD 1.2, formula 1), in OpenCV's conventions:
 //! distortion coefficients ordered k1 k2 p1 p2 k3, no skew, pixel centre of the top-left pixel at (0, 0).
 
-use crate::image::Gray8;
+use crate::image::{Gray8, Plane};
 use nalgebra::{Matrix3, Point2, Point3, Rotation3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -218,6 +218,37 @@ pub fn undistort_gray(img: &Gray8, cam: &Camera) -> Gray8 {
             if let Some(s) = bilinear(img, su, sv) {
                 out.data[v * img.width + u] = (s + 0.5).clamp(0.0, 255.0) as u8;
             }
+        }
+    }
+    out
+}
+
+/// [`undistort_gray`] for a plane of values (°C, counts): the same sampling, kept in f32, NaN
+/// where the ray leaves the source image, so temperatures stay aligned with the undistorted
+/// gray frame the prior maps.
+pub fn undistort_values(img: &Plane<f32>, cam: &Camera) -> Plane<f32> {
+    let mut out = Plane::from_vec(img.width, img.height, vec![f32::NAN; img.data.len()]);
+    if img.is_empty() {
+        return out;
+    }
+    let (w, h) = (img.width, img.height);
+    for v in 0..h {
+        let y = (v as f64 - cam.cy) / cam.fy;
+        for u in 0..w {
+            let x = (u as f64 - cam.cx) / cam.fx;
+            let (xd, yd) = cam.distort_normalized(x, y);
+            let (su, sv) = (cam.fx * xd + cam.cx, cam.fy * yd + cam.cy);
+            if !(su >= 0.0 && sv >= 0.0) || su > (w - 1) as f64 || sv > (h - 1) as f64 {
+                continue;
+            }
+            let x0 = (su.floor() as usize).min(w.saturating_sub(2));
+            let y0 = (sv.floor() as usize).min(h.saturating_sub(2));
+            let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+            let (ax, ay) = (su - x0 as f64, sv - y0 as f64);
+            let g = |xx: usize, yy: usize| img.data[yy * w + xx] as f64;
+            let top = g(x0, y0) * (1.0 - ax) + g(x1, y0) * ax;
+            let bot = g(x0, y1) * (1.0 - ax) + g(x1, y1) * ax;
+            out.data[v * w + u] = (top * (1.0 - ay) + bot * ay) as f32;
         }
     }
     out

@@ -26,4 +26,7 @@ pub use chessboard::{detect_chessboard, BoardSize, DetectOptions};
 pub use cli::{run, CalibrateArgs};
 pub use export::{read_camera, read_rig};
 pub use observations::Observations;
-pub use prior::{prior_homography, prior_homography_checked, undistort_rgb, undistort_thermal};
+pub use prior::{
+    prior_homography, prior_homography_checked, undistort_rgb, undistort_thermal,
+    undistort_thermal_values,
+};

@@ -3,9 +3,9 @@
 //! distance, e.g. a blade a measured distance from the UAV.
 
 use super::calibrate::Rig;
-use super::camera::{undistort_gray, Camera};
+use super::camera::{undistort_gray, undistort_values, Camera};
 use crate::geometry::Homography;
-use crate::image::Gray8;
+use crate::image::{Gray8, Plane};
 use nalgebra::Vector3;
 
 /// H(d) mapping *undistorted* thermal pixels to *undistorted* RGB pixels for the plane
@@ -70,6 +70,11 @@ fn inverse_k(c: &Camera) -> nalgebra::Matrix3<f64> {
 /// Undistorts a thermal frame with the rig's thermal camera, the input `prior_homography` expects.
 pub fn undistort_thermal(rig: &Rig, thermal: &Gray8) -> Gray8 {
     undistort_gray(thermal, &rig.thermal.camera)
+}
+
+/// Undistorts the thermal frame's values (°C, counts) like [`undistort_thermal`].
+pub fn undistort_thermal_values(rig: &Rig, values: &Plane<f32>) -> Plane<f32> {
+    undistort_values(values, &rig.thermal.camera)
 }
 
 /// Undistorts an RGB (gray) frame with the rig's RGB camera.

@@ -1,5 +1,5 @@
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use irfuse::compose::{GammaMode, Palette};
+use irfuse::compose::{Color, FusionMode, GammaMode, Isotherm, Palette, Span};
 use irfuse::cpu::fast::CircleRule;
 use irfuse::BackendChoice;
 use std::path::PathBuf;
@@ -101,16 +101,46 @@ pub enum Fallback {
 
 #[derive(Args, Debug, Clone)]
 pub struct ComposeArgs {
-    /// Fixed weight α of the warped thermal image (β = 1 − α); default: equal contributed variance.
+    /// Fixed weight α of the warped thermal image (β = 1 − α); default: equal contributed
+    /// variance. Weighted mode only.
     #[arg(long)]
     pub alpha: Option<f64>,
     /// Offset γ: `balanced` (both images balanced to the common mean), `paper` (formula 16 as
-    /// printed, saturates), or a number (plain weighted sum plus that offset).
+    /// printed, saturates), or a number (plain weighted sum plus that offset). Weighted mode only.
     #[arg(long, default_value = "balanced", value_parser = parse_gamma)]
     pub gamma: GammaMode,
-    /// Thermal palette.
+    /// Thermal palette: iron, white-hot, black-hot, rainbow, gray, arctic, lava.
     #[arg(long, default_value = "iron", value_parser = parse_palette)]
     pub palette: Palette,
+    /// Fusion mode: `weighted` (the paper's overlay), `edges` (RGB detail added onto the
+    /// colourised thermal image, MSX-like) or `saliency` (per-pixel weights from local contrast).
+    #[arg(long, default_value = "weighted", value_parser = parse_mode)]
+    pub mode: FusionMode,
+    /// Gain of the RGB detail in `--mode edges` (0..=16; 0 = plain colourised thermal).
+    #[arg(long)]
+    pub edge_strength: Option<f64>,
+    /// Palette span: `auto` (= p1:99), `pLO:HI` (percentiles of the frame) or `MIN:MAX` fixed, in
+    /// °C for radiometric files (raw counts or gray levels for frames without temperatures).
+    /// A fixed span gives every frame of a flight the same colours for the same temperature.
+    #[arg(long, default_value = "auto", value_parser = parse_span)]
+    pub span: Span,
+    /// Highlight pixels in a temperature range: `45` or `above:45` (≥ 45 °C), `below:5`
+    /// (≤ 5 °C) or `40:60` (between, inclusive). Units as for --span.
+    #[arg(long, value_parser = parse_isotherm, allow_hyphen_values = true)]
+    pub isotherm: Option<Isotherm>,
+    /// Colour of the isotherm: #RRGGBB or green, cyan, magenta, red, blue, yellow, white, black.
+    #[arg(long, default_value = "#00ff00", value_parser = parse_color)]
+    pub isotherm_color: Color,
+    /// Draw a colour-bar legend (the span's scale with tick labels) on the composite.
+    #[arg(long)]
+    pub legend: bool,
+    /// Leave the fusion metrics (EN, SD, SF, MI, SCD, Qabf, SSIM) out of the report.
+    #[arg(long)]
+    pub no_metrics: bool,
+    /// Compute the report's metrics with the longer side reduced to at most this by 2×2 box
+    /// halvings (0 = full resolution, as `irfuse metrics` scores a file).
+    #[arg(long, default_value_t = 1024)]
+    pub metrics_max_side: usize,
 }
 
 #[derive(Args, Debug)]
@@ -221,6 +251,22 @@ fn parse_gamma(s: &str) -> Result<GammaMode, String> {
 
 fn parse_palette(s: &str) -> Result<Palette, String> {
     s.parse::<Palette>().map_err(|e| e.to_string())
+}
+
+fn parse_mode(s: &str) -> Result<FusionMode, String> {
+    s.parse::<FusionMode>().map_err(|e| e.to_string())
+}
+
+fn parse_span(s: &str) -> Result<Span, String> {
+    s.parse::<Span>().map_err(|e| e.to_string())
+}
+
+fn parse_isotherm(s: &str) -> Result<Isotherm, String> {
+    s.parse::<Isotherm>().map_err(|e| e.to_string())
+}
+
+fn parse_color(s: &str) -> Result<Color, String> {
+    s.parse::<Color>().map_err(|e| e.to_string())
 }
 
 #[derive(Args, Debug)]

@@ -94,18 +94,27 @@ fn load_prior(path: &Path) -> Result<Prior> {
 }
 
 fn compose_options(c: &ComposeArgs) -> Result<ComposeOptions> {
-    if let Some(a) = c.alpha {
-        if !(0.0..=1.0).contains(&a) {
-            return Err(Error::InvalidInput(format!(
-                "--alpha {a} must be within 0..=1"
-            )));
-        }
+    if c.edge_strength.is_some() && c.mode != irfuse::compose::FusionMode::Edges {
+        return Err(Error::InvalidInput(format!(
+            "--edge-strength applies to --mode edges only (the mode is {})",
+            c.mode
+        )));
     }
-    Ok(ComposeOptions {
+    let o = ComposeOptions {
         alpha: c.alpha,
         gamma: c.gamma,
         palette: c.palette,
-    })
+        mode: c.mode,
+        edge_strength: c.edge_strength.unwrap_or(1.0),
+        span: c.span,
+        isotherm: c.isotherm,
+        isotherm_color: c.isotherm_color,
+        legend: c.legend,
+        metrics: !c.no_metrics,
+        metrics_max_side: c.metrics_max_side,
+    };
+    irfuse::compose::render::validate(&o)?;
+    Ok(o)
 }
 
 fn options_json(reg: &RegisterOptions, comp: Option<&ComposeOptions>) -> serde_json::Value {
@@ -317,11 +326,7 @@ fn demo(a: &DemoArgs) -> Result<i32> {
             matches: Some(out_dir.join("matches.png")),
             backend: a.backend,
             method,
-            compose: ComposeArgs {
-                alpha: None,
-                gamma: irfuse::compose::GammaMode::Balanced,
-                palette: irfuse::compose::Palette::Iron,
-            },
+            compose: default_compose(),
         };
         match fuse(&args) {
             Ok(_) => println!("{name}: wrote {}", out_dir.display()),
@@ -338,6 +343,17 @@ fn demo(a: &DemoArgs) -> Result<i32> {
         a.out.display()
     );
     Ok(if failures == 0 { 0 } else { 1 })
+}
+
+/// The `fuse` defaults of the composite options, as the command line would give them.
+fn default_compose() -> ComposeArgs {
+    use clap::Parser;
+    #[derive(Parser)]
+    struct Wrap {
+        #[command(flatten)]
+        c: ComposeArgs,
+    }
+    Wrap::parse_from(["irfuse"]).c
 }
 
 fn default_method() -> MethodArgs {

@@ -96,7 +96,7 @@ fn blend_row(orow: &mut [u8], wrow: &[u8], vrow: &[u8], t: &BlendTable) {
 }
 
 #[inline]
-fn round_clamp(v: f32) -> u8 {
+pub(crate) fn round_clamp(v: f32) -> u8 {
     let c = v.clamp(0.0, 255.0);
     // NaN survives the clamp; `as` maps it to 0 and the comparison below is false.
     let t = c as u32;

@@ -28,7 +28,7 @@
 //!
 //! The `a + t * (b - a)` form reproduces `a` exactly when `t == 0`, which is why the identity and
 //! integer translations are bit-exact copies.
-use crate::image::Gray8;
+use crate::image::{Gray8, Plane};
 use rayon::prelude::*;
 
 /// For each destination pixel (x, y), maps (x, y, 1) by `h_inv` (destination -> source, row-major,
@@ -141,6 +141,50 @@ fn warp_row_body(src: &Gray8, h: &[f32; 9], y: usize, row: &mut [u8], mrow: &mut
             orow[i] = o * mblk[i];
         }
     }
+}
+
+/// [`warp_bilinear`] for a plane of values (°C, counts) kept in f32: the same coordinates, the
+/// same validity rule and the same interpolation, without the rounding to 8 bits. Invalid
+/// pixels are NaN; a NaN source pixel makes every sample that touches it NaN. Used for
+/// isotherms, which must test temperatures in the RGB frame exactly where the composite shows
+/// the thermal colour.
+pub fn warp_values(src: &Plane<f32>, h_inv: &[f32; 9], dst_w: usize, dst_h: usize) -> (Plane<f32>, Vec<u8>) {
+    let mut out = Plane::from_vec(dst_w, dst_h, vec![f32::NAN; dst_w * dst_h]);
+    let mut mask = vec![0u8; dst_w * dst_h];
+    if dst_w == 0 || dst_h == 0 || src.is_empty() || src.data.len() != src.width * src.height {
+        return (out, mask);
+    }
+    let (sw, sh) = (src.width, src.height);
+    let (umax, vmax) = ((sw - 1) as f32, (sh - 1) as f32);
+    let h = h_inv;
+    out.data
+        .par_chunks_mut(dst_w)
+        .zip(mask.par_chunks_mut(dst_w))
+        .enumerate()
+        .for_each(|(y, (row, mrow))| {
+            let yf = y as f32;
+            let (hy0, hy1, hy2) = (h[1] * yf, h[4] * yf, h[7] * yf);
+            for (x, (o, m)) in row.iter_mut().zip(mrow.iter_mut()).enumerate() {
+                let xf = x as f32;
+                let xs = h[0] * xf + hy0 + h[2];
+                let ys = h[3] * xf + hy1 + h[5];
+                let w = h[6] * xf + hy2 + h[8];
+                let (u, v) = (xs / w, ys / w);
+                if !(w > 0.0 && u >= 0.0 && u <= umax && v >= 0.0 && v <= vmax) {
+                    continue;
+                }
+                let (x0, y0) = (u as usize, v as usize);
+                let (fx, fy) = (u - x0 as f32, v - y0 as f32);
+                let (x1, y1) = ((x0 + 1).min(sw - 1), (y0 + 1).min(sh - 1));
+                let p = |xx: usize, yy: usize| src.data[yy * sw + xx];
+                let (p00, p10, p01, p11) = (p(x0, y0), p(x1, y0), p(x0, y1), p(x1, y1));
+                let top = p00 + fx * (p10 - p00);
+                let bot = p01 + fx * (p11 - p01);
+                *o = top + fy * (bot - top);
+                *m = 1;
+            }
+        });
+    (out, mask)
 }
 
 #[cfg(test)]
@@ -260,6 +304,24 @@ mod tests {
             warp_row(&src, &h, y, &mut sout, &mut smask);
             assert_eq!(&out.data[y * 40..y * 40 + 40], &sout[..]);
             assert_eq!(&mask[y * 40..y * 40 + 40], &smask[..]);
+        }
+    }
+
+    #[test]
+    fn value_warp_has_the_mask_and_values_of_the_byte_warp() {
+        let src = pattern(31, 23);
+        let vals = Plane::from_vec(31, 23, src.data.iter().map(|&v| v as f32).collect());
+        let h = [0.9, 0.05, 1.3, -0.04, 1.1, -0.7, 0.0005, -0.0003, 1.0];
+        let (bytes, bmask) = warp_bilinear(&src, &h, 40, 37);
+        let (fl, fmask) = warp_values(&vals, &h, 40, 37);
+        assert_eq!(bmask, fmask);
+        assert!(fmask.iter().any(|&m| m == 0) && fmask.iter().any(|&m| m == 1));
+        for i in 0..fl.data.len() {
+            if fmask[i] == 1 {
+                assert_eq!(((fl.data[i] + 0.5) as i32).min(255) as u8, bytes.data[i]);
+            } else {
+                assert!(fl.data[i].is_nan());
+            }
         }
     }
 }

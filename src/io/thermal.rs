@@ -1,6 +1,7 @@
 //! One entry point for thermal inputs of every supported kind: FLIR radiometric JPEG / FFF (raw
 //! counts, temperatures, embedded visible photo, the camera's own alignment), DJI R-JPEG (raw
 //! counts), 16-bit and 8-bit PNG/TIFF/JPEG frames.
+use crate::compose::span::ThermalValues;
 use crate::geometry::Homography;
 use crate::image::{Gray8, Plane, Rgb8};
 use crate::io::{dji, flir, read};
@@ -15,6 +16,9 @@ pub struct ThermalInput {
     pub kind: &'static str,
     /// Temperatures in °C where the file carries what is needed to compute them.
     pub celsius: Option<Plane<f32>>,
+    /// What spans and isotherms are stated in: °C when known, else raw counts (16-bit frames),
+    /// else gray levels. Same geometry as `gray`.
+    pub values: ThermalValues,
     /// The embedded visible photo (FLIR cameras with a visible sensor).
     pub visible: Option<Rgb8>,
     /// The camera's own thermal→visible mapping for [`ThermalInput::visible`]-sized images.
@@ -58,10 +62,15 @@ pub fn load_thermal_input(path: &Path) -> Result<ThermalInput> {
                 "no picture-in-picture record: the alignment assumes equal fields of view".into(),
             );
         }
+        let values = match &celsius {
+            Some(t) => ThermalValues::celsius(t.clone()),
+            None => ThermalValues::counts(&f.raw),
+        };
         return Ok(ThermalInput {
             gray,
             kind: "flir",
             celsius,
+            values,
             visible: f.visible,
             alignment,
             notes,
@@ -74,14 +83,20 @@ pub fn load_thermal_input(path: &Path) -> Result<ThermalInput> {
             gray,
             kind: "dji",
             celsius: None,
+            values: ThermalValues::counts(&d.raw),
             visible: None,
             alignment: None,
             notes: vec!["DJI R-JPEG: raw counts only; temperatures need DJI's Thermal SDK".into()],
         });
     }
     let t = read::load_thermal(path)?;
+    let values = match &t.raw16 {
+        Some(raw) => ThermalValues::counts(raw),
+        None => ThermalValues::gray(&t.gray),
+    };
     Ok(ThermalInput {
         gray: t.gray,
+        values,
         kind: if t.raw16.is_some() {
             "image16"
         } else {

@@ -1,0 +1,350 @@
+//! Fusion modes besides the paper's weighted overlay (`--mode`). Both run on the CPU on the
+//! warped thermal frame (palette indices), its validity mask and the RGB frame; outside the
+//! thermal field the RGB pixel is kept, as in the weighted mode. Every output pixel depends only
+//! on exact integer window sums and a fixed sequence of f32 operations, so results do not depend
+//! on the thread count.
+//!
+//! * `edges` (after FLIR MSX): the visible image's high-frequency detail added onto the
+//!   colourised thermal image. D = Y − box_r(Y), Y the RGB luma, box_r the mean over the
+//!   (2r+1)² window clipped to the image, r = [`detail_radius`]; out_c = clamp(round(C_c + k·D))
+//!   with C = palette(warped), k = `--edge-strength` (0 gives the plain colourised thermal).
+//! * `saliency`: per-pixel weights from local contrast. L = |4p − p_N − p_S − p_E − p_W| (a
+//!   neighbour outside the image or the thermal field counts as p itself), S = mean of L² over
+//!   the valid pixels of the (2r+1)² window, r = [`saliency_radius`], for the thermal frame
+//!   (palette index) and the RGB luma; w_t = (S_t + 1)/(S_t + S_v + 2) (the +1 makes two flat
+//!   sources weigh ½ each); out_c = clamp(round(w_t·C_c + (1 − w_t)·I_c)).
+use crate::cpu::blend::round_clamp;
+use crate::cpu::gray::gray_of;
+use crate::image::{Gray8, Rgb8};
+use crate::{Error, Result};
+use rayon::prelude::*;
+use std::fmt;
+use std::str::FromStr;
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FusionMode {
+    /// The paper's overlay R = α·I_w + β·I_2 + γ (METHOD 2.7–2.10), on the backend.
+    #[default]
+    Weighted,
+    /// RGB detail added onto the colourised thermal image (MSX-like).
+    Edges,
+    /// Per-pixel weights from local Laplacian energy.
+    Saliency,
+}
+
+impl FromStr for FusionMode {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "weighted" => Ok(FusionMode::Weighted),
+            "edges" => Ok(FusionMode::Edges),
+            "saliency" => Ok(FusionMode::Saliency),
+            _ => Err(Error::InvalidInput(format!(
+                "unknown fusion mode {s:?}: use weighted, edges or saliency"
+            ))),
+        }
+    }
+}
+
+impl fmt::Display for FusionMode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            FusionMode::Weighted => "weighted",
+            FusionMode::Edges => "edges",
+            FusionMode::Saliency => "saliency",
+        })
+    }
+}
+
+impl serde::Serialize for FusionMode {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.serialize_str(&self.to_string())
+    }
+}
+
+/// Detail radius of the edge mode: max(2, max(W, H)/640) px of the RGB frame (3 at 1920×1080),
+/// so the detail is about the same share of the scene at every resolution.
+pub fn detail_radius(w: usize, h: usize) -> usize {
+    (w.max(h) / 640).max(2)
+}
+
+/// Window radius of the saliency mode: max(3, max(W, H)/160) px (12 at 1920×1080).
+pub fn saliency_radius(w: usize, h: usize) -> usize {
+    (w.max(h) / 160).max(3)
+}
+
+/// Summed-area table over a w×h grid of u64 values, (w+1)×(h+1) with a zero first row/column.
+fn sat(w: usize, h: usize, v: impl Fn(usize) -> u64) -> Vec<u64> {
+    let mut t = vec![0u64; (w + 1) * (h + 1)];
+    for y in 0..h {
+        let mut row = 0u64;
+        for x in 0..w {
+            row += v(y * w + x);
+            t[(y + 1) * (w + 1) + x + 1] = t[y * (w + 1) + x + 1] + row;
+        }
+    }
+    t
+}
+
+/// Sum of the SAT over the window of radius r around (x, y), clipped to the grid.
+#[inline]
+fn window(t: &[u64], w: usize, h: usize, x: usize, y: usize, r: usize) -> u64 {
+    let (x0, y0) = (x.saturating_sub(r), y.saturating_sub(r));
+    let (x1, y1) = ((x + r + 1).min(w), (y + r + 1).min(h));
+    let s = w + 1;
+    t[y1 * s + x1] + t[y0 * s + x0] - t[y0 * s + x1] - t[y1 * s + x0]
+}
+
+fn check(warped: &Gray8, valid: &[u8], rgb: &Rgb8) {
+    // One warp into the RGB frame produced all three: a mismatch is a caller bug.
+    assert_eq!(
+        (warped.width, warped.height),
+        (rgb.width, rgb.height),
+        "fusion mode: warped and RGB frames differ in size"
+    );
+    assert_eq!(warped.data.len(), valid.len(), "fusion mode: mask size");
+}
+
+/// The `edges` mode (see the module documentation).
+pub fn fuse_edges(
+    warped: &Gray8,
+    valid: &[u8],
+    rgb: &Rgb8,
+    lut: &[[u8; 3]; 256],
+    strength: f32,
+) -> Rgb8 {
+    check(warped, valid, rgb);
+    let (w, h) = (rgb.width, rgb.height);
+    let mut out = rgb.clone();
+    if rgb.is_empty() {
+        return out;
+    }
+    let y = gray_of(rgb);
+    let r = detail_radius(w, h);
+    let t = sat(w, h, |i| y.data[i] as u64);
+    out.data
+        .par_chunks_mut(w * 3)
+        .enumerate()
+        .for_each(|(row, orow)| {
+            let ry0 = row.saturating_sub(r);
+            let ry1 = (row + r + 1).min(h);
+            for x in 0..w {
+                let i = row * w + x;
+                if valid[i] == 0 {
+                    continue;
+                }
+                let n = ((x + r + 1).min(w) - x.saturating_sub(r)) * (ry1 - ry0);
+                let mean = window(&t, w, h, x, row, r) as f64 / n as f64;
+                let d = (y.data[i] as f64 - mean) as f32;
+                let c = lut[warped.data[i] as usize];
+                for ch in 0..3 {
+                    orow[x * 3 + ch] = round_clamp(c[ch] as f32 + strength * d);
+                }
+            }
+        });
+    out
+}
+
+/// |4p − p_N − p_S − p_E − p_W|², neighbours outside the image or the mask counted as p.
+fn laplacian_energy(img: &Gray8, valid: &[u8]) -> Vec<u64> {
+    let (w, h) = (img.width, img.height);
+    let mut e = vec![0u64; w * h];
+    e.par_chunks_mut(w).enumerate().for_each(|(y, erow)| {
+        for (x, o) in erow.iter_mut().enumerate() {
+            let i = y * w + x;
+            if valid[i] == 0 {
+                continue;
+            }
+            let p = img.data[i] as i64;
+            let at = |j: usize| {
+                if valid[j] != 0 {
+                    img.data[j] as i64
+                } else {
+                    p
+                }
+            };
+            let n = if y > 0 { at(i - w) } else { p };
+            let s = if y + 1 < h { at(i + w) } else { p };
+            let wv = if x > 0 { at(i - 1) } else { p };
+            let ev = if x + 1 < w { at(i + 1) } else { p };
+            let l = 4 * p - n - s - wv - ev;
+            *o = (l * l) as u64;
+        }
+    });
+    e
+}
+
+/// The `saliency` mode (see the module documentation); also returns the mean thermal weight
+/// over the valid pixels (0.5 when there are none).
+pub fn fuse_saliency(
+    warped: &Gray8,
+    valid: &[u8],
+    rgb: &Rgb8,
+    lut: &[[u8; 3]; 256],
+) -> (Rgb8, f64) {
+    check(warped, valid, rgb);
+    let (w, h) = (rgb.width, rgb.height);
+    let mut out = rgb.clone();
+    if rgb.is_empty() {
+        return (out, 0.5);
+    }
+    let r = saliency_radius(w, h);
+    let luma = gray_of(rgb);
+    let (et, ev) = (laplacian_energy(warped, valid), laplacian_energy(&luma, valid));
+    let (tt, tv) = (sat(w, h, |i| et[i]), sat(w, h, |i| ev[i]));
+    let tn = sat(w, h, |i| (valid[i] != 0) as u64);
+    let weights: Vec<(f64, usize)> = out
+        .data
+        .par_chunks_mut(w * 3)
+        .enumerate()
+        .map(|(y, orow)| {
+            let (mut sum_w, mut n_w) = (0.0f64, 0usize);
+            for x in 0..w {
+                let i = y * w + x;
+                if valid[i] == 0 {
+                    continue;
+                }
+                // The centre is valid, so the window holds at least one valid pixel.
+                let n = window(&tn, w, h, x, y, r) as f64;
+                let st = window(&tt, w, h, x, y, r) as f64 / n;
+                let sv = window(&tv, w, h, x, y, r) as f64 / n;
+                let wt = ((st + 1.0) / (st + sv + 2.0)) as f32;
+                let c = lut[warped.data[i] as usize];
+                for ch in 0..3 {
+                    let v = orow[x * 3 + ch] as f32;
+                    orow[x * 3 + ch] = round_clamp(wt * c[ch] as f32 + (1.0 - wt) * v);
+                }
+                sum_w += wt as f64;
+                n_w += 1;
+            }
+            (sum_w, n_w)
+        })
+        .collect();
+    // Row sums added in row order: the mean is the same for any thread count.
+    let (s, n) = weights
+        .iter()
+        .fold((0.0, 0usize), |(s, n), &(a, b)| (s + a, n + b));
+    (out, if n > 0 { s / n as f64 } else { 0.5 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compose::Palette;
+
+    /// A 48×40 scene: RGB with a bright square and texture, thermal a warm disc; the left 10
+    /// columns lie outside the thermal field.
+    fn scene() -> (Gray8, Vec<u8>, Rgb8) {
+        let (w, h) = (48, 40);
+        let mut warped = Gray8::new(w, h);
+        let mut valid = vec![0u8; w * h];
+        let mut rgb = Rgb8::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let d2 = (x as i32 - 30).pow(2) + (y as i32 - 20).pow(2);
+                let t = if d2 < 100 { 220 } else { 60 + (x as u8 % 7) };
+                let inside = (14..34).contains(&x) && (12..30).contains(&y);
+                let v = if inside { 200 } else { 40 } + ((x * 13 + y * 7) % 11) as u8;
+                if x >= 10 {
+                    warped.set(x, y, t);
+                    valid[y * w + x] = 1;
+                }
+                rgb.set(x, y, [v, v / 2, 255 - v]);
+            }
+        }
+        (warped, valid, rgb)
+    }
+
+    #[test]
+    fn edges_with_strength_zero_is_the_colourised_thermal_and_rgb_outside() {
+        let (warped, valid, rgb) = scene();
+        let lut = Palette::Iron.lut();
+        let out = fuse_edges(&warped, &valid, &rgb, &lut, 0.0);
+        for y in 0..rgb.height {
+            for x in 0..rgb.width {
+                let want = if x >= 10 {
+                    lut[warped.get(x, y) as usize]
+                } else {
+                    rgb.get(x, y)
+                };
+                assert_eq!(out.get(x, y), want, "({x},{y})");
+            }
+        }
+    }
+
+    #[test]
+    fn edges_add_visible_detail_only_inside_the_field() {
+        let (warped, valid, rgb) = scene();
+        let lut = Palette::Gray.lut();
+        let plain = fuse_edges(&warped, &valid, &rgb, &lut, 0.0);
+        let out = fuse_edges(&warped, &valid, &rgb, &lut, 1.5);
+        // Outside the field: the RGB pixels, untouched.
+        for y in 0..rgb.height {
+            for x in 0..10 {
+                assert_eq!(out.get(x, y), rgb.get(x, y));
+            }
+        }
+        // The RGB square's edge (x = 14, inside the field) shows up as a step where the
+        // thermal frame is flat.
+        let diff = |x: usize, y: usize| out.get(x, y)[0] as i32 - plain.get(x, y)[0] as i32;
+        assert!(diff(14, 20) > 20, "bright side of the edge: {}", diff(14, 20));
+        assert!(diff(13, 20) < -20, "dark side of the edge: {}", diff(13, 20));
+        // Far from any RGB edge the change is small (texture only).
+        assert!(diff(44, 5).abs() < 12, "{}", diff(44, 5));
+        // Deterministic.
+        assert_eq!(out, fuse_edges(&warped, &valid, &rgb, &lut, 1.5));
+    }
+
+    #[test]
+    fn saliency_follows_local_contrast_and_keeps_rgb_outside() {
+        let (warped, valid, rgb) = scene();
+        let lut = Palette::Iron.lut();
+        let (out, mean_wt) = fuse_saliency(&warped, &valid, &rgb, &lut);
+        for y in 0..rgb.height {
+            for x in 0..10 {
+                assert_eq!(out.get(x, y), rgb.get(x, y));
+            }
+        }
+        assert!(mean_wt > 0.0 && mean_wt < 1.0, "{mean_wt}");
+        // A flat thermal frame against a textured RGB frame: the RGB side wins everywhere.
+        let flat = Gray8::from_vec(48, 40, vec![128; 48 * 40]);
+        let (o2, wt2) = fuse_saliency(&flat, &valid, &rgb, &lut);
+        assert!(wt2 < 0.2, "{wt2}");
+        let c = lut[128];
+        for y in 0..40 {
+            for x in 10..48 {
+                let (a, b) = (o2.get(x, y), rgb.get(x, y));
+                let to_rgb: i32 = (0..3).map(|k| (a[k] as i32 - b[k] as i32).abs()).sum();
+                let to_th: i32 = (0..3).map(|k| (a[k] as i32 - c[k] as i32).abs()).sum();
+                assert!(to_rgb <= to_th, "({x},{y}): {a:?} rgb {b:?} thermal {c:?}");
+            }
+        }
+        // A textured thermal frame against a flat RGB frame: the thermal side wins.
+        let grey = Rgb8::from_vec(48, 40, vec![100; 48 * 40 * 3]);
+        let (_, wt_t) = fuse_saliency(&warped, &valid, &grey, &lut);
+        assert!(wt_t > 0.8, "{wt_t}");
+        // Two flat sources weigh one half each.
+        let (o3, wt3) = fuse_saliency(&flat, &valid, &grey, &lut);
+        assert!((wt3 - 0.5).abs() < 1e-9);
+        let want = [0, 1, 2].map(|k| ((c[k] as f32 + 100.0) / 2.0).round() as u8);
+        assert_eq!(o3.get(20, 20), want);
+        // Deterministic, also when run again.
+        assert_eq!(fuse_saliency(&warped, &valid, &rgb, &lut).0, out);
+    }
+
+    #[test]
+    fn modes_parse_and_radii() {
+        assert_eq!("Edges".parse::<FusionMode>().unwrap(), FusionMode::Edges);
+        assert!("msx2".parse::<FusionMode>().is_err());
+        assert_eq!(detail_radius(1920, 1080), 3);
+        assert_eq!(detail_radius(320, 240), 2);
+        assert_eq!(saliency_radius(1920, 1080), 12);
+        assert_eq!(saliency_radius(100, 80), 3);
+        // Empty frames do not panic.
+        let e = Gray8::new(0, 0);
+        let r = Rgb8::new(0, 0);
+        let lut = Palette::Iron.lut();
+        assert!(fuse_edges(&e, &[], &r, &lut, 1.0).is_empty());
+        assert_eq!(fuse_saliency(&e, &[], &r, &lut).1, 0.5);
+    }
+}
