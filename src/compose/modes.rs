@@ -9,10 +9,12 @@
 //!   (2r+1)² window clipped to the image, r = [`detail_radius`]; out_c = clamp(round(C_c + k·D))
 //!   with C = palette(warped), k = `--edge-strength` (0 gives the plain colourised thermal).
 //! * `saliency`: per-pixel weights from local contrast. L = |4p − p_N − p_S − p_E − p_W| (a
-//!   neighbour outside the image or the thermal field counts as p itself), S = mean of L² over
-//!   the valid pixels of the (2r+1)² window, r = [`saliency_radius`], for the thermal frame
-//!   (palette index) and the RGB luma; w_t = (S_t + 1)/(S_t + S_v + 2) (the +1 makes two flat
-//!   sources weigh ½ each); out_c = clamp(round(w_t·C_c + (1 − w_t)·I_c)).
+//!   neighbour outside the image or the thermal field counts as p itself); the saliency S is
+//!   the mean of L² over the valid pixels under a triangular window (a (2r+1)² box applied
+//!   twice, r = [`saliency_radius`]; exact integer sums), for the thermal frame (palette index)
+//!   and the RGB luma; w_t = (S_t + ε)/(S_t + S_v + 2ε) with ε = 64 (a Laplacian of 8 levels),
+//!   so flat areas, where sensor noise and quantisation steps would otherwise decide, weigh
+//!   about ½ each; out_c = clamp(round(w_t·C_c + (1 − w_t)·I_c)).
 use crate::cpu::blend::round_clamp;
 use crate::cpu::gray::gray_of;
 use crate::image::{Gray8, Rgb8};
@@ -145,6 +147,27 @@ pub fn fuse_edges(
     out
 }
 
+/// Flat-area floor of the saliency weights, in squared gray levels.
+const EPS: f64 = 64.0;
+
+/// Window sums of window sums (radius r, clipped to the grid): a triangular weighting in
+/// exact integers.
+fn box_twice(v: &[u64], w: usize, h: usize, r: usize) -> Vec<u64> {
+    let once = box_sums(v, w, h, r);
+    box_sums(&once, w, h, r)
+}
+
+fn box_sums(v: &[u64], w: usize, h: usize, r: usize) -> Vec<u64> {
+    let t = sat(w, h, |i| v[i]);
+    let mut out = vec![0u64; w * h];
+    out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        for (x, o) in row.iter_mut().enumerate() {
+            *o = window(&t, w, h, x, y, r);
+        }
+    });
+    out
+}
+
 /// |4p − p_N − p_S − p_E − p_W|², neighbours outside the image or the mask counted as p.
 fn laplacian_energy(img: &Gray8, valid: &[u8]) -> Vec<u64> {
     let (w, h) = (img.width, img.height);
@@ -191,8 +214,13 @@ pub fn fuse_saliency(
     let r = saliency_radius(w, h);
     let luma = gray_of(rgb);
     let (et, ev) = (laplacian_energy(warped, valid), laplacian_energy(&luma, valid));
-    let (tt, tv) = (sat(w, h, |i| et[i]), sat(w, h, |i| ev[i]));
-    let tn = sat(w, h, |i| (valid[i] != 0) as u64);
+    let (bt, bv) = (box_twice(&et, w, h, r), box_twice(&ev, w, h, r));
+    let bn = box_twice(
+        &valid.iter().map(|&v| (v != 0) as u64).collect::<Vec<_>>(),
+        w,
+        h,
+        r,
+    );
     let weights: Vec<(f64, usize)> = out
         .data
         .par_chunks_mut(w * 3)
@@ -205,10 +233,10 @@ pub fn fuse_saliency(
                     continue;
                 }
                 // The centre is valid, so the window holds at least one valid pixel.
-                let n = window(&tn, w, h, x, y, r) as f64;
-                let st = window(&tt, w, h, x, y, r) as f64 / n;
-                let sv = window(&tv, w, h, x, y, r) as f64 / n;
-                let wt = ((st + 1.0) / (st + sv + 2.0)) as f32;
+                let n = bn[i] as f64;
+                let st = bt[i] as f64 / n;
+                let sv = bv[i] as f64 / n;
+                let wt = ((st + EPS) / (st + sv + 2.0 * EPS)) as f32;
                 let c = lut[warped.data[i] as usize];
                 for ch in 0..3 {
                     let v = orow[x * 3 + ch] as f32;
@@ -232,9 +260,10 @@ mod tests {
     use super::*;
     use crate::compose::Palette;
 
-    /// A 48×40 scene: RGB with a bright square and texture, thermal a warm disc; the left 10
-    /// columns lie outside the thermal field.
-    fn scene() -> (Gray8, Vec<u8>, Rgb8) {
+    /// A 48×40 scene: RGB with a bright square and texture, thermal a warm disc on a textured
+    /// background; the left 10 columns lie outside the thermal field. `tex` scales both
+    /// textures.
+    fn scene_with(tex: u8) -> (Gray8, Vec<u8>, Rgb8) {
         let (w, h) = (48, 40);
         let mut warped = Gray8::new(w, h);
         let mut valid = vec![0u8; w * h];
@@ -242,9 +271,9 @@ mod tests {
         for y in 0..h {
             for x in 0..w {
                 let d2 = (x as i32 - 30).pow(2) + (y as i32 - 20).pow(2);
-                let t = if d2 < 100 { 220 } else { 60 + (x as u8 % 7) };
+                let t = if d2 < 100 { 220 } else { 60 + (x as u8 % 7) * tex };
                 let inside = (14..34).contains(&x) && (12..30).contains(&y);
-                let v = if inside { 200 } else { 40 } + ((x * 13 + y * 7) % 11) as u8;
+                let v = if inside { 200 } else { 40 } + ((x * 13 + y * 7) % 11) as u8 * tex;
                 if x >= 10 {
                     warped.set(x, y, t);
                     valid[y * w + x] = 1;
@@ -253,6 +282,10 @@ mod tests {
             }
         }
         (warped, valid, rgb)
+    }
+
+    fn scene() -> (Gray8, Vec<u8>, Rgb8) {
+        scene_with(1)
     }
 
     #[test]
@@ -297,7 +330,7 @@ mod tests {
 
     #[test]
     fn saliency_follows_local_contrast_and_keeps_rgb_outside() {
-        let (warped, valid, rgb) = scene();
+        let (warped, valid, rgb) = scene_with(4);
         let lut = Palette::Iron.lut();
         let (out, mean_wt) = fuse_saliency(&warped, &valid, &rgb, &lut);
         for y in 0..rgb.height {
