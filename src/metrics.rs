@@ -256,49 +256,52 @@ fn scd_masked(f: &Gray8, a: &Gray8, b: &Gray8, valid: &[bool]) -> f64 {
     r(c1) + r(c2)
 }
 
-/// Sobel magnitude and orientation atan(gy/gx) with replicated borders.
-fn sobel(img: &Gray8) -> (Vec<f64>, Vec<f64>) {
-    let (w, h) = (img.width, img.height);
-    let mut g = vec![0.0; w * h];
-    let mut a = vec![0.0; w * h];
-    if w == 0 || h == 0 {
-        return (g, a);
+/// An image with one replicated pixel on every side, so 3×3 taps index without clamping.
+struct Padded {
+    w: usize,
+    data: Vec<u8>,
+}
+
+impl Padded {
+    fn new(img: &Gray8) -> Self {
+        let (w, h) = (img.width, img.height);
+        let pw = w + 2;
+        let mut data = vec![0u8; pw * (h + 2)];
+        if w > 0 && h > 0 {
+            for (py, prow) in data.chunks_exact_mut(pw).enumerate() {
+                let sy = py.saturating_sub(1).min(h - 1);
+                for (px, v) in prow.iter_mut().enumerate() {
+                    *v = img.data[sy * w + px.saturating_sub(1).min(w - 1)];
+                }
+            }
+        }
+        Padded { w: pw, data }
     }
-    // A copy with one replicated pixel on every side, so the 3×3 taps index without clamping.
-    let pw = w + 2;
-    let mut pad = vec![0u8; pw * (h + 2)];
-    for (py, prow) in pad.chunks_exact_mut(pw).enumerate() {
-        let sy = py.saturating_sub(1).min(h - 1);
-        for (px, v) in prow.iter_mut().enumerate() {
-            *v = img.data[sy * w + px.saturating_sub(1).min(w - 1)];
+
+    /// Sobel magnitude and orientation atan(gy/gx) of image row `y` into `g`, `a`.
+    fn sobel_row(&self, y: usize, g: &mut [f64], a: &mut [f64]) {
+        let pw = self.w;
+        let (up, mid, dn) = (
+            &self.data[y * pw..(y + 1) * pw],
+            &self.data[(y + 1) * pw..(y + 2) * pw],
+            &self.data[(y + 2) * pw..(y + 3) * pw],
+        );
+        for x in 0..pw - 2 {
+            // Padded column x + 1 is image column x.
+            let p = |r: &[u8], dx: usize| r[x + dx] as f64;
+            let gx =
+                (p(up, 2) + 2.0 * p(mid, 2) + p(dn, 2)) - (p(up, 0) + 2.0 * p(mid, 0) + p(dn, 0));
+            let gy =
+                (p(dn, 0) + 2.0 * p(dn, 1) + p(dn, 2)) - (p(up, 0) + 2.0 * p(up, 1) + p(up, 2));
+            g[x] = (gx * gx + gy * gy).sqrt();
+            a[x] = if gx == 0.0 {
+                // atan(±∞); a flat pixel has weight 0, its angle is irrelevant
+                std::f64::consts::FRAC_PI_2 * gy.signum()
+            } else {
+                (gy / gx).atan()
+            };
         }
     }
-    g.par_chunks_mut(w)
-        .zip(a.par_chunks_mut(w))
-        .enumerate()
-        .for_each(|(y, (grow, arow))| {
-            let (up, mid, dn) = (
-                &pad[y * pw..(y + 1) * pw],
-                &pad[(y + 1) * pw..(y + 2) * pw],
-                &pad[(y + 2) * pw..(y + 3) * pw],
-            );
-            for x in 0..w {
-                // Padded column x + 1 is image column x.
-                let p = |r: &[u8], dx: usize| r[x + dx] as f64;
-                let gx = (p(up, 2) + 2.0 * p(mid, 2) + p(dn, 2))
-                    - (p(up, 0) + 2.0 * p(mid, 0) + p(dn, 0));
-                let gy = (p(dn, 0) + 2.0 * p(dn, 1) + p(dn, 2))
-                    - (p(up, 0) + 2.0 * p(up, 1) + p(up, 2));
-                grow[x] = (gx * gx + gy * gy).sqrt();
-                arow[x] = if gx == 0.0 {
-                    // atan(±∞); a flat pixel has weight 0, its angle is irrelevant
-                    std::f64::consts::FRAC_PI_2 * gy.signum()
-                } else {
-                    (gy / gx).atan()
-                };
-            }
-        });
-    (g, a)
 }
 
 /// Xydeas–Petrović edge-preservation score of `fused` from sources `a`, `b`.
@@ -314,9 +317,6 @@ fn qabf_masked(a: &Gray8, b: &Gray8, f: &Gray8, valid: &[bool]) -> f64 {
     const KA: f64 = -22.0;
     const SA: f64 = 0.8;
     let half_pi = std::f64::consts::FRAC_PI_2;
-    let (ga, aa) = sobel(a);
-    let (gb, ab) = sobel(b);
-    let (gf, af) = sobel(f);
     let q = |gs: f64, as_: f64, gf: f64, af: f64| {
         let g = if gs == gf {
             1.0
@@ -326,21 +326,35 @@ fn qabf_masked(a: &Gray8, b: &Gray8, f: &Gray8, valid: &[bool]) -> f64 {
         let o = ((as_ - af).abs() - half_pi).abs() / half_pi;
         GG / (1.0 + (KG * (g - SG)).exp()) * GA / (1.0 + (KA * (o - SA)).exp())
     };
-    // Sums per row in parallel, then over rows in order: the same for any thread count.
-    let w = f.width.max(1);
+    let w = f.width;
+    let (pa, pb, pf) = (Padded::new(a), Padded::new(b), Padded::new(f));
+    // Edge maps are made a row at a time and consumed at once (no frame-sized buffers); sums
+    // per row in parallel, then over rows in order: the same for any thread count.
     let rows: Vec<(f64, f64)> = (0..f.height)
         .into_par_iter()
-        .map(|y| {
-            let (mut num, mut den) = (0.0, 0.0);
-            for i in y * w..(y + 1) * w {
-                if !valid[i] {
-                    continue;
+        .map_init(
+            || vec![0.0f64; 6 * w],
+            |buf, y| {
+                let (ga, rest) = buf.split_at_mut(w);
+                let (aa, rest) = rest.split_at_mut(w);
+                let (gb, rest) = rest.split_at_mut(w);
+                let (ab, rest) = rest.split_at_mut(w);
+                let (gf, af) = rest.split_at_mut(w);
+                pa.sobel_row(y, ga, aa);
+                pb.sobel_row(y, gb, ab);
+                pf.sobel_row(y, gf, af);
+                let (mut num, mut den) = (0.0, 0.0);
+                for x in 0..w {
+                    if !valid[y * w + x] {
+                        continue;
+                    }
+                    num += q(ga[x], aa[x], gf[x], af[x]) * ga[x]
+                        + q(gb[x], ab[x], gf[x], af[x]) * gb[x];
+                    den += ga[x] + gb[x];
                 }
-                num += q(ga[i], aa[i], gf[i], af[i]) * ga[i] + q(gb[i], ab[i], gf[i], af[i]) * gb[i];
-                den += ga[i] + gb[i];
-            }
-            (num, den)
-        })
+                (num, den)
+            },
+        )
         .collect();
     let (num, den) = rows
         .iter()
@@ -376,32 +390,13 @@ pub fn ssim(a: &Gray8, b: &Gray8) -> Result<f64> {
 }
 
 fn ssim_masked(a: &Gray8, b: &Gray8, valid: &[bool]) -> Result<f64> {
-    check_ssim_size(a.width, a.height)?;
-    let k = gauss11();
-    let mu_a = filt11(a.width, a.height, &k, |i| a.data[i] as f64);
-    let aa = filt11(a.width, a.height, &k, |i| sq(a.data[i]));
-    ssim_from(&mu_a, &aa, b, a, valid, &k)
+    Ok(ssim_against(a, &[b], valid)?[0])
 }
 
 /// SSIM(F, A) and SSIM(F, B), sharing F's moments.
 fn ssim_pair_masked(f: &Gray8, a: &Gray8, b: &Gray8, valid: &[bool]) -> Result<(f64, f64)> {
-    check_ssim_size(f.width, f.height)?;
-    let k = gauss11();
-    let mu_f = filt11(f.width, f.height, &k, |i| f.data[i] as f64);
-    let ff = filt11(f.width, f.height, &k, |i| sq(f.data[i]));
-    Ok((
-        ssim_from(&mu_f, &ff, a, f, valid, &k)?,
-        ssim_from(&mu_f, &ff, b, f, valid, &k)?,
-    ))
-}
-
-fn check_ssim_size(w: usize, h: usize) -> Result<()> {
-    if w < 11 || h < 11 {
-        return Err(Error::InvalidInput(format!(
-            "ssim: {w}x{h} is smaller than the 11x11 window"
-        )));
-    }
-    Ok(())
+    let r = ssim_against(f, &[a, b], valid)?;
+    Ok((r[0], r[1]))
 }
 
 #[inline]
@@ -410,92 +405,134 @@ fn sq(v: u8) -> f64 {
     v * v
 }
 
-/// Separable 'valid' Gaussian filtering of the moment image `v(i)`: (W−10)×(H−10) window sums,
-/// each row's taps added in order (rows run in parallel; the result does not depend on it).
-fn filt11(w: usize, h: usize, k: &[f64; 11], v: impl Fn(usize) -> f64 + Sync) -> Vec<f64> {
-    let (ow, oh) = (w - 10, h - 10);
-    let mut tmp = vec![0.0; ow * h];
-    tmp.par_chunks_mut(ow).enumerate().for_each(|(y, row)| {
-        let src: Vec<f64> = (y * w..(y + 1) * w).map(&v).collect();
-        // Tap-major: each output still adds its taps in order 0..11, and the inner loop runs
-        // over x in vector lanes.
+/// Output rows per band: bands are filtered independently (each re-filters its 10 extra input
+/// rows), so no frame-sized buffer is ever allocated.
+const BAND: usize = 32;
+
+/// Separable 'valid' Gaussian filtering of the moment `v(i)` for output rows y0..y0+n: each
+/// output adds its 11 horizontal taps in order, then its 11 vertical taps in order.
+fn filt11_band(
+    w: usize,
+    y0: usize,
+    n: usize,
+    k: &[f64; 11],
+    v: impl Fn(usize) -> f64,
+    tmp: &mut Vec<f64>,
+    out: &mut Vec<f64>,
+) {
+    let ow = w - 10;
+    tmp.clear();
+    tmp.resize(ow * (n + 10), 0.0);
+    let mut src = vec![0.0f64; w];
+    for (r, row) in tmp.chunks_exact_mut(ow).enumerate() {
+        let base = (y0 + r) * w;
+        for (x, sv) in src.iter_mut().enumerate() {
+            *sv = v(base + x);
+        }
+        // Tap-major: each output still adds its taps in order, the inner loop runs in lanes.
         for (t, kv) in k.iter().enumerate() {
             for (o, &sv) in row.iter_mut().zip(&src[t..]) {
                 *o += kv * sv;
             }
         }
-    });
-    let mut out = vec![0.0; ow * oh];
-    out.par_chunks_mut(ow).enumerate().for_each(|(y, row)| {
+    }
+    out.clear();
+    out.resize(ow * n, 0.0);
+    for (y, row) in out.chunks_exact_mut(ow).enumerate() {
         for (t, kv) in k.iter().enumerate() {
             let r = &tmp[(y + t) * ow..(y + t + 1) * ow];
             for (o, &tv) in row.iter_mut().zip(r) {
                 *o += kv * tv;
             }
         }
-    });
-    out
+    }
 }
 
-/// Mean SSIM of `x` (moments `mu_x`, `xx` already filtered) against `y`, over the windows whose
-/// pixels are all valid.
-fn ssim_from(
-    mu_x: &[f64],
-    xx: &[f64],
-    y: &Gray8,
-    x: &Gray8,
-    valid: &[bool],
-    k: &[f64; 11],
-) -> Result<f64> {
-    let (w, h) = (y.width, y.height);
+/// Mean SSIM of `x` against each of `ys` over the 11×11 windows whose pixels are all valid.
+/// Bands run in parallel; their sums are added in band order, so the result does not depend
+/// on the thread count.
+fn ssim_against(x: &Gray8, ys: &[&Gray8], valid: &[bool]) -> Result<Vec<f64>> {
+    let (w, h) = (x.width, x.height);
+    if w < 11 || h < 11 {
+        return Err(Error::InvalidInput(format!(
+            "ssim: {w}x{h} is smaller than the 11x11 window"
+        )));
+    }
+    let k = gauss11();
     let (ow, oh) = (w - 10, h - 10);
-    let mu_y = filt11(w, h, k, |i| y.data[i] as f64);
-    let yy = filt11(w, h, k, |i| sq(y.data[i]));
-    let xy = filt11(w, h, k, |i| x.data[i] as f64 * y.data[i] as f64);
-    // A window counts only when all its pixels are valid: invalid pixels per window from a
-    // summed-area table.
+    // Invalid pixels per window from a summed-area table (skipped when all are valid).
     let all_valid = valid.iter().all(|&v| v);
-    let mut bad = vec![0u32; (w + 1) * (h + 1)];
+    let sw = w + 1;
+    let mut bad = Vec::new();
     if !all_valid {
-        for yy_ in 0..h {
+        bad = vec![0u32; sw * (h + 1)];
+        for yy in 0..h {
             let mut row = 0u32;
-            for xx_ in 0..w {
-                row += !valid[yy_ * w + xx_] as u32;
-                bad[(yy_ + 1) * (w + 1) + xx_ + 1] = bad[yy_ * (w + 1) + xx_ + 1] + row;
+            for xx in 0..w {
+                row += !valid[yy * w + xx] as u32;
+                bad[(yy + 1) * sw + xx + 1] = bad[yy * sw + xx + 1] + row;
             }
         }
     }
     let window_ok = |wx: usize, wy: usize| {
         all_valid || {
-            let s = w + 1;
             let (x1, y1) = (wx + 11, wy + 11);
-            bad[y1 * s + x1] + bad[wy * s + wx] - bad[wy * s + x1] - bad[y1 * s + wx] == 0
+            bad[y1 * sw + x1] + bad[wy * sw + wx] - bad[wy * sw + x1] - bad[y1 * sw + wx] == 0
         }
     };
     let c1 = (0.01f64 * 255.0).powi(2);
     let c2 = (0.03f64 * 255.0).powi(2);
-    let (mut s, mut n) = (0.0, 0usize);
-    for wy in 0..oh {
-        for wx in 0..ow {
-            if !window_ok(wx, wy) {
-                continue;
+    let bands: Vec<Vec<(f64, usize)>> = (0..oh.div_ceil(BAND))
+        .into_par_iter()
+        .map(|bi| {
+            let y0 = bi * BAND;
+            let n = BAND.min(oh - y0);
+            let mut tmp = Vec::new();
+            let (mut mu_x, mut xx, mut mu_y, mut yy, mut xy) =
+                (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            filt11_band(w, y0, n, &k, |i| x.data[i] as f64, &mut tmp, &mut mu_x);
+            filt11_band(w, y0, n, &k, |i| sq(x.data[i]), &mut tmp, &mut xx);
+            ys.iter()
+                .map(|y| {
+                    filt11_band(w, y0, n, &k, |i| y.data[i] as f64, &mut tmp, &mut mu_y);
+                    filt11_band(w, y0, n, &k, |i| sq(y.data[i]), &mut tmp, &mut yy);
+                    let xyf = |i: usize| x.data[i] as f64 * y.data[i] as f64;
+                    filt11_band(w, y0, n, &k, xyf, &mut tmp, &mut xy);
+                    let (mut s, mut cnt) = (0.0, 0usize);
+                    for r in 0..n {
+                        for wx in 0..ow {
+                            if !window_ok(wx, y0 + r) {
+                                continue;
+                            }
+                            let i = r * ow + wx;
+                            let (ma, mb) = (mu_x[i], mu_y[i]);
+                            let va = xx[i] - ma * ma;
+                            let vb = yy[i] - mb * mb;
+                            let cov = xy[i] - ma * mb;
+                            s += ((2.0 * ma * mb + c1) * (2.0 * cov + c2))
+                                / ((ma * ma + mb * mb + c1) * (va + vb + c2));
+                            cnt += 1;
+                        }
+                    }
+                    (s, cnt)
+                })
+                .collect()
+        })
+        .collect();
+    (0..ys.len())
+        .map(|j| {
+            let (s, n) = bands
+                .iter()
+                .fold((0.0, 0usize), |(s, n), b| (s + b[j].0, n + b[j].1));
+            if n == 0 {
+                Err(Error::InvalidInput(
+                    "ssim: no 11x11 window lies wholly inside the mask".into(),
+                ))
+            } else {
+                Ok(s / n as f64)
             }
-            let i = wy * ow + wx;
-            let (ma, mb) = (mu_x[i], mu_y[i]);
-            let va = xx[i] - ma * ma;
-            let vb = yy[i] - mb * mb;
-            let cov = xy[i] - ma * mb;
-            s += ((2.0 * ma * mb + c1) * (2.0 * cov + c2))
-                / ((ma * ma + mb * mb + c1) * (va + vb + c2));
-            n += 1;
-        }
-    }
-    if n == 0 {
-        return Err(Error::InvalidInput(
-            "ssim: no 11x11 window lies wholly inside the mask".into(),
-        ));
-    }
-    Ok(s / n as f64)
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -6,7 +6,10 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-const MUG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/pairs/flir_mug/thermal.jpg");
+const MUG: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/assets/pairs/flir_mug/thermal.jpg"
+);
 const HOUSE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/crossmodal/tno_house");
 
 fn run(args: &[&str]) -> Output {
@@ -88,7 +91,11 @@ fn every_composite_reports_its_metrics_span_and_mode() {
 #[test]
 fn isotherm_marks_the_hot_pixels_and_counts_them() {
     let dir = tempfile::tempdir().unwrap();
-    let (out, r) = fuse_mug(dir.path(), "iso", &["--isotherm", "45", "--isotherm-color", "#ff00ff"]);
+    let (out, r) = fuse_mug(
+        dir.path(),
+        "iso",
+        &["--isotherm", "45", "--isotherm-color", "#ff00ff"],
+    );
     let iso = &r["isotherm"];
     assert_eq!(iso["rule"], "above:45");
     assert_eq!(iso["unit"], "celsius");
@@ -115,7 +122,10 @@ fn isotherm_marks_the_hot_pixels_and_counts_them() {
     let (_, below) = fuse_mug(dir.path(), "b", &["--isotherm", "below:45"]);
     let (_, band) = fuse_mug(dir.path(), "m", &["--isotherm", "40:50"]);
     let nb = below["isotherm"]["pixels"].as_u64().unwrap();
-    assert!(nb + n >= valid && nb + n <= valid + valid / 100, "{nb} + {n} vs {valid}");
+    assert!(
+        nb + n >= valid && nb + n <= valid + valid / 100,
+        "{nb} + {n} vs {valid}"
+    );
     assert!(band["isotherm"]["pixels"].as_u64().unwrap() < nb.max(n));
     // Negative temperatures are values, not options.
     let (_, r) = fuse_mug(dir.path(), "neg", &["--isotherm", "-10:0"]);
@@ -128,7 +138,10 @@ fn fixed_span_and_legend() {
     let (plain, _) = fuse_mug(dir.path(), "p", &["--span", "20:70"]);
     let (out, r) = fuse_mug(dir.path(), "l", &["--span", "20:70", "--legend"]);
     assert_eq!(r["span"]["rule"], "20:70");
-    assert_eq!((r["span"]["lo"].as_f64(), r["span"]["hi"].as_f64()), (Some(20.0), Some(70.0)));
+    assert_eq!(
+        (r["span"]["lo"].as_f64(), r["span"]["hi"].as_f64()),
+        (Some(20.0), Some(70.0))
+    );
     // The mug's frame spans 25.9–62.3 °C: nothing below 20, nothing above 70.
     assert_eq!(r["span"]["below_fraction"], 0.0);
     assert_eq!(r["span"]["above_fraction"], 0.0);
@@ -143,7 +156,10 @@ fn fixed_span_and_legend() {
     assert_eq!(labels.last(), Some(&"70°C"));
     // The legend changes only its box; the rest of the composite is the plain one.
     let (a, b) = (rgb_of(&plain), rgb_of(&out));
-    let (x0, y0) = (lg["x"].as_u64().unwrap() as u32, lg["y"].as_u64().unwrap() as u32);
+    let (x0, y0) = (
+        lg["x"].as_u64().unwrap() as u32,
+        lg["y"].as_u64().unwrap() as u32,
+    );
     let (x1, y1) = (
         x0 + lg["width"].as_u64().unwrap() as u32,
         y0 + lg["height"].as_u64().unwrap() as u32,
@@ -177,7 +193,11 @@ fn modes_keep_rgb_outside_the_thermal_field_and_are_deterministic() {
         let img = rgb_of(&out);
         // The thermal field covers the centre only: the corners are the visible photo.
         for (x, y) in [(2, 2), (477, 3), (4, 636), (470, 630)] {
-            assert_eq!(img.get_pixel(x, y).0, visible.get(x as usize, y as usize), "{mode}");
+            assert_eq!(
+                img.get_pixel(x, y).0,
+                visible.get(x as usize, y as usize),
+                "{mode}"
+            );
         }
         metrics.push(r["metrics"].clone());
         if mode != "weighted" {
@@ -191,8 +211,16 @@ fn modes_keep_rgb_outside_the_thermal_field_and_are_deterministic() {
     assert_ne!(metrics[1], metrics[2]);
     // Edge strength 0: the colourised thermal alone inside the field; more strength, more
     // visible detail (spatial frequency).
-    let (_, r0) = fuse_mug(dir.path(), "e0", &["--mode", "edges", "--edge-strength", "0"]);
-    let (_, r2) = fuse_mug(dir.path(), "e2", &["--mode", "edges", "--edge-strength", "2"]);
+    let (_, r0) = fuse_mug(
+        dir.path(),
+        "e0",
+        &["--mode", "edges", "--edge-strength", "0"],
+    );
+    let (_, r2) = fuse_mug(
+        dir.path(),
+        "e2",
+        &["--mode", "edges", "--edge-strength", "2"],
+    );
     assert_eq!(r0["fusion"]["edge_strength"], 0.0);
     assert!(r2["metrics"]["sf"].as_f64() > r0["metrics"]["sf"].as_f64());
 }
@@ -222,11 +250,15 @@ fn frames_without_temperatures_use_gray_levels() {
         "--legend",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&rep).unwrap()).unwrap();
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&rep).unwrap()).unwrap();
     assert_eq!(r["span"]["unit"], "gray");
     assert_eq!(r["isotherm"]["unit"], "gray");
     assert!(r["isotherm"]["pixels"].as_u64().unwrap() > 0);
-    assert!(r["fusion"]["notes"][0].as_str().unwrap().contains("gray levels"));
+    assert!(r["fusion"]["notes"][0]
+        .as_str()
+        .unwrap()
+        .contains("gray levels"));
     let w = r["fusion"]["mean_thermal_weight"].as_f64().unwrap();
     assert!(w > 0.0 && w < 1.0);
     for l in r["legend"]["labels"].as_array().unwrap() {
@@ -248,8 +280,14 @@ fn bad_composite_options_are_usage_errors() {
         (vec!["--mode", "blend"], "unknown fusion mode"),
         (vec!["--isotherm-color", "purple"], "invalid colour"),
         (vec!["--edge-strength", "2"], "applies to --mode edges only"),
-        (vec!["--mode", "edges", "--edge-strength=-1"], "within 0..=16"),
-        (vec!["--mode", "saliency", "--alpha", "0.4"], "--mode weighted only"),
+        (
+            vec!["--mode", "edges", "--edge-strength=-1"],
+            "within 0..=16",
+        ),
+        (
+            vec!["--mode", "saliency", "--alpha", "0.4"],
+            "--mode weighted only",
+        ),
     ] {
         let mut a = vec!["fuse", "--thermal", MUG, "-o", o, "--backend", "cpu"];
         a.extend(&args);

@@ -18,22 +18,77 @@ const fn g(width: usize, rows: [u8; HEIGHT]) -> Glyph {
 }
 
 const DIGITS: [Glyph; 10] = [
-    g(5, [0b01110, 0b10001, 0b10011, 0b10101, 0b11001, 0b10001, 0b01110]),
-    g(5, [0b00100, 0b01100, 0b00100, 0b00100, 0b00100, 0b00100, 0b01110]),
-    g(5, [0b01110, 0b10001, 0b00001, 0b00010, 0b00100, 0b01000, 0b11111]),
-    g(5, [0b11111, 0b00010, 0b00100, 0b00010, 0b00001, 0b10001, 0b01110]),
-    g(5, [0b00010, 0b00110, 0b01010, 0b10010, 0b11111, 0b00010, 0b00010]),
-    g(5, [0b11111, 0b10000, 0b11110, 0b00001, 0b00001, 0b10001, 0b01110]),
-    g(5, [0b00110, 0b01000, 0b10000, 0b11110, 0b10001, 0b10001, 0b01110]),
-    g(5, [0b11111, 0b00001, 0b00010, 0b00100, 0b01000, 0b01000, 0b01000]),
-    g(5, [0b01110, 0b10001, 0b10001, 0b01110, 0b10001, 0b10001, 0b01110]),
-    g(5, [0b01110, 0b10001, 0b10001, 0b01111, 0b00001, 0b00010, 0b01100]),
+    g(
+        5,
+        [
+            0b01110, 0b10001, 0b10011, 0b10101, 0b11001, 0b10001, 0b01110,
+        ],
+    ),
+    g(
+        5,
+        [
+            0b00100, 0b01100, 0b00100, 0b00100, 0b00100, 0b00100, 0b01110,
+        ],
+    ),
+    g(
+        5,
+        [
+            0b01110, 0b10001, 0b00001, 0b00010, 0b00100, 0b01000, 0b11111,
+        ],
+    ),
+    g(
+        5,
+        [
+            0b11111, 0b00010, 0b00100, 0b00010, 0b00001, 0b10001, 0b01110,
+        ],
+    ),
+    g(
+        5,
+        [
+            0b00010, 0b00110, 0b01010, 0b10010, 0b11111, 0b00010, 0b00010,
+        ],
+    ),
+    g(
+        5,
+        [
+            0b11111, 0b10000, 0b11110, 0b00001, 0b00001, 0b10001, 0b01110,
+        ],
+    ),
+    g(
+        5,
+        [
+            0b00110, 0b01000, 0b10000, 0b11110, 0b10001, 0b10001, 0b01110,
+        ],
+    ),
+    g(
+        5,
+        [
+            0b11111, 0b00001, 0b00010, 0b00100, 0b01000, 0b01000, 0b01000,
+        ],
+    ),
+    g(
+        5,
+        [
+            0b01110, 0b10001, 0b10001, 0b01110, 0b10001, 0b10001, 0b01110,
+        ],
+    ),
+    g(
+        5,
+        [
+            0b01110, 0b10001, 0b10001, 0b01111, 0b00001, 0b00010, 0b01100,
+        ],
+    ),
 ];
 // Narrow glyphs keep their columns at the left (bit 4 downwards).
 const DOT: Glyph = g(2, [0, 0, 0, 0, 0, 0b11000, 0b11000]);
 const MINUS: Glyph = g(4, [0, 0, 0, 0b11110, 0, 0, 0]);
 const DEGREE: Glyph = g(4, [0b01100, 0b10010, 0b01100, 0, 0, 0, 0]);
-const C: Glyph = g(5, [0b01110, 0b10001, 0b10000, 0b10000, 0b10000, 0b10001, 0b01110]);
+const C: Glyph = g(
+    5,
+    [
+        0b01110, 0b10001, 0b10000, 0b10000, 0b10000, 0b10001, 0b01110,
+    ],
+);
 
 fn glyph(c: char) -> Option<&'static Glyph> {
     match c {
@@ -53,7 +108,11 @@ pub fn supports(text: &str) -> bool {
 
 /// Width in image pixels of `text` at `scale` (characters without a glyph take no room).
 pub fn text_width(text: &str, scale: usize) -> usize {
-    let cols: usize = text.chars().filter_map(glyph).map(|g| g.width + SPACING).sum();
+    let cols: usize = text
+        .chars()
+        .filter_map(glyph)
+        .map(|g| g.width + SPACING)
+        .sum();
     cols.saturating_sub(SPACING) * scale
 }
 
@@ -137,7 +196,10 @@ mod tests {
 
     #[test]
     fn widths_scale_and_clipping() {
-        assert_eq!(text_width("12.5°C", 1), 5 + 1 + 5 + 1 + 2 + 1 + 5 + 1 + 4 + 1 + 5);
+        assert_eq!(
+            text_width("12.5°C", 1),
+            5 + 1 + 5 + 1 + 2 + 1 + 5 + 1 + 4 + 1 + 5
+        );
         assert_eq!(text_width("8", 3), 15);
         assert_eq!(text_width("", 2), 0);
         assert!(supports("-12.5°C") && !supports("12 K"));

@@ -233,8 +233,13 @@ mod tests {
             "ABOVE:-3.5".parse::<Isotherm>().unwrap(),
             Isotherm::Above(-3.5)
         );
-        assert_eq!("-10:0".parse::<Isotherm>().unwrap(), Isotherm::Between(-10.0, 0.0));
-        for bad in ["abc", "60:40", "5:5", "above:", "below:x", "1:2:3", "", "inf"] {
+        assert_eq!(
+            "-10:0".parse::<Isotherm>().unwrap(),
+            Isotherm::Between(-10.0, 0.0)
+        );
+        for bad in [
+            "abc", "60:40", "5:5", "above:", "below:x", "1:2:3", "", "inf",
+        ] {
             let e = bad.parse::<Isotherm>().unwrap_err().to_string();
             assert!(e.contains("invalid isotherm"), "{bad}: {e}");
         }

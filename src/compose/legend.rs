@@ -155,7 +155,14 @@ pub fn draw_legend(
         };
         let row = bar_y + ((1.0 - f) * (l.bar_h - 1) as f64).round() as usize;
         let tx = bar_x + bw;
-        font::fill(img, tx as isize, row as isize, 2 * s as isize, s as isize, white);
+        font::fill(
+            img,
+            tx as isize,
+            row as isize,
+            2 * s as isize,
+            s as isize,
+            white,
+        );
         if l.labels {
             let ty = row as isize - (HEIGHT * s / 2) as isize;
             font::draw_text(img, (tx + 4 * s) as isize, ty, label, s, white);
@@ -268,7 +275,16 @@ mod tests {
     fn tiny_images_never_panic() {
         let lut = Palette::Iron.lut();
         let sp = span(-40.0, 150.0, ValueUnit::Celsius);
-        for (w, h) in [(0, 0), (1, 1), (5, 5), (12, 30), (30, 12), (40, 40), (24, 64), (64, 24)] {
+        for (w, h) in [
+            (0, 0),
+            (1, 1),
+            (5, 5),
+            (12, 30),
+            (30, 12),
+            (40, 40),
+            (24, 64),
+            (64, 24),
+        ] {
             let mut img = Rgb8::new(w, h);
             if let Some(r) = draw_legend(&mut img, &lut, &sp, None) {
                 assert!(r.x + r.width <= w && r.y + r.height <= h, "{w}x{h}: {r:?}");

@@ -213,7 +213,10 @@ pub fn fuse_saliency(
     }
     let r = saliency_radius(w, h);
     let luma = gray_of(rgb);
-    let (et, ev) = (laplacian_energy(warped, valid), laplacian_energy(&luma, valid));
+    let (et, ev) = (
+        laplacian_energy(warped, valid),
+        laplacian_energy(&luma, valid),
+    );
     let (bt, bv) = (box_twice(&et, w, h, r), box_twice(&ev, w, h, r));
     let bn = box_twice(
         &valid.iter().map(|&v| (v != 0) as u64).collect::<Vec<_>>(),
@@ -271,7 +274,11 @@ mod tests {
         for y in 0..h {
             for x in 0..w {
                 let d2 = (x as i32 - 30).pow(2) + (y as i32 - 20).pow(2);
-                let t = if d2 < 100 { 220 } else { 60 + (x as u8 % 7) * tex };
+                let t = if d2 < 100 {
+                    220
+                } else {
+                    60 + (x as u8 % 7) * tex
+                };
                 let inside = (14..34).contains(&x) && (12..30).contains(&y);
                 let v = if inside { 200 } else { 40 } + ((x * 13 + y * 7) % 11) as u8 * tex;
                 if x >= 10 {
@@ -320,8 +327,16 @@ mod tests {
         // The RGB square's edge (x = 14, inside the field) shows up as a step where the
         // thermal frame is flat.
         let diff = |x: usize, y: usize| out.get(x, y)[0] as i32 - plain.get(x, y)[0] as i32;
-        assert!(diff(14, 20) > 20, "bright side of the edge: {}", diff(14, 20));
-        assert!(diff(13, 20) < -20, "dark side of the edge: {}", diff(13, 20));
+        assert!(
+            diff(14, 20) > 20,
+            "bright side of the edge: {}",
+            diff(14, 20)
+        );
+        assert!(
+            diff(13, 20) < -20,
+            "dark side of the edge: {}",
+            diff(13, 20)
+        );
         // Far from any RGB edge the change is small (texture only).
         assert!(diff(44, 5).abs() < 12, "{}", diff(44, 5));
         // Deterministic.

@@ -183,12 +183,20 @@ pub fn render(
                 fusion.edge_strength = Some(opts.edge_strength);
                 fusion.detail_radius_px = Some(modes::detail_radius(w, hh));
                 let img = modes::fuse_edges(&wd, &valid, rgb, &lut, opts.edge_strength as f32);
-                (img, 1.0, "edges mode: colourised thermal plus strength x RGB detail")
+                (
+                    img,
+                    1.0,
+                    "edges mode: colourised thermal plus strength x RGB detail",
+                )
             } else {
                 fusion.saliency_radius_px = Some(modes::saliency_radius(w, hh));
                 let (img, mean_wt) = modes::fuse_saliency(&wd, &valid, rgb, &lut);
                 fusion.mean_thermal_weight = Some(mean_wt);
-                (img, mean_wt, "saliency mode: mean of the per-pixel thermal weights")
+                (
+                    img,
+                    mean_wt,
+                    "saliency mode: mean of the per-pixel thermal weights",
+                )
             };
             let overlay = OverlayReport {
                 alpha,
@@ -250,7 +258,9 @@ pub fn render(
         let iso = opts.isotherm.as_ref().map(|i| (i, opts.isotherm_color));
         let r = draw_legend(&mut image, &lut, &span, iso);
         if r.is_none() {
-            notes.push(format!("legend not drawn: a {w}x{hh} composite has no room"));
+            notes.push(format!(
+                "legend not drawn: a {w}x{hh} composite has no room"
+            ));
         }
         r
     } else {

@@ -69,7 +69,11 @@ impl ThermalValues {
 
     pub fn gray(g: &Gray8) -> Self {
         ThermalValues {
-            plane: Plane::from_vec(g.width, g.height, g.data.iter().map(|&v| v as f32).collect()),
+            plane: Plane::from_vec(
+                g.width,
+                g.height,
+                g.data.iter().map(|&v| v as f32).collect(),
+            ),
             unit: ValueUnit::Gray,
         }
     }
@@ -265,7 +269,9 @@ mod tests {
                 max: 40.0
             }
         );
-        for bad in ["5:1", "3:3", "p50:10", "p0:101", "abc", "1:x", "20", "", "p:5", "nan:5"] {
+        for bad in [
+            "5:1", "3:3", "p50:10", "p0:101", "abc", "1:x", "20", "", "p:5", "nan:5",
+        ] {
             let e = bad.parse::<Span>().unwrap_err().to_string();
             assert!(e.contains("invalid span"), "{bad}: {e}");
         }
@@ -283,7 +289,14 @@ mod tests {
     #[test]
     fn fixed_span_clamps_and_maps_linearly() {
         let v = values(&[0.0, 20.0, 30.0, 40.0, 100.0, f32::NAN]);
-        let s = resolve(&Span::Fixed { min: 20.0, max: 40.0 }, &v).unwrap();
+        let s = resolve(
+            &Span::Fixed {
+                min: 20.0,
+                max: 40.0,
+            },
+            &v,
+        )
+        .unwrap();
         assert_eq!((s.lo, s.hi), (20.0, 40.0));
         let g = render(&v, &s);
         // 30 is the middle: floor(127.5 + 0.5) = 128; outside values clamp; NaN -> 0.
@@ -292,7 +305,14 @@ mod tests {
         assert!((s.above_fraction - 0.2).abs() < 1e-12);
         // The same temperature gets the same index on another frame with other content.
         let other = values(&[30.0, -40.0, 90.0]);
-        let s2 = resolve(&Span::Fixed { min: 20.0, max: 40.0 }, &other).unwrap();
+        let s2 = resolve(
+            &Span::Fixed {
+                min: 20.0,
+                max: 40.0,
+            },
+            &other,
+        )
+        .unwrap();
         assert_eq!(render(&other, &s2).data[0], 128);
     }
 
@@ -325,7 +345,14 @@ mod tests {
 
     #[test]
     fn value_at_inverts_index() {
-        let s = resolve(&Span::Fixed { min: -20.0, max: 80.0 }, &values(&[0.0])).unwrap();
+        let s = resolve(
+            &Span::Fixed {
+                min: -20.0,
+                max: 80.0,
+            },
+            &values(&[0.0]),
+        )
+        .unwrap();
         for i in [0u8, 1, 100, 254, 255] {
             assert_eq!(s.index(s.value_at(i) as f32), i);
         }

@@ -148,7 +148,12 @@ fn warp_row_body(src: &Gray8, h: &[f32; 9], y: usize, row: &mut [u8], mrow: &mut
 /// pixels are NaN; a NaN source pixel makes every sample that touches it NaN. Used for
 /// isotherms, which must test temperatures in the RGB frame exactly where the composite shows
 /// the thermal colour.
-pub fn warp_values(src: &Plane<f32>, h_inv: &[f32; 9], dst_w: usize, dst_h: usize) -> (Plane<f32>, Vec<u8>) {
+pub fn warp_values(
+    src: &Plane<f32>,
+    h_inv: &[f32; 9],
+    dst_w: usize,
+    dst_h: usize,
+) -> (Plane<f32>, Vec<u8>) {
     let mut out = Plane::from_vec(dst_w, dst_h, vec![f32::NAN; dst_w * dst_h]);
     let mut mask = vec![0u8; dst_w * dst_h];
     if dst_w == 0 || dst_h == 0 || src.is_empty() || src.data.len() != src.width * src.height {
@@ -315,12 +320,12 @@ mod tests {
         let (bytes, bmask) = warp_bilinear(&src, &h, 40, 37);
         let (fl, fmask) = warp_values(&vals, &h, 40, 37);
         assert_eq!(bmask, fmask);
-        assert!(fmask.iter().any(|&m| m == 0) && fmask.iter().any(|&m| m == 1));
-        for i in 0..fl.data.len() {
-            if fmask[i] == 1 {
-                assert_eq!(((fl.data[i] + 0.5) as i32).min(255) as u8, bytes.data[i]);
+        assert!(fmask.contains(&0) && fmask.contains(&1));
+        for ((&v, &m), &b) in fl.data.iter().zip(&fmask).zip(&bytes.data) {
+            if m == 1 {
+                assert_eq!(((v + 0.5) as i32).min(255) as u8, b);
             } else {
-                assert!(fl.data[i].is_nan());
+                assert!(v.is_nan());
             }
         }
     }
