@@ -18,8 +18,11 @@ pub enum TiffUnits {
 
 #[derive(Clone, Debug, clap::Args)]
 pub struct TempsArgs {
-    /// FLIR radiometric JPEG, FLIR .fff, DJI R-JPEG or 16-bit TIFF.
+    /// FLIR radiometric JPEG, FLIR .fff or .seq, DJI R-JPEG or 16-bit TIFF.
     pub input: PathBuf,
+    /// Frame of a FLIR SEQ sequence (0 = the first).
+    #[arg(long, default_value_t = 0)]
+    pub frame: usize,
     /// Output: .csv (one row per image row) or .tif/.tiff (float32 °C).
     #[arg(short, long)]
     pub output: PathBuf,
@@ -130,6 +133,16 @@ pub fn run(args: &TempsArgs) -> Result<()> {
         },
         other => other,
     };
+    let mut frames = 1;
+    if args.frame != 0
+        && !(bytes.starts_with(b"FFF\0") || bytes.starts_with(b"AFF\0"))
+    {
+        return Err(Error::InvalidInput(format!(
+            "{}: --frame {} applies to FLIR SEQ sequences; this file holds one frame",
+            path.display(),
+            args.frame
+        )));
+    }
     let (plane, kind, params) = if bytes.starts_with(b"II*\0") || bytes.starts_with(b"MM\0*") {
         let raw = read_tiff16(path)?;
         if args.raw {
@@ -154,7 +167,8 @@ pub fn run(args: &TempsArgs) -> Result<()> {
         }
         (counts_plane(&d.raw), "dji", None)
     } else {
-        let f = crate::io::flir::parse_flir_jpeg(&bytes).map_err(decode)?;
+        let (f, n) = crate::io::flir::parse_flir_frame(&bytes, args.frame).map_err(decode)?;
+        frames = n;
         if args.raw {
             (counts_plane(&f.raw), "flir", None)
         } else {
@@ -167,6 +181,7 @@ pub fn run(args: &TempsArgs) -> Result<()> {
     let report = serde_json::json!({
         "input": path, "output": &args.output, "kind": kind,
         "width": plane.width, "height": plane.height,
+        "frame": args.frame, "frames": frames,
         "units": if args.raw { "counts" } else { "celsius" },
         "stats": stats, "params": params,
     });

@@ -239,6 +239,8 @@ fn mutate_and_parse(base: &[u8], rng: &mut Rng, buf: &mut Vec<u8>) -> bool {
         let cut = (rng.next_u64() % buf.len() as u64) as usize;
         buf.truncate(cut);
     }
+    // The sequence walker reads the same headers with its own code.
+    let _ = irfuse::io::flir::parse_flir_frame(buf, 1);
     parse_flir_jpeg(buf).is_ok()
 }
 
@@ -316,4 +318,74 @@ fn dji_rjpeg_raw_frames() {
     for len in (0..700_000).step_by(997) {
         let _ = parse_dji_rjpeg(&b[..len]);
     }
+}
+
+#[test]
+fn seq_frames_match_the_independent_frame_walk() {
+    use irfuse::io::flir::{fff_frames, parse_flir_frame};
+    let fx: serde_json::Value =
+        serde_json::from_str(include_str!("fixtures/flir/seq_frames.json")).unwrap();
+    let want = fx["thermimage/SampleSEQ.seq"].as_array().unwrap();
+    let b = read("thermimage/SampleSEQ.seq");
+    // The raw data holds the bytes "FFF\0" by chance: frames are found from the directories,
+    // not by searching for the magic.
+    assert_eq!(fff_frames(&b).len(), want.len());
+    assert_eq!(want.len(), 2);
+    for (i, w) in want.iter().enumerate() {
+        let (f, n) = parse_flir_frame(&b, i).unwrap_or_else(|e| panic!("frame {i}: {e}"));
+        assert_eq!(n, 2);
+        let g = |k: &str| w[k].as_f64().unwrap();
+        assert_eq!((f.raw.width as f64, f.raw.height as f64), (g("width"), g("height")));
+        let rmin = *f.raw.data.iter().min().unwrap() as f64;
+        let rmax = *f.raw.data.iter().max().unwrap() as f64;
+        assert_eq!((rmin, rmax), (g("raw_min"), g("raw_max")), "frame {i}");
+        let t = raw_to_celsius(&f.raw, &RadiometricParams::from_camera(&f.camera)).unwrap();
+        let s = temp_stats(&t).unwrap();
+        for (k, v) in [("min_c", s.min_c), ("max_c", s.max_c), ("mean_c", s.mean_c)] {
+            assert!((v - g(k)).abs() < 0.1, "frame {i} {k}: {v} vs {}", g(k));
+        }
+    }
+    let e = parse_flir_frame(&b, 2).unwrap_err().to_string();
+    assert!(e.contains("has 2 frames"), "{e}");
+    // A radiometric JPEG is one frame.
+    let jpg = read("flir/nda_ax8.jpg");
+    assert_eq!(parse_flir_frame(&jpg, 0).unwrap().1, 1);
+    assert!(parse_flir_frame(&jpg, 1).is_err());
+}
+
+#[test]
+fn csq_is_refused_naming_jpeg_ls() {
+    let b = read("thermimage/SampleCSQ.csq");
+    assert!(irfuse::io::flir::fff_frames(&b).len() > 1);
+    let e = parse_flir_jpeg(&b).unwrap_err().to_string();
+    assert!(e.contains("JPEG-LS") && e.contains("CSQ"), "{e}");
+    let e = irfuse::io::thermal::load_thermal_input(std::path::Path::new(&format!(
+        "{DATA}thermimage/SampleCSQ.csq"
+    )))
+    .err()
+    .expect("CSQ refused")
+    .to_string();
+    assert!(e.contains("SampleCSQ.csq") && e.contains("JPEG-LS"), "{e}");
+}
+
+#[test]
+fn temps_exports_any_seq_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("f1.csv");
+    let seq = format!("{DATA}thermimage/SampleSEQ.seq");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_irfuse"))
+        .args(["temps", &seq, "--frame", "1", "-o", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!((j["frame"].as_u64(), j["frames"].as_u64()), (Some(1), Some(2)));
+    assert!((j["stats"]["max_c"].as_f64().unwrap() - 37.39).abs() < 0.1);
+    assert_eq!(std::fs::read_to_string(&out).unwrap().lines().count(), 480);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_irfuse"))
+        .args(["temps", &seq, "--frame", "7", "-o", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("has 2 frames"));
 }

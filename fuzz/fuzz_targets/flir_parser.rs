@@ -11,5 +11,7 @@ fuzz_target!(|data: &[u8]| {
         let _ = irfuse::radiometry::raw_to_celsius(&f.raw, &p);
         let _ = f.alignment_homography((f.raw.width, f.raw.height), (640, 480));
     }
+    // The SEQ frame walker has its own header reads.
+    let _ = irfuse::io::flir::parse_flir_frame(data, 1);
     let _ = irfuse::io::dji::parse_dji_rjpeg(data);
 });

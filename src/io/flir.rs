@@ -14,6 +14,11 @@
 //!   value ≥ 0x100 means the record is in the other order. Real files mix orders (a big-endian
 //!   header with little-endian records), which is why this is checked per record.
 //!
+//! - FLIR SEQ (and CSQ) videos are FFF frames one after another, each with offsets from its
+//!   own start; a frame ends where its directory and its last record end
+//!   ([`fff_frames`]). CSQ frames hold JPEG-LS compressed raw data, which is detected and
+//!   refused with a clear error: there is no JPEG-LS decoder here.
+//!
 //! Record types used here: 1 raw thermal frame, 14 embedded visible image, 32 camera info
 //! (Planck and atmosphere constants), 42 picture-in-picture alignment. Others (33 measurement
 //! tools, 34 palette, 43 GPS, 46 parameter text, ...) are listed in [`FlirFile::records`] only.
@@ -310,6 +315,109 @@ pub fn parse_flir_jpeg(bytes: &[u8]) -> Result<FlirFile> {
     parse_fff(&fff)
 }
 
+/// Most frames [`fff_frames`] will walk: far beyond any real recording, a bound for hostile input.
+const MAX_FRAMES: usize = 1 << 20;
+
+/// Byte length of the FFF frame starting at `f[0]`, from its header and directory: where the
+/// directory and the last record end. None if the header is not a valid FFF header.
+fn fff_frame_len(f: &[u8]) -> Option<usize> {
+    if f.len() < 0x40 || (&f[..4] != b"FFF\0" && &f[..4] != b"AFF\0") {
+        return None;
+    }
+    let rd = |off: usize, le: bool| {
+        let b = [f[off], f[off + 1], f[off + 2], f[off + 3]];
+        if le {
+            u32::from_le_bytes(b)
+        } else {
+            u32::from_be_bytes(b)
+        }
+    };
+    let le = !(100..200).contains(&rd(0x14, false));
+    if !(100..200).contains(&rd(0x14, le)) {
+        return None;
+    }
+    let (dir_off, n) = (rd(0x18, le) as usize, rd(0x1c, le) as usize);
+    let dir_end = dir_off.checked_add(n.checked_mul(0x20)?)?;
+    let dir = f.get(dir_off..dir_end)?;
+    let mut end = dir_end.max(0x40);
+    for e in dir.chunks_exact(0x20) {
+        let r16 = if le {
+            u16::from_le_bytes([e[0], e[1]])
+        } else {
+            u16::from_be_bytes([e[0], e[1]])
+        };
+        if r16 == 0 {
+            continue;
+        }
+        let r32 = |o: usize| {
+            let b = [e[o], e[o + 1], e[o + 2], e[o + 3]];
+            if le {
+                u32::from_le_bytes(b)
+            } else {
+                u32::from_be_bytes(b)
+            }
+        };
+        end = end.max((r32(0x0c) as usize).checked_add(r32(0x10) as usize)?);
+    }
+    Some(end)
+}
+
+/// The byte ranges of the FFF frames in a stream: one for a `.fff` file or a JPEG payload,
+/// one per frame for a FLIR SEQ/CSQ video. Frames follow each other; padding between them is
+/// skipped by looking for the next valid header. A stream whose first header cannot be walked
+/// is returned whole, so that [`parse_fff`] names what is wrong with it; a last frame that
+/// runs past the end of the file is kept (its parse reports the truncation).
+pub fn fff_frames(f: &[u8]) -> Vec<std::ops::Range<usize>> {
+    let mut out = Vec::new();
+    let mut o = 0usize;
+    while o + 0x40 <= f.len() && out.len() < MAX_FRAMES {
+        let Some(len) = fff_frame_len(&f[o..]) else {
+            if out.is_empty() {
+                break;
+            }
+            // Padding or trailing bytes: the next valid header, if any.
+            match (o + 1..f.len().saturating_sub(0x40 - 1))
+                .find(|&i| f[i..].starts_with(b"FFF\0") && fff_frame_len(&f[i..]).is_some())
+            {
+                Some(i) => {
+                    o = i;
+                    continue;
+                }
+                None => break,
+            }
+        };
+        out.push(o..(o + len).min(f.len()));
+        o += len;
+    }
+    if out.is_empty() {
+        out.push(0..f.len());
+    }
+    out
+}
+
+/// Parses frame `index` of a FLIR file (JPEG, `.fff`, or a SEQ/CSQ sequence); also returns how
+/// many frames the file holds (1 for a JPEG).
+pub fn parse_flir_frame(bytes: &[u8], index: usize) -> Result<(FlirFile, usize)> {
+    if !(bytes.starts_with(b"FFF\0") || bytes.starts_with(b"AFF\0")) {
+        if index != 0 {
+            return Err(bad(format!(
+                "frame {index}: a radiometric JPEG holds one frame (frame 0)"
+            )));
+        }
+        return Ok((parse_flir_jpeg(bytes)?, 1));
+    }
+    let frames = fff_frames(bytes);
+    let Some(r) = frames.get(index) else {
+        return Err(bad(format!(
+            "frame {index}: the sequence has {} frame{} (0..={})",
+            frames.len(),
+            if frames.len() == 1 { "" } else { "s" },
+            frames.len() - 1
+        )));
+    };
+    parse_fff(&bytes[r.clone()]).map(|f| (f, frames.len()))
+}
+
 /// Reads a FLIR JPEG or FFF file; errors name the file.
 pub fn read_flir(path: impl AsRef<Path>) -> Result<FlirFile> {
     let path = path.as_ref();
@@ -485,6 +593,17 @@ fn parse_raw(b: &[u8]) -> Result<Gray16> {
     let data = b
         .get(0x20..)
         .ok_or_else(|| trunc(WHAT, "image data", 0x20, b.len()))?;
+    if data.starts_with(&[0xFF, 0xD8, 0xFF, 0xF7]) {
+        return Err(bad(format!(
+            "{WHAT}: the frame is JPEG-LS compressed (as in FLIR CSQ videos); irfuse has no \
+             JPEG-LS decoder, so CSQ files are not supported (FLIR SEQ files are)"
+        )));
+    }
+    if is_jpeg(data) {
+        return Err(bad(format!(
+            "{WHAT}: the frame is JPEG compressed, a raw-data encoding irfuse does not read"
+        )));
+    }
     if is_png(data) {
         let img = decode_embedded(data, image::ImageFormat::Png, WHAT)?;
         if img.color() != image::ColorType::L16 {

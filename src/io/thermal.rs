@@ -39,9 +39,15 @@ pub fn load_thermal_input(path: &Path) -> Result<ThermalInput> {
         other => other,
     };
     if is_flir(&bytes) {
-        let f = flir::parse_flir_jpeg(&bytes).map_err(named)?;
+        let (f, frames) = flir::parse_flir_frame(&bytes, 0).map_err(named)?;
         let (gray, _) = read::stretch16(&f.raw, 0.01, 0.99);
         let mut notes = f.warnings.clone();
+        if frames > 1 {
+            notes.push(format!(
+                "FLIR sequence of {frames} frames: frame 0 is fused (`irfuse temps --frame N` \
+                 exports any frame)"
+            ));
+        }
         let params = RadiometricParams::from_camera(&f.camera);
         let celsius = match params
             .validate()
