@@ -75,26 +75,47 @@ pub fn saliency_radius(w: usize, h: usize) -> usize {
     (w.max(h) / 160).max(3)
 }
 
-/// Summed-area table over a w×h grid of u64 values, (w+1)×(h+1) with a zero first row/column.
-fn sat(w: usize, h: usize, v: impl Fn(usize) -> u64) -> Vec<u64> {
-    let mut t = vec![0u64; (w + 1) * (h + 1)];
+/// Sums of `v` (a w×h grid) over the (2r+1)² window around every pixel, clipped to the grid:
+/// running sums along rows, then along columns, in exact integers.
+fn box_sums(v: &[u64], w: usize, h: usize, r: usize) -> Vec<u64> {
+    let mut rows = vec![0u64; w * h];
+    rows.par_chunks_mut(w)
+        .zip(v.par_chunks(w))
+        .for_each(|(out, src)| {
+            let mut s: u64 = src[..(r + 1).min(w)].iter().sum();
+            for x in 0..w {
+                out[x] = s;
+                if x + r + 1 < w {
+                    s += src[x + r + 1];
+                }
+                if x >= r {
+                    s -= src[x - r];
+                }
+            }
+        });
+    let mut out = vec![0u64; w * h];
+    let mut acc = vec![0u64; w];
+    for row in rows.chunks_exact(w).take(r + 1) {
+        acc.iter_mut().zip(row).for_each(|(a, &v)| *a += v);
+    }
     for y in 0..h {
-        let mut row = 0u64;
-        for x in 0..w {
-            row += v(y * w + x);
-            t[(y + 1) * (w + 1) + x + 1] = t[y * (w + 1) + x + 1] + row;
+        out[y * w..(y + 1) * w].copy_from_slice(&acc);
+        if y + r + 1 < h {
+            let add = &rows[(y + r + 1) * w..(y + r + 2) * w];
+            acc.iter_mut().zip(add).for_each(|(a, &v)| *a += v);
+        }
+        if y >= r {
+            let sub = &rows[(y - r) * w..(y - r + 1) * w];
+            acc.iter_mut().zip(sub).for_each(|(a, &v)| *a -= v);
         }
     }
-    t
+    out
 }
 
-/// Sum of the SAT over the window of radius r around (x, y), clipped to the grid.
+/// Pixels of the (2r+1)² window around (x, y) that lie inside a w×h grid.
 #[inline]
-fn window(t: &[u64], w: usize, h: usize, x: usize, y: usize, r: usize) -> u64 {
-    let (x0, y0) = (x.saturating_sub(r), y.saturating_sub(r));
-    let (x1, y1) = ((x + r + 1).min(w), (y + r + 1).min(h));
-    let s = w + 1;
-    t[y1 * s + x1] + t[y0 * s + x0] - t[y0 * s + x1] - t[y1 * s + x0]
+fn window_count(w: usize, h: usize, x: usize, y: usize, r: usize) -> usize {
+    ((x + r + 1).min(w) - x.saturating_sub(r)) * ((y + r + 1).min(h) - y.saturating_sub(r))
 }
 
 fn check(warped: &Gray8, valid: &[u8], rgb: &Rgb8) {
@@ -123,20 +144,17 @@ pub fn fuse_edges(
     }
     let y = gray_of(rgb);
     let r = detail_radius(w, h);
-    let t = sat(w, h, |i| y.data[i] as u64);
+    let sums = box_sums(&y.data.iter().map(|&v| v as u64).collect::<Vec<_>>(), w, h, r);
     out.data
         .par_chunks_mut(w * 3)
         .enumerate()
         .for_each(|(row, orow)| {
-            let ry0 = row.saturating_sub(r);
-            let ry1 = (row + r + 1).min(h);
             for x in 0..w {
                 let i = row * w + x;
                 if valid[i] == 0 {
                     continue;
                 }
-                let n = ((x + r + 1).min(w) - x.saturating_sub(r)) * (ry1 - ry0);
-                let mean = window(&t, w, h, x, row, r) as f64 / n as f64;
+                let mean = sums[i] as f64 / window_count(w, h, x, row, r) as f64;
                 let d = (y.data[i] as f64 - mean) as f32;
                 let c = lut[warped.data[i] as usize];
                 for ch in 0..3 {
@@ -155,17 +173,6 @@ const EPS: f64 = 64.0;
 fn box_twice(v: &[u64], w: usize, h: usize, r: usize) -> Vec<u64> {
     let once = box_sums(v, w, h, r);
     box_sums(&once, w, h, r)
-}
-
-fn box_sums(v: &[u64], w: usize, h: usize, r: usize) -> Vec<u64> {
-    let t = sat(w, h, |i| v[i]);
-    let mut out = vec![0u64; w * h];
-    out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-        for (x, o) in row.iter_mut().enumerate() {
-            *o = window(&t, w, h, x, y, r);
-        }
-    });
-    out
 }
 
 /// |4p − p_N − p_S − p_E − p_W|², neighbours outside the image or the mask counted as p.
@@ -378,6 +385,25 @@ mod tests {
         assert_eq!(o3.get(20, 20), want);
         // Deterministic, also when run again.
         assert_eq!(fuse_saliency(&warped, &valid, &rgb, &lut).0, out);
+    }
+
+    #[test]
+    fn box_sums_match_brute_force() {
+        for (w, h, r) in [(1, 1, 3), (7, 5, 1), (13, 9, 2), (5, 17, 6), (30, 4, 3)] {
+            let v: Vec<u64> = (0..w * h).map(|i| (i as u64 * 2654435761) % 1000).collect();
+            let got = box_sums(&v, w, h, r);
+            for y in 0..h {
+                for x in 0..w {
+                    let mut want = 0;
+                    for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
+                        for xx in x.saturating_sub(r)..(x + r + 1).min(w) {
+                            want += v[yy * w + xx];
+                        }
+                    }
+                    assert_eq!(got[y * w + x], want, "{w}x{h} r{r} ({x},{y})");
+                }
+            }
+        }
     }
 
     #[test]
