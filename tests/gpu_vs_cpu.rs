@@ -826,3 +826,48 @@ fn fuse_report_names_the_adapter_and_gpu_stage_times() {
         );
     }
 }
+
+/// The composite options on the GPU backend: `edges` and `saliency` run on the CPU whatever the
+/// backend (identical composites), `weighted` blends on the GPU (within the warp tolerance), and
+/// every report carries its metrics, span and isotherm.
+#[test]
+fn composite_modes_on_the_gpu_backend() {
+    let _g = gpu_or_skip!();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mug = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/pairs/flir_mug/thermal.jpg");
+    let fuse = |backend: &str, mode: &str| {
+        let out = dir.path().join(format!("{backend}_{mode}.png"));
+        let rep = dir.path().join(format!("{backend}_{mode}.json"));
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_irfuse"))
+            .args(["fuse", "--thermal", mug, "--mode", mode, "--isotherm", "45"])
+            .args(["--backend", backend, "-o"])
+            .arg(&out)
+            .arg("--report")
+            .arg(&rep)
+            .output()
+            .expect("run irfuse");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&rep).expect("report")).expect("json");
+        (image::open(&out).expect("composite").into_rgb8(), r)
+    };
+    for mode in ["weighted", "edges", "saliency"] {
+        let (gi, gr) = fuse("gpu", mode);
+        let (ci, cr) = fuse("cpu", mode);
+        assert_eq!(gr["backend"]["kind"], "gpu");
+        assert!(gr["metrics"]["ssim"].as_f64().is_some(), "{mode}");
+        assert_eq!(gr["span"], cr["span"], "{mode}");
+        assert_eq!(gr["isotherm"], cr["isotherm"], "{mode}: the isotherm uses the CPU warp");
+        if mode == "weighted" {
+            assert_eq!(gr["fusion"]["warp"], "backend");
+            // The backend warp's tolerance: at most 0.1% of pixels differ.
+            let n = (gi.width() * gi.height()) as usize;
+            let differing = gi.pixels().zip(ci.pixels()).filter(|(a, b)| a != b).count();
+            assert!(differing * 1000 <= n, "{differing} of {n} pixels differ");
+        } else {
+            assert_eq!(gr["fusion"]["warp"], "cpu");
+            assert_eq!(gi, ci, "{mode}: the CPU path whatever the backend");
+            assert_eq!(gr["metrics"], cr["metrics"], "{mode}");
+        }
+    }
+}
