@@ -77,12 +77,15 @@ pub fn saliency_radius(w: usize, h: usize) -> usize {
 
 /// Sums of `v` (a w×h grid) over the (2r+1)² window around every pixel, clipped to the grid:
 /// running sums along rows, then along columns, in exact integers.
-fn box_sums(v: &[u64], w: usize, h: usize, r: usize) -> Vec<u64> {
-    let mut rows = vec![0u64; w * h];
+fn box_sums<T>(v: &[T], w: usize, h: usize, r: usize) -> Vec<T>
+where
+    T: Copy + Default + Send + Sync + std::iter::Sum + std::ops::AddAssign + std::ops::SubAssign,
+{
+    let mut rows = vec![T::default(); w * h];
     rows.par_chunks_mut(w)
         .zip(v.par_chunks(w))
         .for_each(|(out, src)| {
-            let mut s: u64 = src[..(r + 1).min(w)].iter().sum();
+            let mut s: T = src[..(r + 1).min(w)].iter().copied().sum();
             for x in 0..w {
                 out[x] = s;
                 if x + r + 1 < w {
@@ -93,8 +96,8 @@ fn box_sums(v: &[u64], w: usize, h: usize, r: usize) -> Vec<u64> {
                 }
             }
         });
-    let mut out = vec![0u64; w * h];
-    let mut acc = vec![0u64; w];
+    let mut out = vec![T::default(); w * h];
+    let mut acc = vec![T::default(); w];
     for row in rows.chunks_exact(w).take(r + 1) {
         acc.iter_mut().zip(row).for_each(|(a, &v)| *a += v);
     }
@@ -144,21 +147,24 @@ pub fn fuse_edges(
     }
     let y = gray_of(rgb);
     let r = detail_radius(w, h);
-    let sums = box_sums(&y.data.iter().map(|&v| v as u64).collect::<Vec<_>>(), w, h, r);
+    // Luma sums fit u32 for any radius this rule gives (255·(2r+1)² < 2³²).
+    let sums = box_sums(&y.data.iter().map(|&v| v as u32).collect::<Vec<_>>(), w, h, r);
     out.data
         .par_chunks_mut(w * 3)
         .enumerate()
         .for_each(|(row, orow)| {
-            for x in 0..w {
-                let i = row * w + x;
-                if valid[i] == 0 {
+            let i0 = row * w;
+            let (srow, yrow) = (&sums[i0..i0 + w], &y.data[i0..i0 + w]);
+            let (vrow, wrow) = (&valid[i0..i0 + w], &warped.data[i0..i0 + w]);
+            for (x, px) in orow.chunks_exact_mut(3).enumerate() {
+                if vrow[x] == 0 {
                     continue;
                 }
-                let mean = sums[i] as f64 / window_count(w, h, x, row, r) as f64;
-                let d = (y.data[i] as f64 - mean) as f32;
-                let c = lut[warped.data[i] as usize];
-                for ch in 0..3 {
-                    orow[x * 3 + ch] = round_clamp(c[ch] as f32 + strength * d);
+                let mean = srow[x] as f64 / window_count(w, h, x, row, r) as f64;
+                let d = (yrow[x] as f64 - mean) as f32;
+                let c = lut[wrow[x] as usize];
+                for (o, &cv) in px.iter_mut().zip(&c) {
+                    *o = round_clamp(cv as f32 + strength * d);
                 }
             }
         });
