@@ -14,7 +14,10 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() -> irfuse::Result<()> {
-    let rounds: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(7);
+    let rounds: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(7);
     let photo = irfuse::io::read::load_rgb(std::path::Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/assets/photos/tno_vi_14.png"
@@ -32,8 +35,20 @@ fn main() -> irfuse::Result<()> {
     };
     let configs: Vec<(&str, ComposeOptions)> = vec![
         ("weighted", base.clone()),
-        ("edges", ComposeOptions { mode: FusionMode::Edges, ..base.clone() }),
-        ("saliency", ComposeOptions { mode: FusionMode::Saliency, ..base.clone() }),
+        (
+            "edges",
+            ComposeOptions {
+                mode: FusionMode::Edges,
+                ..base.clone()
+            },
+        ),
+        (
+            "saliency",
+            ComposeOptions {
+                mode: FusionMode::Saliency,
+                ..base.clone()
+            },
+        ),
         (
             "weighted + isotherm + legend",
             ComposeOptions {
@@ -42,10 +57,20 @@ fn main() -> irfuse::Result<()> {
                 ..base.clone()
             },
         ),
-        ("weighted + metrics at 1024", ComposeOptions { metrics: true, ..base.clone() }),
+        (
+            "weighted + metrics at 1024 (default)",
+            ComposeOptions {
+                metrics: true,
+                ..base.clone()
+            },
+        ),
         (
             "weighted + metrics at full size",
-            ComposeOptions { metrics: true, metrics_max_side: 0, ..base.clone() },
+            ComposeOptions {
+                metrics: true,
+                metrics_max_side: 0,
+                ..base.clone()
+            },
         ),
     ];
     let mut composite = vec![Vec::new(); configs.len()];
@@ -61,12 +86,13 @@ fn main() -> irfuse::Result<()> {
     }
     println!("| 1920×1080, CPU, median of {rounds} | composite ms | metrics ms |");
     println!("|---|---:|---:|");
-    for (i, (name, _)) in configs.iter().enumerate() {
-        println!(
-            "| {name} | {:.1} | {:.1} |",
-            median(composite[i].clone()),
-            median(metrics[i].clone())
-        );
+    for (i, (name, opts)) in configs.iter().enumerate() {
+        let m = if opts.metrics {
+            format!("{:.1}", median(metrics[i].clone()))
+        } else {
+            "—".into()
+        };
+        println!("| {name} | {:.1} | {m} |", median(composite[i].clone()));
     }
     Ok(())
 }

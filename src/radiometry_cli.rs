@@ -134,9 +134,7 @@ pub fn run(args: &TempsArgs) -> Result<()> {
         other => other,
     };
     let mut frames = 1;
-    if args.frame != 0
-        && !(bytes.starts_with(b"FFF\0") || bytes.starts_with(b"AFF\0"))
-    {
+    if args.frame != 0 && !(bytes.starts_with(b"FFF\0") || bytes.starts_with(b"AFF\0")) {
         return Err(Error::InvalidInput(format!(
             "{}: --frame {} applies to FLIR SEQ sequences; this file holds one frame",
             path.display(),

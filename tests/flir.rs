@@ -335,7 +335,10 @@ fn seq_frames_match_the_independent_frame_walk() {
         let (f, n) = parse_flir_frame(&b, i).unwrap_or_else(|e| panic!("frame {i}: {e}"));
         assert_eq!(n, 2);
         let g = |k: &str| w[k].as_f64().unwrap();
-        assert_eq!((f.raw.width as f64, f.raw.height as f64), (g("width"), g("height")));
+        assert_eq!(
+            (f.raw.width as f64, f.raw.height as f64),
+            (g("width"), g("height"))
+        );
         let rmin = *f.raw.data.iter().min().unwrap() as f64;
         let rmax = *f.raw.data.iter().max().unwrap() as f64;
         assert_eq!((rmin, rmax), (g("raw_min"), g("raw_max")), "frame {i}");
@@ -379,7 +382,10 @@ fn temps_exports_any_seq_frame() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!((j["frame"].as_u64(), j["frames"].as_u64()), (Some(1), Some(2)));
+    assert_eq!(
+        (j["frame"].as_u64(), j["frames"].as_u64()),
+        (Some(1), Some(2))
+    );
     assert!((j["stats"]["max_c"].as_f64().unwrap() - 37.39).abs() < 0.1);
     assert_eq!(std::fs::read_to_string(&out).unwrap().lines().count(), 480);
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_irfuse"))

@@ -834,7 +834,10 @@ fn fuse_report_names_the_adapter_and_gpu_stage_times() {
 fn composite_modes_on_the_gpu_backend() {
     let _g = gpu_or_skip!();
     let dir = tempfile::tempdir().expect("tempdir");
-    let mug = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/pairs/flir_mug/thermal.jpg");
+    let mug = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/pairs/flir_mug/thermal.jpg"
+    );
     let fuse = |backend: &str, mode: &str| {
         let out = dir.path().join(format!("{backend}_{mode}.png"));
         let rep = dir.path().join(format!("{backend}_{mode}.json"));
@@ -857,7 +860,10 @@ fn composite_modes_on_the_gpu_backend() {
         assert_eq!(gr["backend"]["kind"], "gpu");
         assert!(gr["metrics"]["ssim"].as_f64().is_some(), "{mode}");
         assert_eq!(gr["span"], cr["span"], "{mode}");
-        assert_eq!(gr["isotherm"], cr["isotherm"], "{mode}: the isotherm uses the CPU warp");
+        assert_eq!(
+            gr["isotherm"], cr["isotherm"],
+            "{mode}: the isotherm uses the CPU warp"
+        );
         if mode == "weighted" {
             assert_eq!(gr["fusion"]["warp"], "backend");
             // The backend warp's tolerance: at most 0.1% of pixels differ.

@@ -148,7 +148,12 @@ pub fn fuse_edges(
     let y = gray_of(rgb);
     let r = detail_radius(w, h);
     // Luma sums fit u32 for any radius this rule gives (255·(2r+1)² < 2³²).
-    let sums = box_sums(&y.data.iter().map(|&v| v as u32).collect::<Vec<_>>(), w, h, r);
+    let sums = box_sums(
+        &y.data.iter().map(|&v| v as u32).collect::<Vec<_>>(),
+        w,
+        h,
+        r,
+    );
     out.data
         .par_chunks_mut(w * 3)
         .enumerate()
