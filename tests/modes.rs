@@ -174,6 +174,9 @@ fn fixed_span_and_legend() {
         }
     }
     assert!(inside_changed > (x1 - x0) as usize * (y1 - y0) as usize / 2);
+    // Spans below 0 °C are values, not options.
+    let (_, r) = fuse_mug(dir.path(), "neg", &["--span", "-20:80"]);
+    assert_eq!(r["span"]["lo"], -20.0);
     // A fixed span changes the colours: the default percentile span is narrower.
     let (auto, _) = fuse_mug(dir.path(), "a", &[]);
     assert_ne!(rgb_of(&auto), a);

@@ -122,7 +122,7 @@ pub struct ComposeArgs {
     /// Palette span: `auto` (= p1:99), `pLO:HI` (percentiles of the frame) or `MIN:MAX` fixed, in
     /// °C for radiometric files (raw counts or gray levels for frames without temperatures).
     /// A fixed span gives every frame of a flight the same colours for the same temperature.
-    #[arg(long, default_value = "auto", value_parser = parse_span)]
+    #[arg(long, default_value = "auto", value_parser = parse_span, allow_hyphen_values = true)]
     pub span: Span,
     /// Highlight pixels in a temperature range: `45` or `above:45` (≥ 45 °C), `below:5`
     /// (≤ 5 °C) or `40:60` (between, inclusive). Units as for --span.

@@ -221,7 +221,11 @@ pub fn render(
         match score(&image, wd, valid, rgb, opts.metrics_max_side) {
             Ok(m) => Some(m),
             Err(e) => {
-                notes.push(format!("metrics not computed: {e}"));
+                let why = match e {
+                    Error::InvalidInput(m) => m,
+                    other => other.to_string(),
+                };
+                notes.push(format!("metrics not computed: {why}"));
                 None
             }
         }
