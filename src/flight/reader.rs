@@ -75,13 +75,24 @@ impl FrameReader {
             FrameLoc::File(p) => return load_thermal_input(p),
             FrameLoc::Video { path, index } => (path, *index),
         };
-        let (gray, kind) = match self.decode_frame(&f.name, path, index)? {
-            Decoded::Rgb(c) => (crate::cpu::gray::gray_of(&c), "video"),
-            Decoded::Gray16(g) => (stretch(&g), "video16"),
+        // Spans and isotherms of video frames are stated in gray levels, or in counts for a
+        // 16-bit video.
+        let (gray, kind, values) = match self.decode_frame(&f.name, path, index)? {
+            Decoded::Rgb(c) => {
+                let g = crate::cpu::gray::gray_of(&c);
+                let v = crate::compose::span::ThermalValues::gray(&g);
+                (g, "video", v)
+            }
+            Decoded::Gray16(g) => (
+                stretch(&g),
+                "video16",
+                crate::compose::span::ThermalValues::counts(&g),
+            ),
         };
         Ok(ThermalInput {
             gray,
             kind,
+            values,
             celsius: None,
             visible: None,
             alignment: None,
