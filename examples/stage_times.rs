@@ -6,13 +6,13 @@ use std::time::Instant;
 fn time<T>(name: &str, f: impl Fn() -> T) -> T {
     let mut v = Vec::new();
     let mut out = None;
-    for _ in 0..7 {
+    for _ in 0..15 {
         let t = Instant::now();
         out = Some(f());
         v.push(t.elapsed().as_secs_f64() * 1e3);
     }
     v.sort_by(|a, b| a.total_cmp(b));
-    println!("{name:<28} {:>8.2} ms", v[3]);
+    println!("{name:<28} {:>8.2} ms (min {:.2})", v[7], v[0]);
     out.unwrap()
 }
 
@@ -61,4 +61,10 @@ fn main() {
         .unwrap()
         .blend_params();
     time("blend", || cpu::blend::blend(&w, &v, &p.rgb, &lut, &bp));
+    let weights = |s: &irfuse::compose::OverlayStats| {
+        Ok(irfuse::compose::choose_weights(s, None, Default::default())?.blend_params())
+    };
+    time("compose (warp+stats+blend)", || {
+        cpu::overlay::compose(&p.thermal, &p.rgb, &inv, &lut, &weights).unwrap()
+    });
 }

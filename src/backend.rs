@@ -100,11 +100,8 @@ impl Backend for CpuBackend {
         lut: &[[u8; 3]; 256],
         weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
     ) -> Result<Composite> {
-        let (warped, valid) =
-            crate::cpu::warp::warp_bilinear(thermal, h_inv, rgb.width, rgb.height);
-        let stats = crate::compose::overlay_stats(&warped, &valid, rgb, lut);
-        let params = weights(&stats)?;
-        let image = crate::cpu::blend::blend(&warped, &valid, rgb, lut, &params);
+        let (image, stats, params) =
+            crate::cpu::overlay::compose(thermal, rgb, h_inv, lut, weights)?;
         Ok(Composite {
             image,
             stats,

@@ -43,7 +43,7 @@ pub struct OverlaySums {
 }
 
 impl OverlaySums {
-    fn add(self, o: OverlaySums) -> OverlaySums {
+    pub(crate) fn add(self, o: OverlaySums) -> OverlaySums {
         OverlaySums {
             count: self.count + o.count,
             sum_warped: self.sum_warped + o.sum_warped,

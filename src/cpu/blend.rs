@@ -48,49 +48,111 @@ pub fn blend(
     if rgb.is_empty() {
         return out;
     }
-    let table = BlendTable::new(lut, p);
+    let blender = Blender::new(lut, p);
     out.data
         .par_chunks_mut(w * 3)
         .zip(warped.data.par_chunks(w))
         .zip(valid.par_chunks(w))
-        .for_each(|((orow, wrow), vrow)| blend_row(orow, wrow, vrow, &table));
+        .for_each(|((orow, wrow), vrow)| blender.row(orow, wrow, vrow));
     out
 }
 
-/// Every output value the formula can produce: for each thermal level t and channel c, the row
-/// `round_clamp((α·(C_c(t) − o_w) + β·(v − o_2)) + γ)` over the 256 RGB values v. Built with the
-/// same f32 operations as the per-pixel formula, so a lookup equals evaluating it.
+/// Blends rows with the AVX2 kernel where the CPU has it, else through [`BlendTable`]; both give
+/// the formula's bytes.
+pub(crate) struct Blender<'a> {
+    lut: &'a [[u8; 3]; 256],
+    params: BlendParams,
+    kernel: Kernel,
+}
+
+enum Kernel {
+    /// The palette packed as R | G << 8 | B << 16 for the AVX2 kernel.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Simd(Box<[i32; 256]>),
+    Table(BlendTable),
+}
+
+impl<'a> Blender<'a> {
+    pub(crate) fn new(lut: &'a [[u8; 3]; 256], p: &BlendParams) -> Self {
+        Self::with_kernel(lut, p, crate::cpu::simd::has_avx2())
+    }
+
+    pub(crate) fn with_kernel(lut: &'a [[u8; 3]; 256], p: &BlendParams, simd: bool) -> Self {
+        let kernel = if simd && cfg!(target_arch = "x86_64") && crate::cpu::simd::has_avx2() {
+            let mut packed = Box::new([0i32; 256]);
+            for (w, c) in packed.iter_mut().zip(lut) {
+                *w = c[0] as i32 | (c[1] as i32) << 8 | (c[2] as i32) << 16;
+            }
+            Kernel::Simd(packed)
+        } else {
+            Kernel::Table(BlendTable::new(p))
+        };
+        Blender {
+            lut,
+            params: *p,
+            kernel,
+        }
+    }
+
+    /// Blends, in place, the interleaved RGB pixels of `orow` where `vrow` is non-zero, with the
+    /// palette colours of `wrow`.
+    ///
+    /// # Panics
+    /// If `orow` does not hold 3 bytes per entry of `wrow` and `vrow`.
+    pub(crate) fn row(&self, orow: &mut [u8], wrow: &[u8], vrow: &[u8]) {
+        assert!(orow.len() == 3 * vrow.len() && wrow.len() == vrow.len());
+        match &self.kernel {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Simd` is only chosen when the CPU has AVX2; the lengths are checked above.
+            Kernel::Simd(packed) => unsafe {
+                crate::cpu::blend_simd::blend_span(orow, wrow, vrow, packed, &self.params)
+            },
+            #[cfg(not(target_arch = "x86_64"))]
+            Kernel::Simd(_) => unreachable!("the AVX2 kernel exists on x86_64 only"),
+            Kernel::Table(t) => t.blend_row(orow, wrow, vrow, self.lut),
+        }
+    }
+}
+
+/// Every output value the formula can produce (the scalar kernel). The warped term depends on the palette colour
+/// only through its channel value C, so entry (C, v) is
+/// `round_clamp((α·(C − o_w) + β·(v − o_2)) + γ)` for C and v over 0..=255 (64 KiB, one L2-resident
+/// table for all three channels). Built with the same f32 operations as the per-pixel formula, so a
+/// lookup equals evaluating it.
 struct BlendTable {
-    rows: Vec<[[u8; 256]; 3]>,
+    values: Box<[[u8; 256]; 256]>,
 }
 
 impl BlendTable {
-    fn new(lut: &[[u8; 3]; 256], p: &BlendParams) -> Self {
+    fn new(p: &BlendParams) -> Self {
         let b: Vec<f32> = (0..256).map(|v| p.beta * (v as f32 - p.offset_2)).collect();
-        let rows = lut
-            .iter()
+        let values: Vec<[u8; 256]> = (0..256)
             .map(|c| {
-                let mut row = [[0u8; 256]; 3];
-                for (ch, out) in row.iter_mut().enumerate() {
-                    let a = p.alpha * (c[ch] as f32 - p.offset_w);
-                    for (o, &bv) in out.iter_mut().zip(&b) {
-                        *o = round_clamp((a + bv) + p.gamma);
-                    }
+                let a = p.alpha * (c as f32 - p.offset_w);
+                let mut row = [0u8; 256];
+                for (o, &bv) in row.iter_mut().zip(&b) {
+                    *o = round_clamp((a + bv) + p.gamma);
                 }
                 row
             })
             .collect();
-        BlendTable { rows }
+        BlendTable {
+            values: values.into_boxed_slice().try_into().expect("256 rows"),
+        }
     }
-}
 
-fn blend_row(orow: &mut [u8], wrow: &[u8], vrow: &[u8], t: &BlendTable) {
-    for ((px, &tv), &m) in orow.chunks_exact_mut(3).zip(wrow).zip(vrow) {
-        if m != 0 {
-            let r = &t.rows[tv as usize];
-            px[0] = r[0][px[0] as usize];
-            px[1] = r[1][px[1] as usize];
-            px[2] = r[2][px[2] as usize];
+    /// Blends the pixels of one row (interleaved RGB in `orow`, in place) where `vrow` is
+    /// non-zero.
+    #[inline]
+    fn blend_row(&self, orow: &mut [u8], wrow: &[u8], vrow: &[u8], lut: &[[u8; 3]; 256]) {
+        let t = &self.values;
+        for ((px, &tv), &m) in orow.chunks_exact_mut(3).zip(wrow).zip(vrow) {
+            if m != 0 {
+                let c = &lut[tv as usize];
+                px[0] = t[c[0] as usize][px[0] as usize];
+                px[1] = t[c[1] as usize][px[1] as usize];
+                px[2] = t[c[2] as usize][px[2] as usize];
+            }
         }
     }
 }
@@ -229,6 +291,74 @@ mod tests {
                         ((a + b) + p.gamma).round().clamp(0.0, 255.0) as u8
                     };
                     assert_eq!(o, expect, "pixel {i}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn both_kernels_give_the_formula_on_odd_rows_and_extreme_parameters() {
+        let mut r = crate::rng::SplitMix64::new(8);
+        let lut = crate::compose::Palette::Lava.lut();
+        let mut params = vec![
+            BlendParams {
+                alpha: 0.5,
+                beta: 0.5,
+                offset_w: 0.0,
+                offset_2: 0.0,
+                gamma: f32::NAN,
+            },
+            BlendParams {
+                alpha: 1.0,
+                beta: 0.0,
+                offset_w: 0.0,
+                offset_2: 0.0,
+                gamma: f32::INFINITY,
+            },
+            BlendParams {
+                alpha: 0.5,
+                beta: 0.5,
+                offset_w: 0.0,
+                offset_2: 0.0,
+                gamma: -0.0,
+            },
+            BlendParams {
+                alpha: 3.0,
+                beta: -2.0,
+                offset_w: 7.25,
+                offset_2: -3.5,
+                gamma: 0.5,
+            },
+        ];
+        for _ in 0..20 {
+            let a = r.next_f64() as f32;
+            params.push(BlendParams {
+                alpha: a,
+                beta: 1.0 - a,
+                offset_w: (r.next_f64() * 255.0) as f32,
+                offset_2: (r.next_f64() * 255.0) as f32,
+                gamma: (r.next_f64() * 300.0 - 20.0) as f32,
+            });
+        }
+        for n in [0, 1, 7, 8, 9, 10, 11, 16, 17, 31, 64, 101] {
+            let wrow: Vec<u8> = (0..n).map(|_| r.next_u64() as u8).collect();
+            let vrow: Vec<u8> = (0..n).map(|_| (r.next_u64() % 4 != 0) as u8).collect();
+            let rgb: Vec<u8> = (0..3 * n).map(|_| r.next_u64() as u8).collect();
+            for p in &params {
+                let mut want = rgb.clone();
+                for (i, px) in want.chunks_exact_mut(3).enumerate() {
+                    if vrow[i] != 0 {
+                        for (c, v) in px.iter_mut().enumerate() {
+                            let a = p.alpha * (lut[wrow[i] as usize][c] as f32 - p.offset_w);
+                            let b = p.beta * (*v as f32 - p.offset_2);
+                            *v = round_clamp((a + b) + p.gamma);
+                        }
+                    }
+                }
+                for simd in [false, true] {
+                    let mut got = rgb.clone();
+                    Blender::with_kernel(&lut, p, simd).row(&mut got, &wrow, &vrow);
+                    assert_eq!(got, want, "n = {n}, {p:?}, simd {simd}");
                 }
             }
         }

@@ -158,15 +158,27 @@ pub fn score_map(img: &Gray8, threshold: u8, rule: CircleRule, border: usize) ->
         .for_each_init(
             || RowScratch::new(n),
             |scratch, (y, row)| {
-                score_row(
-                    img,
-                    y,
-                    border,
-                    threshold,
-                    rule,
-                    scratch,
-                    &mut row[border..border + n],
-                )
+                let out = &mut row[border..border + n];
+                #[cfg(target_arch = "x86_64")]
+                if let CircleRule::Count(need @ 0..=16) = rule {
+                    if n >= 32 && crate::cpu::simd::has_avx2() {
+                        // SAFETY: AVX2 is present, n ≥ 32, need ≤ 16, and the span keeps
+                        // `border` ≥ 3 pixels from every edge, so its ring lies inside `img`.
+                        unsafe {
+                            crate::cpu::fast_simd::score_row_count(
+                                &img.data,
+                                w,
+                                y,
+                                border,
+                                threshold,
+                                need as u32,
+                                out,
+                            )
+                        };
+                        return;
+                    }
+                }
+                score_row(img, y, border, threshold, rule, scratch, out)
             },
         );
     out
@@ -312,7 +324,7 @@ mod tests {
     #[test]
     fn row_evaluation_equals_the_pixel_definition() {
         let mut rng = crate::rng::SplitMix64::new(5);
-        for &(w, h) in &[(7, 7), (17, 33), (64, 40)] {
+        for &(w, h) in &[(7, 7), (17, 33), (64, 40), (38, 9), (39, 8), (101, 12)] {
             let img = Gray8::from_vec(
                 w,
                 h,
@@ -320,20 +332,51 @@ mod tests {
             );
             for rule in [
                 CircleRule::Count(7),
+                CircleRule::Count(1),
+                CircleRule::Count(16),
+                CircleRule::Count(0),
+                CircleRule::Count(17),
                 CircleRule::Arc(9),
                 CircleRule::Arc(12),
             ] {
-                let map = score_map(&img, 25, rule, 3);
-                for y in 0..h {
-                    for x in 0..w {
-                        let inside = x >= 3 && y >= 3 && x + 3 < w && y + 3 < h;
-                        let want = if inside {
-                            score_at(&img, x, y, 25, rule)
-                        } else {
-                            0
-                        };
-                        assert_eq!(map[y * w + x], want, "{w}x{h} {rule} ({x},{y})");
+                for t in [25, 0, 12, 200, 255] {
+                    let map = score_map(&img, t, rule, 3);
+                    for y in 0..h {
+                        for x in 0..w {
+                            let inside = x >= 3 && y >= 3 && x + 3 < w && y + 3 < h;
+                            let want = if inside {
+                                score_at(&img, x, y, t, rule)
+                            } else {
+                                0
+                            };
+                            assert_eq!(map[y * w + x], want, "{w}x{h} {rule} τ {t} ({x},{y})");
+                        }
                     }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn saturated_centres_and_rings_score_like_the_definition() {
+        // Centres and rings at 0 and 255 exercise the saturation of p ± τ in the byte kernel.
+        let mut rng = crate::rng::SplitMix64::new(6);
+        let (w, h) = (70, 11);
+        let img = Gray8::from_vec(
+            w,
+            h,
+            (0..w * h)
+                .map(|_| [0, 255, 1, 254, 128][rng.below(5)])
+                .collect(),
+        );
+        for t in [0, 1, 127, 128, 254] {
+            let map = score_map(&img, t, CircleRule::Count(7), 4);
+            for y in 4..h - 4 {
+                for x in 4..w - 4 {
+                    assert_eq!(
+                        map[y * w + x],
+                        score_at(&img, x, y, t, CircleRule::Count(7))
+                    );
                 }
             }
         }

@@ -67,21 +67,30 @@ pub fn nms(scores: &[u16], w: usize, h: usize) -> Vec<Candidate> {
                     keep[x] = is_local_max(scores, w, h, x, y) as u8;
                 }
                 let row = &scores[y * w..(y + 1) * w];
-                // Survivors are sparse: skip eight zero flags at a time.
-                let mut x = 0;
-                while x < w {
-                    if x + 8 <= w && keep[x..x + 8].iter().all(|&k| k == 0) {
-                        x += 8;
-                        continue;
+                // Survivors are sparse: read the flags eight at a time and visit only the set
+                // ones (flags are 0 or 1, so a set flag's lowest bit marks its byte).
+                let push = |out: &mut Vec<Candidate>, x: usize| {
+                    out.push(Candidate {
+                        score: row[x],
+                        x: x as u16,
+                        y: y as u16,
+                    })
+                };
+                out.reserve(keep.iter().map(|&k| k as usize).sum());
+                let mut words = keep.chunks_exact(8);
+                for (i, word) in words.by_ref().enumerate() {
+                    let mut bits = u64::from_le_bytes(word.try_into().expect("8 bytes"));
+                    while bits != 0 {
+                        let b = bits.trailing_zeros() as usize;
+                        push(&mut out, 8 * i + b / 8);
+                        bits &= bits - 1;
                     }
-                    if keep[x] != 0 {
-                        out.push(Candidate {
-                            score: row[x],
-                            x: x as u16,
-                            y: y as u16,
-                        });
+                }
+                let tail = w - words.remainder().len();
+                for (x, &k) in keep.iter().enumerate().skip(tail) {
+                    if k != 0 {
+                        push(&mut out, x);
                     }
-                    x += 1;
                 }
                 out
             },

@@ -24,6 +24,79 @@ pub fn disk_half_widths() -> [i32; (2 * PATCH_RADIUS + 1) as usize] {
     out
 }
 
+/// The disk as per-row byte weights over the 32 columns x − 15 ..= x + 16, for the AVX2 moments:
+/// `dx[r][i]` is the column offset i − 15 and `dy[r][i]` the row offset r − 15 where column i of
+/// row r lies in the disk, 0 elsewhere (column 31 never does).
+pub struct DiskWeights {
+    half: [i32; (2 * PATCH_RADIUS + 1) as usize],
+    dx: [[i8; 32]; (2 * PATCH_RADIUS + 1) as usize],
+    dy: [[i8; 32]; (2 * PATCH_RADIUS + 1) as usize],
+}
+
+impl DiskWeights {
+    pub fn new() -> Self {
+        let half = disk_half_widths();
+        let mut dx = [[0i8; 32]; (2 * PATCH_RADIUS + 1) as usize];
+        let mut dy = dx;
+        for (r, &u) in half.iter().enumerate() {
+            for i in 0..32 {
+                let off = i as i32 - PATCH_RADIUS;
+                if off.abs() <= u {
+                    dx[r][i] = off as i8;
+                    dy[r][i] = (r as i32 - PATCH_RADIUS) as i8;
+                }
+            }
+        }
+        DiskWeights { half, dx, dy }
+    }
+
+    /// [`moments`] over the standard disk: the AVX2 kernel where the CPU has it and the 32-column
+    /// window fits in the image, the scalar loop otherwise (the same integers either way).
+    pub fn moments(&self, img: &Gray8, x: usize, y: usize) -> (i32, i32) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let r = PATCH_RADIUS as usize;
+            let fits = x >= r && x + r + 2 <= img.width && y >= r && y + r < img.height;
+            if fits && crate::cpu::simd::has_avx2() && img.data.len() == img.width * img.height {
+                // SAFETY: AVX2 is present; rows y − 15 ..= y + 15 and columns x − 15 ..= x + 16
+                // lie inside the image (checked above).
+                return unsafe { moments_avx2(img, x, y, self) };
+            }
+        }
+        moments(img, x, y, &self.half)
+    }
+}
+
+impl Default for DiskWeights {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Σ dx·I and Σ dy·I with byte multiply-adds: each pair of products is at most 2·255·15, so the
+/// 16-bit sums cannot saturate; they are widened to i32 per row.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn moments_avx2(img: &Gray8, x: usize, y: usize, k: &DiskWeights) -> (i32, i32) {
+    use std::arch::x86_64::*;
+    let w = img.width;
+    let r = PATCH_RADIUS as usize;
+    let ones = _mm256_set1_epi16(1);
+    let (mut sx, mut sy) = (_mm256_setzero_si256(), _mm256_setzero_si256());
+    let base = img.data.as_ptr().add((y - r) * w + x - r);
+    for row in 0..2 * r + 1 {
+        let v = _mm256_loadu_si256(base.add(row * w) as *const __m256i);
+        let wx = _mm256_loadu_si256(k.dx[row].as_ptr() as *const __m256i);
+        let wy = _mm256_loadu_si256(k.dy[row].as_ptr() as *const __m256i);
+        sx = _mm256_add_epi32(sx, _mm256_madd_epi16(_mm256_maddubs_epi16(v, wx), ones));
+        sy = _mm256_add_epi32(sy, _mm256_madd_epi16(_mm256_maddubs_epi16(v, wy), ones));
+    }
+    let (mut lx, mut ly) = ([0i32; 8], [0i32; 8]);
+    _mm256_storeu_si256(lx.as_mut_ptr() as *mut __m256i, sx);
+    _mm256_storeu_si256(ly.as_mut_ptr() as *mut __m256i, sy);
+    (lx.iter().sum(), ly.iter().sum())
+}
+
 /// Integer bin directions (c_b, s_b), scaled by 512.
 pub fn bin_directions() -> [(i32, i32); BINS] {
     let mut out = [(0, 0); BINS];
@@ -114,6 +187,27 @@ mod tests {
         let img = ramp(41, 41, |x, y| 250 - 3 * x - 3 * y);
         let (m10, m01) = moments(&img, 20, 20, &half);
         assert_eq!(orientation_bin(m10, m01, &dirs), 19);
+    }
+
+    #[test]
+    fn disk_weights_equal_the_scalar_moments() {
+        let mut r = crate::rng::SplitMix64::new(31);
+        let (w, h) = (50, 40);
+        let img = Gray8::from_vec(w, h, (0..w * h).map(|_| r.next_u64() as u8).collect());
+        let half = disk_half_widths();
+        let k = DiskWeights::new();
+        // Every centre whose disk fits, the kernel's window included or not.
+        for y in 15..h - 15 {
+            for x in 15..w - 15 {
+                assert_eq!(
+                    k.moments(&img, x, y),
+                    moments(&img, x, y, &half),
+                    "({x},{y})"
+                );
+            }
+        }
+        let bright = Gray8::from_vec(w, h, vec![255; w * h]);
+        assert_eq!(k.moments(&bright, 20, 20), moments(&bright, 20, 20, &half));
     }
 
     #[test]

@@ -38,11 +38,91 @@ pub fn resize_bilinear(src: &Gray8, dst_w: usize, dst_h: usize) -> Gray8 {
         return dst;
     }
     use rayon::prelude::*;
+    #[cfg(target_arch = "x86_64")]
+    if crate::cpu::simd::has_avx2() && src.width < 1 << 30 {
+        // One padding column: the kernel reads column x0 + 1 where x0 = w − 1 (with weight 0).
+        let fresh = || vec![0u16; src.width + 1];
+        dst.data
+            .par_chunks_mut(dst_w)
+            .enumerate()
+            .for_each_init(fresh, |col, (y, row)| {
+                // SAFETY: AVX2 is present; `col` holds w + 1 entries; the tables hold in-range
+                // indices (at most w − 1, h − 1) and fractions ≤ 255, zero at the last index.
+                unsafe { resize_row_avx2(src, &tx, &ty, y, row, col) }
+            });
+        return dst;
+    }
     dst.data
         .par_chunks_mut(dst_w)
         .enumerate()
         .for_each(|(y, row)| resize_row(src, &tx, &ty, y, row));
     dst
+}
+
+/// [`resize_row_body`] with the two axes taken one after the other: first the two source rows
+/// blended over every column, `col[i] = r0[i]·(256 − fy) + r1[i]·fy` (at most 255·256, so u16),
+/// then `(col[x0]·(256 − fx) + col[x0 + 1]·fx + 32768) >> 16` per output pixel. Expanding both
+/// forms gives the same four products, so the integers equal [`bilinear_fixed`]'s.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn resize_row_avx2(
+    src: &Gray8,
+    tx: &AxisTable,
+    ty: &AxisTable,
+    y: usize,
+    row: &mut [u8],
+    col: &mut [u16],
+) {
+    use std::arch::x86_64::*;
+    let sw = src.width;
+    let y0 = ty.index[y] as usize;
+    let y1 = (y0 + 1).min(src.height - 1);
+    let fy = ty.frac[y] as u16;
+    let r0 = &src.data[y0 * sw..(y0 + 1) * sw];
+    let r1 = &src.data[y1 * sw..(y1 + 1) * sw];
+    let (wa, wb) = (
+        _mm256_set1_epi16((256 - fy) as i16),
+        _mm256_set1_epi16(fy as i16),
+    );
+    let mut i = 0;
+    while i + 16 <= sw {
+        let a = _mm256_cvtepu8_epi16(_mm_loadu_si128(r0.as_ptr().add(i) as *const __m128i));
+        let b = _mm256_cvtepu8_epi16(_mm_loadu_si128(r1.as_ptr().add(i) as *const __m128i));
+        let v = _mm256_add_epi16(_mm256_mullo_epi16(a, wa), _mm256_mullo_epi16(b, wb));
+        _mm256_storeu_si256(col.as_mut_ptr().add(i) as *mut __m256i, v);
+        i += 16;
+    }
+    for j in i..sw {
+        col[j] = r0[j] as u16 * (256 - fy) + r1[j] as u16 * fy;
+    }
+    let n = row.len();
+    let base = col.as_ptr() as *const i32;
+    let low = _mm256_set1_epi32(0xffff);
+    let full = _mm256_set1_epi32(256);
+    let round = _mm256_set1_epi32(32768);
+    let take = _mm256_setr_epi32(0, 4, 0, 0, 0, 0, 0, 0);
+    let mut x = 0;
+    while x + 8 <= n {
+        let idx = _mm256_loadu_si256(tx.index.as_ptr().add(x) as *const __m256i);
+        let f = _mm256_loadu_si256(tx.frac.as_ptr().add(x) as *const __m256i);
+        // Entries x0 and x0 + 1 in one 4-byte load (2-byte scale).
+        let g = _mm256_i32gather_epi32::<2>(base, idx);
+        let left = _mm256_mullo_epi32(_mm256_and_si256(g, low), _mm256_sub_epi32(full, f));
+        let right = _mm256_mullo_epi32(_mm256_srli_epi32::<16>(g), f);
+        let v = _mm256_srli_epi32::<16>(_mm256_add_epi32(_mm256_add_epi32(left, right), round));
+        let words = _mm256_packus_epi32(v, v);
+        let bytes = _mm256_packus_epi16(words, words);
+        let out = _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(bytes, take));
+        _mm_storel_epi64(row.as_mut_ptr().add(x) as *mut __m128i, out);
+        x += 8;
+    }
+    for (o, (&x0, &fx)) in row[x..]
+        .iter_mut()
+        .zip(tx.index[x..n].iter().zip(&tx.frac[x..n]))
+    {
+        let (a, b) = (col[x0 as usize] as u32, col[x0 as usize + 1] as u32);
+        *o = ((a * (256 - fx) + b * fx + 32768) >> 16) as u8;
+    }
 }
 
 crate::dispatch!(fn resize_row => resize_row_body(src: &Gray8, tx: &AxisTable, ty: &AxisTable, y: usize, row: &mut [u8]));
@@ -111,6 +191,40 @@ mod tests {
         let h = halve(&img);
         assert_eq!((h.width, h.height), (1, 1));
         assert_eq!(h.data, vec![1]);
+    }
+
+    #[test]
+    fn resampling_equals_the_fixed_point_definition() {
+        let mut r = crate::rng::SplitMix64::new(12);
+        for &((sw, sh), (dw, dh)) in &[
+            ((1024, 576), (853, 480)),
+            ((37, 19), (30, 16)),
+            ((16, 16), (17, 15)),
+            ((5, 3), (40, 7)),
+            ((1, 1), (9, 2)),
+            ((100, 2), (3, 1)),
+        ] {
+            let src = Gray8::from_vec(sw, sh, (0..sw * sh).map(|_| r.next_u64() as u8).collect());
+            let out = resize_bilinear(&src, dw, dh);
+            let (tx, ty) = (axis_table(sw, dw), axis_table(sh, dh));
+            for y in 0..dh {
+                let (y0, fy) = (ty.index[y] as usize, ty.frac[y]);
+                let y1 = (y0 + 1).min(sh - 1);
+                for x in 0..dw {
+                    let (x0, fx) = (tx.index[x] as usize, tx.frac[x]);
+                    let x1 = (x0 + 1).min(sw - 1);
+                    let want = bilinear_fixed(
+                        src.get(x0, y0),
+                        src.get(x1, y0),
+                        src.get(x0, y1),
+                        src.get(x1, y1),
+                        fx,
+                        fy,
+                    );
+                    assert_eq!(out.get(x, y), want, "{sw}x{sh} -> {dw}x{dh} at ({x},{y})");
+                }
+            }
+        }
     }
 
     #[test]

@@ -28,15 +28,21 @@
 //!
 //! The `a + t * (b - a)` form reproduces `a` exactly when `t == 0`, which is why the identity and
 //! integer translations are bit-exact copies.
+use crate::compose::OverlaySums;
+use crate::cpu::gray::luma;
 use crate::image::Gray8;
 use rayon::prelude::*;
+
+/// Rows handed to one rayon task: enough work to amortise the task, small enough to balance two
+/// cores when the valid region covers only part of the frame.
+pub(crate) const ROWS_PER_TASK: usize = 8;
 
 /// For each destination pixel (x, y), maps (x, y, 1) by `h_inv` (destination -> source, row-major,
 /// f32 so that the GPU computes the same thing) and samples `src` bilinearly. Returns the warped
 /// values and a validity mask (1 where the sample lies inside the source image, else 0).
 ///
 /// See the module documentation for the exact arithmetic and the edge rule. The result does not
-/// depend on how rows are distributed over threads.
+/// depend on how rows are distributed over threads, nor on which kernel (AVX2 or scalar) runs.
 pub fn warp_bilinear(
     src: &Gray8,
     h_inv: &[f32; 9],
@@ -45,8 +51,30 @@ pub fn warp_bilinear(
 ) -> (Gray8, Vec<u8>) {
     let mut out = Gray8::new(dst_w, dst_h);
     let mut mask = vec![0u8; dst_w * dst_h];
-    // The gather pass indexes without bounds checks; this is what makes that sound. Sides are
-    // below 2²⁴, so the f32 bounds `w − 1`, `h − 1` are exact.
+    if dst_w == 0 || dst_h == 0 || src.is_empty() {
+        check_source(src);
+        return (out, mask);
+    }
+    let warper = RowWarper::new(src, h_inv, dst_w);
+    out.data
+        .par_chunks_mut(dst_w * ROWS_PER_TASK)
+        .zip(mask.par_chunks_mut(dst_w * ROWS_PER_TASK))
+        .enumerate()
+        .for_each(|(band, (rows, mrows))| {
+            for (i, (row, mrow)) in rows
+                .chunks_mut(dst_w)
+                .zip(mrows.chunks_mut(dst_w))
+                .enumerate()
+            {
+                warper.row(band * ROWS_PER_TASK + i, row, mrow, None);
+            }
+        });
+    (out, mask)
+}
+
+/// The gather passes index without bounds checks; this is what makes that sound. Sides are
+/// below 2²⁴, so the f32 bounds `w − 1`, `h − 1` are exact.
+fn check_source(src: &Gray8) {
     assert_eq!(
         src.data.len(),
         src.width * src.height,
@@ -56,21 +84,200 @@ pub fn warp_bilinear(
         src.width < 1 << 24 && src.height < 1 << 24,
         "warp: source too large"
     );
-    if dst_w == 0 || dst_h == 0 || src.is_empty() {
-        return (out, mask);
-    }
-    out.data
-        .par_chunks_mut(dst_w)
-        .zip(mask.par_chunks_mut(dst_w))
-        .enumerate()
-        .for_each(|(y, (row, mrow))| warp_row(src, h_inv, y, row, mrow));
-    (out, mask)
 }
 
-crate::dispatch!(fn warp_row => warp_row_body(src: &Gray8, h: &[f32; 9], y: usize, row: &mut [u8], mrow: &mut [u8]));
+/// What the statistics of a warped row need besides the row itself: the RGB bytes of the row (3 per
+/// destination pixel; more may follow), the luma of each palette colour, and the sums to add to.
+pub(crate) struct RowStats<'a> {
+    pub rgb: &'a [u8],
+    pub palette_luma: &'a [i32; 256],
+    pub sums: &'a mut OverlaySums,
+}
 
+/// Warps single rows; holds what every row shares (the padded source of the AVX2 kernel).
+pub(crate) struct RowWarper<'a> {
+    src: &'a Gray8,
+    h: [f32; 9],
+    dst_w: usize,
+    /// The source followed by one zero row and 4 zero bytes, so the AVX2 kernel can load 4 bytes
+    /// at any valid index of either row of the 2×2 neighbourhood. `None`: the scalar kernel runs.
+    padded: Option<Vec<u8>>,
+}
+
+impl<'a> RowWarper<'a> {
+    /// # Panics
+    /// If the source buffer does not match its size, or a side is 2²⁴ or more.
+    pub(crate) fn new(src: &'a Gray8, h: &[f32; 9], dst_w: usize) -> Self {
+        Self::with_kernel(src, h, dst_w, crate::cpu::simd::has_avx2())
+    }
+
+    pub(crate) fn with_kernel(src: &'a Gray8, h: &[f32; 9], dst_w: usize, simd: bool) -> Self {
+        check_source(src);
+        // The AVX2 kernel forms indices in i32 lanes.
+        let fits = (src.height + 1) * src.width + 4 < i32::MAX as usize;
+        let padded = (simd && fits && !src.is_empty()).then(|| {
+            let mut p = Vec::with_capacity(src.data.len() + src.width + 4);
+            p.extend_from_slice(&src.data);
+            p.resize(src.data.len() + src.width + 4, 0);
+            p
+        });
+        RowWarper {
+            src,
+            h: *h,
+            dst_w,
+            padded,
+        }
+    }
+
+    /// Warps destination row `y` into `row` and `mask` (both `dst_w` long and zero on entry) and
+    /// adds the row's statistics when asked. Writes only inside the returned column range; every
+    /// pixel outside it is invalid (see [`row_span`]).
+    pub(crate) fn row(
+        &self,
+        y: usize,
+        row: &mut [u8],
+        mask: &mut [u8],
+        stats: Option<RowStats>,
+    ) -> std::ops::Range<usize> {
+        assert!(row.len() == self.dst_w && mask.len() == self.dst_w);
+        if self.src.is_empty() {
+            return 0..0;
+        }
+        let span = row_span(&self.h, y, self.dst_w, self.src.width, self.src.height);
+        let (out, m) = (&mut row[span.clone()], &mut mask[span.clone()]);
+        let stats = stats.map(|st| {
+            assert!(st.rgb.len() >= 3 * self.dst_w, "warp: RGB row too short");
+            RowStats {
+                rgb: &st.rgb[3 * span.start..],
+                ..st
+            }
+        });
+        #[cfg(target_arch = "x86_64")]
+        if let Some(p) = &self.padded {
+            // SAFETY: `padded` exists only when the CPU has AVX2; it holds the source, one more
+            // row and 4 bytes, and (h + 1)·w + 4 < 2³¹ (checked in `with_kernel`).
+            unsafe {
+                crate::cpu::warp_simd::warp_span(
+                    p,
+                    self.src.width,
+                    self.src.height,
+                    &self.h,
+                    y,
+                    span.start,
+                    out,
+                    m,
+                    stats,
+                )
+            };
+            return span;
+        }
+        warp_span_scalar(self.src, &self.h, y, span.start, out, m);
+        if let Some(st) = stats {
+            add_row_sums(out, m, st);
+        }
+        span
+    }
+}
+
+/// Columns of destination row `y` outside which no pixel can be valid, found from the linear
+/// bounds of the validity test. For a homography the conditions w > 0, 0 ≤ xs/w ≤ W−1 and
+/// 0 ≤ ys/w ≤ H−1 become, for w > 0, five linear inequalities in x, so the valid set of a row lies
+/// in one interval. Each inequality is relaxed by a bound on the f32 rounding of the per-pixel
+/// formula (three roundings of terms no larger than |h_0|·x_max + |h_1·y| + |h_2|, the division's
+/// rounding, and quotients small enough to round to zero), then solved in f64 and widened by one
+/// column, so the interval contains every pixel the f32 test accepts; the test itself still runs
+/// on every pixel inside it, so the result is exactly that of testing the whole row.
+pub(crate) fn row_span(
+    h: &[f32; 9],
+    y: usize,
+    dst_w: usize,
+    sw: usize,
+    sh: usize,
+) -> std::ops::Range<usize> {
+    if dst_w == 0 || sw == 0 || sh == 0 {
+        return 0..0;
+    }
+    let full = 0..dst_w;
+    let h = h.map(f64::from);
+    let (xm, yf) = ((dst_w - 1) as f64, y as f64);
+    let mag = |a: f64, b: f64, c: f64| a.abs() * xm + (b * yf).abs() + c.abs();
+    let (ms, mt, mw) = (
+        mag(h[0], h[1], h[2]),
+        mag(h[3], h[4], h[5]),
+        mag(h[6], h[7], h[8]),
+    );
+    // NaN never narrows a bound below, but say so plainly; huge terms may overflow f32, where
+    // the bounds below do not hold.
+    if [ms, mt, mw].iter().any(|&m| m.is_nan() || m >= 1e30) {
+        return full;
+    }
+    // f32 unit roundoff is 2⁻²⁴; 6 of it covers the three roundings of each coordinate, the
+    // division and the f64 rounding of the bounds themselves. `TINY` covers quotients that
+    // underflow to zero and so pass `u >= 0` or `u <= 0`.
+    const U: f64 = 6.0 / 16_777_216.0;
+    const TINY: f64 = 1e-42;
+    let (es, et, ew) = (U * ms + TINY, U * mt + TINY, U * mw + TINY);
+    let umax = (sw - 1) as f64 * (1.0 + U) + TINY;
+    let vmax = (sh - 1) as f64 * (1.0 + U) + TINY;
+    // Row terms: xs = h0·x + bs, ys = h3·x + bt, w = h6·x + bw.
+    let (bs, bt, bw) = (h[1] * yf + h[2], h[4] * yf + h[5], h[7] * yf + h[8]);
+    // Each entry (a, b, e): a valid pixel satisfies a·x + b + e ≥ 0.
+    let conditions = [
+        (h[6], bw, ew),                                       // w > 0
+        (h[0], bs, es + TINY * 2.0 * mw),                     // xs / w ≥ 0
+        (umax * h[6] - h[0], umax * bw - bs, es + umax * ew), // xs / w ≤ W − 1
+        (h[3], bt, et + TINY * 2.0 * mw),                     // ys / w ≥ 0
+        (vmax * h[6] - h[3], vmax * bw - bt, et + vmax * ew), // ys / w ≤ H − 1
+    ];
+    let (mut lo, mut hi) = (0.0f64, xm);
+    for (a, b, e) in conditions {
+        let c = b + e;
+        if a > 0.0 {
+            lo = lo.max(-c / a);
+        } else if a < 0.0 {
+            hi = hi.min(-c / a);
+        } else if c < 0.0 {
+            return 0..0;
+        }
+    }
+    let first = (lo - 1.0).floor().max(0.0);
+    let last = (hi + 1.0).ceil().min(xm);
+    if first > last {
+        return 0..0;
+    }
+    first as usize..last as usize + 1
+}
+
+/// The statistics of one warped span in scalar code; the AVX2 kernel forms the same integers.
+fn add_row_sums(out: &[u8], mask: &[u8], st: RowStats) {
+    let s = st.sums;
+    for ((&t, &m), p) in out.iter().zip(mask).zip(st.rgb.chunks_exact(3)) {
+        if m == 0 {
+            continue;
+        }
+        let a = st.palette_luma[t as usize] as u64;
+        let b = luma(p[0], p[1], p[2]) as u64;
+        s.count += 1;
+        s.sum_warped += a;
+        s.sum_sq_warped += a * a;
+        s.sum_rgb += b;
+        s.sum_sq_rgb += b * b;
+    }
+}
+
+crate::dispatch!(fn warp_span_scalar => warp_span_body(src: &Gray8, h: &[f32; 9], y: usize, x_begin: usize, row: &mut [u8], mrow: &mut [u8]));
+
+/// The reference kernel: pixels `x_begin ..` of row `y`, written in the order of the module
+/// documentation.
 #[inline(always)]
-fn warp_row_body(src: &Gray8, h: &[f32; 9], y: usize, row: &mut [u8], mrow: &mut [u8]) {
+fn warp_span_body(
+    src: &Gray8,
+    h: &[f32; 9],
+    y: usize,
+    x_begin: usize,
+    row: &mut [u8],
+    mrow: &mut [u8],
+) {
     let sw = src.width;
     let sh = src.height;
     let umax = (sw - 1) as f32;
@@ -88,7 +295,7 @@ fn warp_row_body(src: &Gray8, h: &[f32; 9], y: usize, row: &mut [u8], mrow: &mut
     let mut fys = [0f32; B];
     for (bi, (orow, mblk)) in row.chunks_mut(B).zip(mrow.chunks_mut(B)).enumerate() {
         let n = orow.len();
-        let x0 = bi * B;
+        let x0 = x_begin + bi * B;
         for i in 0..n {
             let xf = (x0 + i) as f32;
             let xs = h[0] * xf + hy0 + h[2];
@@ -146,6 +353,7 @@ fn warp_row_body(src: &Gray8, h: &[f32; 9], y: usize, row: &mut [u8], mrow: &mut
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::SplitMix64;
 
     const IDENTITY: [f32; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
 
@@ -247,19 +455,178 @@ mod tests {
         assert_eq!(mask, vec![0; 4]);
     }
 
+    /// Every row through the reference kernel over the whole row (no span), serially.
+    fn full_rows(src: &Gray8, h: &[f32; 9], dw: usize, dh: usize) -> (Vec<u8>, Vec<u8>) {
+        let mut out = vec![0u8; dw * dh];
+        let mut mask = vec![0u8; dw * dh];
+        if dw > 0 && !src.is_empty() {
+            for y in 0..dh {
+                let r = y * dw..(y + 1) * dw;
+                warp_span_body(src, h, y, 0, &mut out[r.clone()], &mut mask[r]);
+            }
+        }
+        (out, mask)
+    }
+
+    /// Destination -> source homographies of every kind the spans and kernels must handle:
+    /// similarity, strong perspective with the horizon inside the frame (w ≤ 0 on part of it),
+    /// mirrored, tiny and huge scales, integer shifts (samples exactly on edges).
+    fn random_h(
+        r: &mut SplitMix64,
+        src: (usize, usize),
+        dst: (usize, usize),
+        k: usize,
+    ) -> [f32; 9] {
+        let c = |r: &mut SplitMix64| r.next_f64() - 0.5;
+        let s = src.0 as f64 / dst.0 as f64 * [1.0, 0.3, 3.0, 1e-3, 40.0][k % 5];
+        let a = c(r) * 2.0;
+        let persp = [0.0, 1e-4, 3e-3, 0.05, 1.0][(k / 5) % 5];
+        let mut h = [
+            a.cos() * s,
+            -a.sin() * s,
+            c(r) * 1.5 * src.0 as f64,
+            a.sin() * s,
+            a.cos() * s,
+            c(r) * 1.5 * src.1 as f64,
+            c(r) * persp,
+            c(r) * persp,
+            1.0 + c(r) * persp * dst.0 as f64,
+        ];
+        if k % 7 == 3 {
+            h[0] = -h[0];
+        }
+        if k % 11 == 5 {
+            h = [
+                1.0,
+                0.0,
+                (k % 3) as f64,
+                0.0,
+                1.0,
+                -((k % 4) as f64),
+                0.0,
+                0.0,
+                1.0,
+            ];
+        }
+        h.map(|v| v as f32)
+    }
+
+    #[test]
+    fn spans_and_kernels_match_the_full_row_reference() {
+        let mut r = SplitMix64::new(404);
+        let sizes = [
+            ((64, 48), (190, 107)),
+            ((13, 9), (41, 23)),
+            ((1, 7), (9, 5)),
+            ((7, 1), (3, 8)),
+            ((2, 2), (17, 3)),
+            ((300, 5), (8, 301)),
+        ];
+        let (mut partial, mut empty, mut full) = (0, 0, 0);
+        for &((sw, sh), (dw, dh)) in &sizes {
+            let src = Gray8::from_vec(sw, sh, (0..sw * sh).map(|_| r.next_u64() as u8).collect());
+            for k in 0..60 {
+                let h = random_h(&mut r, (sw, sh), (dw, dh), k);
+                let (want, want_mask) = full_rows(&src, &h, dw, dh);
+                for simd in [false, true] {
+                    let warper = RowWarper::with_kernel(&src, &h, dw, simd);
+                    let mut out = vec![0u8; dw * dh];
+                    let mut mask = vec![0u8; dw * dh];
+                    for y in 0..dh {
+                        let rows = y * dw..(y + 1) * dw;
+                        let span =
+                            warper.row(y, &mut out[rows.clone()], &mut mask[rows.clone()], None);
+                        let inside = |x: usize| span.contains(&x);
+                        assert!(
+                            (0..dw).all(|x| inside(x) || want_mask[y * dw + x] == 0),
+                            "row {y} span {span:?} misses a valid pixel, h = {h:?}"
+                        );
+                    }
+                    assert_eq!(
+                        mask, want_mask,
+                        "{sw}x{sh} -> {dw}x{dh}, h = {h:?}, simd {simd}"
+                    );
+                    assert_eq!(out, want, "{sw}x{sh} -> {dw}x{dh}, h = {h:?}, simd {simd}");
+                }
+                match want_mask.iter().filter(|&&m| m != 0).count() {
+                    0 => empty += 1,
+                    n if n == dw * dh => full += 1,
+                    _ => partial += 1,
+                }
+            }
+        }
+        assert!(
+            partial > 100 && empty > 10 && full > 5,
+            "{partial} {empty} {full}"
+        );
+    }
+
+    #[test]
+    fn statistics_of_both_kernels_equal_the_reference_sums() {
+        let mut r = SplitMix64::new(405);
+        let lut = crate::compose::Palette::Rainbow.lut();
+        let mut palette_luma = [0i32; 256];
+        for (l, c) in palette_luma.iter_mut().zip(&lut) {
+            *l = luma(c[0], c[1], c[2]) as i32;
+        }
+        for &((sw, sh), (dw, dh)) in &[((50, 40), (123, 77)), ((9, 5), (7, 13))] {
+            let src = Gray8::from_vec(sw, sh, (0..sw * sh).map(|_| r.next_u64() as u8).collect());
+            let rgb = crate::image::Rgb8::from_vec(
+                dw,
+                dh,
+                (0..dw * dh * 3).map(|_| r.next_u64() as u8).collect(),
+            );
+            for k in 0..25 {
+                let h = random_h(&mut r, (sw, sh), (dw, dh), k);
+                let (warped, valid) = warp_bilinear(&src, &h, dw, dh);
+                let want = crate::compose::overlay_sums(
+                    &Gray8::from_vec(dw, dh, warped.data),
+                    &valid,
+                    &rgb,
+                    &lut,
+                );
+                for simd in [false, true] {
+                    let warper = RowWarper::with_kernel(&src, &h, dw, simd);
+                    let mut sums = OverlaySums::default();
+                    let (mut out, mut mask) = (vec![0u8; dw], vec![0u8; dw]);
+                    for y in 0..dh {
+                        out.fill(0);
+                        mask.fill(0);
+                        let st = RowStats {
+                            rgb: &rgb.data[y * dw * 3..],
+                            palette_luma: &palette_luma,
+                            sums: &mut sums,
+                        };
+                        warper.row(y, &mut out, &mut mask, Some(st));
+                    }
+                    assert_eq!(sums, want, "h = {h:?}, simd {simd}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn spans_of_rows_far_outside_are_empty() {
+        // The source lies 1000 px to the right of every destination pixel.
+        let h = [1.0, 0.0, -1000.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        assert_eq!(row_span(&h, 3, 50, 20, 20), 0..0);
+        // Rows below the source (y − 0 > H − 1) are empty, rows inside are the source's width.
+        let shift = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        assert_eq!(row_span(&shift, 25, 50, 20, 20), 0..0);
+        let s = row_span(&shift, 5, 50, 20, 20);
+        assert!(s.start == 0 && (20..23).contains(&s.end), "{s:?}");
+        // Non-finite matrices are left to the per-pixel test.
+        let nan = [f32::NAN, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        assert_eq!(row_span(&nan, 0, 50, 20, 20), 0..50);
+    }
+
     #[test]
     fn parallel_rows_match_a_serial_run() {
         let src = pattern(31, 23);
         let h = [0.9, 0.05, 1.3, -0.04, 1.1, -0.7, 0.0005, -0.0003, 1.0];
         let (out, mask) = warp_bilinear(&src, &h, 40, 37);
-        let mut sout = vec![0u8; 40];
-        let mut smask = vec![0u8; 40];
-        for y in 0..37 {
-            sout.iter_mut().for_each(|v| *v = 0);
-            smask.iter_mut().for_each(|v| *v = 0);
-            warp_row(&src, &h, y, &mut sout, &mut smask);
-            assert_eq!(&out.data[y * 40..y * 40 + 40], &sout[..]);
-            assert_eq!(&mask[y * 40..y * 40 + 40], &smask[..]);
-        }
+        let (sout, smask) = full_rows(&src, &h, 40, 37);
+        assert_eq!(out.data, sout);
+        assert_eq!(mask, smask);
     }
 }

@@ -9,9 +9,7 @@ pub mod select;
 use crate::cpu::describe::{describe, Descriptor};
 use crate::cpu::fast::{score_map, CircleRule};
 use crate::cpu::nms::nms;
-use crate::cpu::orient::{
-    bin_directions, disk_half_widths, moments, orientation_bin, PATCH_RADIUS,
-};
+use crate::cpu::orient::{bin_directions, orientation_bin, DiskWeights, PATCH_RADIUS};
 use crate::cpu::smooth::smooth;
 use crate::image::Gray8;
 use rayon::prelude::*;
@@ -106,11 +104,11 @@ pub fn detect_and_describe(img: &Gray8, opts: &DetectorOptions) -> Features {
             select_level(c.clone(), lev.image.width, lev.image.height, b)
         })
         .collect();
-    chosen.sort_unstable_by_key(select::packed_key);
+    select::sort_by_packed_key(&mut chosen);
     let detect_ms = t0.elapsed().as_secs_f64() * 1e3;
     let t1 = std::time::Instant::now();
 
-    let half = disk_half_widths();
+    let disk = DiskWeights::new();
     let dirs = bin_directions();
     let pattern = pattern::Pattern::standard();
     let (keypoints, descriptors): (Vec<Keypoint>, Vec<Descriptor>) = chosen
@@ -118,7 +116,7 @@ pub fn detect_and_describe(img: &Gray8, opts: &DetectorOptions) -> Features {
         .map(|k| {
             let lev = &levels[k.level as usize];
             let (x, y) = (k.c.x as usize, k.c.y as usize);
-            let (m10, m01) = moments(&lev.image, x, y, &half);
+            let (m10, m01) = disk.moments(&lev.image, x, y);
             let bin = orientation_bin(m10, m01, &dirs);
             let d = describe(
                 &per_level[k.level as usize].1,

@@ -30,6 +30,53 @@ pub fn packed_key(k: &LevelCandidate) -> u64 {
         | k.c.x as u64
 }
 
+/// The inverse of [`packed_key`] (the key holds every field).
+#[inline]
+fn unpack_key(k: u64) -> LevelCandidate {
+    LevelCandidate {
+        level: (k >> 40) as u8,
+        c: Candidate {
+            score: u16::MAX - (k >> 48) as u16,
+            y: (k >> 20) as u16,
+            x: k as u16,
+        },
+    }
+}
+
+/// Sorts into the total order. Candidates straight from suppression are in raster order, i.e.
+/// already ordered by everything after the score, so a stable counting sort on the score alone
+/// gives the total order in linear time; any other input sorts its packed keys (plain u64
+/// comparisons, no key recomputation per comparison).
+pub fn sort_by_packed_key(cands: &mut [LevelCandidate]) {
+    const SCORE_BITS: u64 = 0xffff << 48;
+    let rest = |k: &LevelCandidate| packed_key(k) & !SCORE_BITS;
+    let raster = cands.windows(2).all(|p| rest(&p[0]) < rest(&p[1]));
+    if raster && cands.len() > 64 {
+        let top = cands.iter().map(|k| k.c.score).max().unwrap_or(0) as usize;
+        // starts[s]: where the first candidate of score `top − s` goes.
+        let mut starts = vec![0usize; top + 2];
+        for k in cands.iter() {
+            starts[top - k.c.score as usize + 1] += 1;
+        }
+        for i in 1..starts.len() {
+            starts[i] += starts[i - 1];
+        }
+        let mut sorted = vec![cands[0]; cands.len()];
+        for k in cands.iter() {
+            let slot = &mut starts[top - k.c.score as usize];
+            sorted[*slot] = *k;
+            *slot += 1;
+        }
+        cands.copy_from_slice(&sorted);
+        return;
+    }
+    let mut keys: Vec<u64> = cands.iter().map(packed_key).collect();
+    keys.sort_unstable();
+    for (c, &k) in cands.iter_mut().zip(&keys) {
+        *c = unpack_key(k);
+    }
+}
+
 /// Per-level budgets for `total` points: proportional to level area, rounded, summing to `total`.
 pub fn level_budgets(total: usize, scales: &[f64]) -> Vec<usize> {
     let weights: Vec<f64> = scales.iter().map(|s| s * s).collect();
@@ -56,7 +103,7 @@ pub fn select_level(
     h: usize,
     budget: usize,
 ) -> Vec<LevelCandidate> {
-    cands.sort_unstable_by_key(packed_key);
+    sort_by_packed_key(&mut cands);
     if cands.len() <= budget {
         return cands;
     }
@@ -142,6 +189,29 @@ mod tests {
         v.sort_by_key(order_key);
         w.sort_by_key(packed_key);
         assert_eq!(v, w);
+    }
+
+    #[test]
+    fn both_sorts_give_the_total_order() {
+        let mut rng = crate::rng::SplitMix64::new(4);
+        // Raster order (as suppression returns it) with many equal scores, and shuffled input.
+        let raster: Vec<_> = (0..40u16)
+            .flat_map(|y| (0..30u16).map(move |x| (x, y)))
+            .filter(|_| rng.next_u64() % 3 == 0)
+            .map(|(x, y)| cand(2, (x * 7 + y * 3) % 11 + 1, x, y))
+            .collect();
+        let mut shuffled = raster.clone();
+        for i in (1..shuffled.len()).rev() {
+            shuffled.swap(i, rng.below(i + 1));
+        }
+        for input in [raster, shuffled] {
+            assert!(input.len() > 64);
+            let mut want = input.clone();
+            want.sort_by_key(order_key);
+            let mut got = input;
+            sort_by_packed_key(&mut got);
+            assert_eq!(got, want);
+        }
     }
 
     #[test]
