@@ -31,7 +31,9 @@ pub struct Match {
 
 #[inline]
 pub fn hamming(a: &Descriptor, b: &Descriptor) -> u32 {
-    a.iter().zip(b).map(|(x, y)| (x ^ y).count_ones()).sum()
+    // Words joined in pairs: half as many population counts, the same total.
+    let wide = |d: &Descriptor, i: usize| d[2 * i] as u64 | (d[2 * i + 1] as u64) << 32;
+    (0..4).map(|i| (wide(a, i) ^ wide(b, i)).count_ones()).sum()
 }
 
 /// Hamming distances from `q` to every descriptor of `set`.

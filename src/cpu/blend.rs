@@ -13,6 +13,7 @@
 //! The offsets and gamma come from [`crate::compose::weights`]; this stage only applies them.
 use crate::image::{Gray8, Rgb8};
 use rayon::prelude::*;
+use std::mem::MaybeUninit;
 
 /// Per-pixel parameters of R = alpha * (C_w - offset_w) + beta * (I_2 - offset_2) + gamma.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -51,9 +52,9 @@ pub fn blend(
     let blender = Blender::new(lut, p);
     out.data
         .par_chunks_mut(w * 3)
-        .zip(warped.data.par_chunks(w))
-        .zip(valid.par_chunks(w))
-        .for_each(|((orow, wrow), vrow)| blender.row(orow, wrow, vrow));
+        .zip(rgb.data.par_chunks(w * 3))
+        .zip(warped.data.par_chunks(w).zip(valid.par_chunks(w)))
+        .for_each(|((orow, irow), (wrow, vrow))| blender.row(orow, irow, wrow, vrow));
     out
 }
 
@@ -94,22 +95,46 @@ impl<'a> Blender<'a> {
         }
     }
 
-    /// Blends, in place, the interleaved RGB pixels of `orow` where `vrow` is non-zero, with the
-    /// palette colours of `wrow`.
+    /// Writes into `dst` the interleaved RGB pixels of `src`, blended where `vrow` is non-zero
+    /// with the palette colours of `wrow`.
     ///
     /// # Panics
-    /// If `orow` does not hold 3 bytes per entry of `wrow` and `vrow`.
-    pub(crate) fn row(&self, orow: &mut [u8], wrow: &[u8], vrow: &[u8]) {
-        assert!(orow.len() == 3 * vrow.len() && wrow.len() == vrow.len());
+    /// If `dst` and `src` do not both hold 3 bytes per entry of `wrow` and `vrow`.
+    pub(crate) fn row(&self, dst: &mut [u8], src: &[u8], wrow: &[u8], vrow: &[u8]) {
+        // SAFETY: `u8` and `MaybeUninit<u8>` share their layout, and only initialised bytes are
+        // written through the view.
+        let dst = unsafe { &mut *(dst as *mut [u8] as *mut [MaybeUninit<u8>]) };
+        self.row_uninit(dst, src, wrow, vrow);
+    }
+
+    /// [`Blender::row`] into memory that need not be initialised; every byte of `dst` is written.
+    pub(crate) fn row_uninit(
+        &self,
+        dst: &mut [MaybeUninit<u8>],
+        src: &[u8],
+        wrow: &[u8],
+        vrow: &[u8],
+    ) {
+        assert!(
+            dst.len() == 3 * vrow.len() && src.len() == dst.len() && wrow.len() == vrow.len(),
+            "blend: row lengths differ"
+        );
         match &self.kernel {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `Simd` is only chosen when the CPU has AVX2; the lengths are checked above.
             Kernel::Simd(packed) => unsafe {
-                crate::cpu::blend_simd::blend_span(orow, wrow, vrow, packed, &self.params)
+                crate::cpu::blend_simd::blend_span(dst, src, wrow, vrow, packed, &self.params)
             },
             #[cfg(not(target_arch = "x86_64"))]
             Kernel::Simd(_) => unreachable!("the AVX2 kernel exists on x86_64 only"),
-            Kernel::Table(t) => t.blend_row(orow, wrow, vrow, self.lut),
+            Kernel::Table(t) => {
+                for (d, &s) in dst.iter_mut().zip(src) {
+                    d.write(s);
+                }
+                // SAFETY: every byte of `dst` was written just above.
+                let dst = unsafe { &mut *(dst as *mut [MaybeUninit<u8>] as *mut [u8]) };
+                t.blend_row(dst, wrow, vrow, self.lut);
+            }
         }
     }
 }
@@ -356,8 +381,8 @@ mod tests {
                     }
                 }
                 for simd in [false, true] {
-                    let mut got = rgb.clone();
-                    Blender::with_kernel(&lut, p, simd).row(&mut got, &wrow, &vrow);
+                    let mut got = vec![0u8; 3 * n];
+                    Blender::with_kernel(&lut, p, simd).row(&mut got, &rgb, &wrow, &vrow);
                     assert_eq!(got, want, "n = {n}, {p:?}, simd {simd}");
                 }
             }

@@ -5,24 +5,31 @@
 //! (`max(NaN, 0)` is 0, where the scalar clamp keeps NaN and its cast then gives 0: the same
 //! byte), and rounding half away from zero as truncation plus one where the fraction is ≥ 0.5,
 //! exactly as `round_clamp` does. Pixels whose mask byte is 0 keep their bytes.
+//!
+//! It reads the RGB pixels from `src` and writes every byte of `dst` (blended or copied), so the
+//! output needs no copy of the frame beforehand and may start uninitialised.
 use crate::cpu::blend::BlendParams;
 use std::arch::x86_64::*;
+use std::mem::MaybeUninit;
 
-/// Blends, in place, the `valid.len()` interleaved RGB pixels of `rgb` with the palette colours
-/// `palette[warped[i]]` (R | G << 8 | B << 16) where `valid[i] != 0`.
+/// Writes into `dst` the `valid.len()` interleaved RGB pixels of `src`, blended with the palette
+/// colours `palette[warped[i]]` (R | G << 8 | B << 16) where `valid[i] != 0`.
 ///
 /// # Safety
-/// The CPU must support AVX2. `rgb.len() == 3 * valid.len()` and `warped.len() == valid.len()`.
+/// The CPU must support AVX2. `dst.len() == src.len() == 3 * valid.len()` and
+/// `warped.len() == valid.len()`.
 #[target_feature(enable = "avx2")]
 pub(crate) unsafe fn blend_span(
-    rgb: &mut [u8],
+    dst: &mut [MaybeUninit<u8>],
+    src: &[u8],
     warped: &[u8],
     valid: &[u8],
     palette: &[i32; 256],
     p: &BlendParams,
 ) {
     let n = valid.len();
-    debug_assert!(rgb.len() == 3 * n && warped.len() == n);
+    debug_assert!(dst.len() == 3 * n && src.len() == 3 * n && warped.len() == n);
+    let out = dst.as_mut_ptr() as *mut u8;
     let alpha = _mm256_set1_ps(p.alpha);
     let beta = _mm256_set1_ps(p.beta);
     let offset_w = _mm256_set1_ps(p.offset_w);
@@ -67,18 +74,20 @@ pub(crate) unsafe fn blend_span(
             (vb.as_ptr(), wb.as_ptr())
         };
         let m8 = _mm_loadl_epi64(vp as *const __m128i);
+        let from = src.as_ptr().add(3 * i);
+        let to = out.add(3 * i);
         if _mm_cvtsi128_si64(m8) == 0 {
+            std::ptr::copy_nonoverlapping(from, to, 3 * lanes);
             i += 8;
             continue;
         }
         let keep = _mm256_cmpeq_epi32(_mm256_cvtepu8_epi32(m8), _mm256_setzero_si256());
         let t = _mm256_cvtepu8_epi32(_mm_loadl_epi64(wp as *const __m128i));
         let colour = _mm256_i32gather_epi32::<4>(palette.as_ptr(), t);
-        let px = rgb.as_mut_ptr().add(3 * i);
-        let raw = if rgb.len() - 3 * i >= 32 {
-            _mm256_loadu_si256(px as *const __m256i)
+        let raw = if src.len() - 3 * i >= 32 {
+            _mm256_loadu_si256(from as *const __m256i)
         } else {
-            pb[..3 * lanes].copy_from_slice(&rgb[3 * i..3 * i + 3 * lanes]);
+            pb[..3 * lanes].copy_from_slice(&src[3 * i..3 * i + 3 * lanes]);
             _mm256_loadu_si256(pb.as_ptr() as *const __m256i)
         };
         // One i32 word R | G << 8 | B << 16 per pixel.
@@ -105,14 +114,14 @@ pub(crate) unsafe fn blend_span(
         let word = _mm256_blendv_epi8(word, orig, keep);
         let bytes = _mm256_permutevar8x32_epi32(_mm256_shuffle_epi8(word, pack), join);
         if lanes == 8 {
-            _mm_storeu_si128(px as *mut __m128i, _mm256_castsi256_si128(bytes));
+            _mm_storeu_si128(to as *mut __m128i, _mm256_castsi256_si128(bytes));
             _mm_storel_epi64(
-                px.add(16) as *mut __m128i,
+                to.add(16) as *mut __m128i,
                 _mm256_extracti128_si256::<1>(bytes),
             );
         } else {
             _mm256_storeu_si256(pb.as_mut_ptr() as *mut __m256i, bytes);
-            rgb[3 * i..3 * i + 3 * lanes].copy_from_slice(&pb[..3 * lanes]);
+            std::ptr::copy_nonoverlapping(pb.as_ptr(), to, 3 * lanes);
         }
         i += 8;
     }

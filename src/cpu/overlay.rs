@@ -9,8 +9,9 @@
 //! 1. per row: the span of columns that can be valid ([`crate::cpu::warp::row_span`]), the warp of
 //!    that span, and its exact integer sums, taken while the warped values and the RGB row are in
 //!    registers or L1; integer sums do not depend on the order rows are added in;
-//! 2. per row: the RGB row is copied into the (uninitialised) output and the valid pixels of its
-//!    span are blended in place, so the output is written once and never zero-filled.
+//! 2. per row: the blend of the span is written into the (uninitialised) output straight from the
+//!    RGB row, and the columns outside it are copied, so the output is written once and never
+//!    zero-filled.
 use crate::compose::{OverlayStats, OverlaySums};
 use crate::cpu::blend::{BlendParams, Blender};
 use crate::cpu::gray::luma;
@@ -101,22 +102,22 @@ pub(crate) fn compose_with(
         .zip(warped.par_chunks(band).zip(mask.par_chunks(band)))
         .zip(spans.par_chunks(ROWS_PER_TASK))
         .for_each(|(((dst, src), (wrows, mrows)), sp)| {
-            // SAFETY: `dst` and `src` have the same length (the chunks of two buffers of 3·n
-            // bytes) and do not overlap; after the copy every byte of `dst` is initialised, so
-            // it may be used as `[u8]`.
-            let dst = unsafe {
-                std::ptr::copy_nonoverlapping(src.as_ptr(), dst.as_mut_ptr() as *mut u8, src.len());
-                std::slice::from_raw_parts_mut(dst.as_mut_ptr() as *mut u8, dst.len())
-            };
-            let rows = dst
-                .chunks_mut(3 * w)
-                .zip(wrows.chunks(w).zip(mrows.chunks(w)));
-            for ((orow, (wrow, mrow)), span) in rows.zip(sp) {
-                let r = span.clone();
-                blender.row(
-                    &mut orow[3 * r.start..3 * r.end],
-                    &wrow[r.clone()],
-                    &mrow[r],
+            let rows = dst.chunks_mut(3 * w).zip(src.chunks(3 * w));
+            for ((orow, irow), ((wrow, mrow), span)) in
+                rows.zip(wrows.chunks(w).zip(mrows.chunks(w)).zip(sp))
+            {
+                let (a, b) = (3 * span.start, 3 * span.end);
+                // SAFETY: `orow` and `irow` are rows of two distinct buffers, 3·w bytes each.
+                unsafe {
+                    let (to, from) = (orow.as_mut_ptr() as *mut u8, irow.as_ptr());
+                    std::ptr::copy_nonoverlapping(from, to, a);
+                    std::ptr::copy_nonoverlapping(from.add(b), to.add(b), 3 * w - b);
+                }
+                blender.row_uninit(
+                    &mut orow[a..b],
+                    &irow[a..b],
+                    &wrow[span.clone()],
+                    &mrow[span.clone()],
                 );
             }
         });

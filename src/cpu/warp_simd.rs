@@ -123,7 +123,7 @@ pub(crate) unsafe fn warp_span(
         if let Some(st) = &mut stats {
             let a = _mm256_i32gather_epi32::<4>(st.palette_luma.as_ptr(), level);
             let a = _mm256_and_si256(a, oki);
-            let b = _mm256_and_si256(rgb_luma(&st.rgb[3 * i..]), oki);
+            let b = _mm256_and_si256(crate::cpu::gray::luma_x8(&st.rgb[3 * i..]), oki);
             acc.add(valid, a, b);
             if acc.steps == SumLanes::MAX_STEPS {
                 acc.flush(st.sums);
@@ -134,42 +134,6 @@ pub(crate) unsafe fn warp_span(
     if let Some(st) = stats {
         acc.flush(st.sums);
     }
-}
-
-/// Luma (77 R + 150 G + 29 B + 128) >> 8 of the first 8 pixels of `rgb` in i32 lanes; pixels
-/// past the end of a shorter slice read as 0.
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn rgb_luma(rgb: &[u8]) -> __m256i {
-    let raw = if rgb.len() >= 32 {
-        _mm256_loadu_si256(rgb.as_ptr() as *const __m256i)
-    } else {
-        let mut tmp = [0u8; 32];
-        let k = rgb.len().min(24);
-        tmp[..k].copy_from_slice(&rgb[..k]);
-        _mm256_loadu_si256(tmp.as_ptr() as *const __m256i)
-    };
-    // Pixels 0..4 (bytes 0..12) into the low lane, pixels 4..8 (bytes 12..24) into the high one.
-    let x = _mm256_permutevar8x32_epi32(raw, _mm256_setr_epi32(0, 1, 2, 2, 3, 4, 5, 5));
-    let z = -1i8;
-    #[rustfmt::skip]
-    let rg = _mm256_setr_epi8(
-        0, z, 1, z, 3, z, 4, z, 6, z, 7, z, 9, z, 10, z,
-        0, z, 1, z, 3, z, 4, z, 6, z, 7, z, 9, z, 10, z,
-    );
-    #[rustfmt::skip]
-    let bl = _mm256_setr_epi8(
-        2, z, z, z, 5, z, z, z, 8, z, z, z, 11, z, z, z,
-        2, z, z, z, 5, z, z, z, 8, z, z, z, 11, z, z, z,
-    );
-    // 16-bit pairs (R, G) and (B, 1) per pixel, so two multiply-adds form the whole sum.
-    let rg = _mm256_shuffle_epi8(x, rg);
-    let b1 = _mm256_or_si256(_mm256_shuffle_epi8(x, bl), _mm256_set1_epi32(1 << 16));
-    let s = _mm256_add_epi32(
-        _mm256_madd_epi16(rg, _mm256_set1_epi32((150 << 16) | 77)),
-        _mm256_madd_epi16(b1, _mm256_set1_epi32((128 << 16) | 29)),
-    );
-    _mm256_srli_epi32::<8>(s)
 }
 
 /// Per-lane i32 partial sums of the overlay statistics, flushed into u64 before they can
