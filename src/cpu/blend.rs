@@ -62,14 +62,13 @@ pub fn blend(
 /// the formula's bytes.
 pub(crate) struct Blender<'a> {
     lut: &'a [[u8; 3]; 256],
-    params: BlendParams,
     kernel: Kernel,
 }
 
 enum Kernel {
-    /// The palette packed as R | G << 8 | B << 16 for the AVX2 kernel.
+    /// The palette packed as R | G << 8 | B << 16 and the byte table of the AVX2 kernel.
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    Simd(Box<[i32; 256]>),
+    Simd(Box<[i32; 256]>, Vec<u8>),
     Table(BlendTable),
 }
 
@@ -84,15 +83,16 @@ impl<'a> Blender<'a> {
             for (w, c) in packed.iter_mut().zip(lut) {
                 *w = c[0] as i32 | (c[1] as i32) << 8 | (c[2] as i32) << 16;
             }
-            Kernel::Simd(packed)
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the CPU has AVX2 (checked above).
+            let table = unsafe { crate::cpu::blend_simd::build_table(p) };
+            #[cfg(not(target_arch = "x86_64"))]
+            let table = Vec::new();
+            Kernel::Simd(packed, table)
         } else {
             Kernel::Table(BlendTable::new(p))
         };
-        Blender {
-            lut,
-            params: *p,
-            kernel,
-        }
+        Blender { lut, kernel }
     }
 
     /// Writes into `dst` the interleaved RGB pixels of `src`, blended where `vrow` is non-zero
@@ -122,11 +122,11 @@ impl<'a> Blender<'a> {
         match &self.kernel {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `Simd` is only chosen when the CPU has AVX2; the lengths are checked above.
-            Kernel::Simd(packed) => unsafe {
-                crate::cpu::blend_simd::blend_span(dst, src, wrow, vrow, packed, &self.params)
+            Kernel::Simd(packed, table) => unsafe {
+                crate::cpu::blend_simd::blend_span(dst, src, wrow, vrow, packed, table)
             },
             #[cfg(not(target_arch = "x86_64"))]
-            Kernel::Simd(_) => unreachable!("the AVX2 kernel exists on x86_64 only"),
+            Kernel::Simd(..) => unreachable!("the AVX2 kernel exists on x86_64 only"),
             Kernel::Table(t) => {
                 for (d, &s) in dst.iter_mut().zip(src) {
                     d.write(s);
