@@ -57,7 +57,15 @@ pub trait Backend: Send + Sync {
     fn kind(&self) -> BackendKind;
     /// The adapter's name as the report shows it.
     fn adapter(&self) -> String;
+    /// RGB -> gray, the integer luma of `cpu::gray` (bit-exact on every backend).
+    fn gray(&self, rgb: &Rgb8) -> Result<Gray8>;
     fn features(&self, img: &Gray8, opts: &DetectorOptions) -> Result<Features>;
+    /// [`Backend::features`] of several images, each result that of its own call. A backend
+    /// overlaps them where it can: the CPU runs them side by side, the GPU keeps several frames'
+    /// submissions in flight from the calling thread.
+    fn features_many(&self, imgs: &[&Gray8], opts: &DetectorOptions) -> Vec<Result<Features>> {
+        imgs.iter().map(|img| self.features(img, opts)).collect()
+    }
     /// Warps `thermal` into the `rgb` frame with `h_inv` (RGB px -> thermal px), colours it with
     /// `lut`, measures the overlap, asks `weights` for the blend parameters and blends.
     fn compose(
@@ -88,8 +96,21 @@ impl Backend for CpuBackend {
         format!("cpu reference ({} threads)", rayon::current_num_threads())
     }
 
+    fn gray(&self, rgb: &Rgb8) -> Result<Gray8> {
+        check_rgb(rgb)?;
+        Ok(crate::cpu::gray::gray_of(rgb))
+    }
+
     fn features(&self, img: &Gray8, opts: &DetectorOptions) -> Result<Features> {
         Ok(crate::features::detect_and_describe(img, opts))
+    }
+
+    fn features_many(&self, imgs: &[&Gray8], opts: &DetectorOptions) -> Vec<Result<Features>> {
+        // An image's pyramid is partly sequential, so one image alone leaves cores idle.
+        use rayon::prelude::*;
+        imgs.par_iter()
+            .map(|img| self.features(img, opts))
+            .collect()
     }
 
     fn compose(
@@ -111,6 +132,19 @@ impl Backend for CpuBackend {
             params,
         })
     }
+}
+
+/// The reference kernels index by the declared size; a short buffer is bad input, not a panic.
+fn check_rgb(rgb: &Rgb8) -> Result<()> {
+    if rgb.data.len() != 3 * rgb.width * rgb.height {
+        return Err(crate::Error::InvalidInput(format!(
+            "rgb image buffer holds {} bytes for {}x{}",
+            rgb.data.len(),
+            rgb.width,
+            rgb.height
+        )));
+    }
+    Ok(())
 }
 
 /// Resolves the user's choice (and `IRFUSE_BACKEND` when the choice is `auto`).

@@ -93,7 +93,9 @@ pub fn run(
     for p in pairs {
         for r in 0..repeats + 1 {
             let t = Instant::now();
-            let reg = pipeline.register(&p.thermal, &crate::cpu::gray::gray_of(&p.rgb), ropts);
+            // The RGB frame's gray conversion runs on the backend, as in `fuse::fuse_frames`.
+            let rgb_gray = pipeline.backend().gray(&p.rgb)?;
+            let reg = pipeline.register(&p.thermal, &rgb_gray, ropts);
             let (reg, ok) = match reg {
                 Ok(reg) => (reg, true),
                 Err(f) => (*f.partial, false),

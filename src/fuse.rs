@@ -120,7 +120,7 @@ pub fn fuse_frames(
         register,
         decode_ms,
     } = pair;
-    let rgb_gray = crate::cpu::gray::gray_of(&rgb);
+    let rgb_gray = pipeline.backend().gray(&rgb)?;
     let (reg, failed) = split(pipeline.register(&thermal.gray, &rgb_gray, &register));
     let mut report = pipeline.report(&reg, failed.as_deref(), job.options_json.clone());
     report.timings_ms.decode = decode_ms;

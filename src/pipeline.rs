@@ -143,6 +143,12 @@ impl Pipeline {
         self.backend.as_ref()
     }
 
+    /// Key points and descriptors of several images (e.g. the frames of many pairs), overlapped
+    /// on the backend; each result equals that of its own [`Backend::features`] call.
+    pub fn features_many(&self, imgs: &[&Gray8], opts: &DetectorOptions) -> Vec<Result<Features>> {
+        self.backend.features_many(imgs, opts)
+    }
+
     /// Estimates H mapping `src` pixels to `dst` pixels (METHOD 2.2–2.6).
     pub fn register(
         &self,
@@ -166,22 +172,13 @@ impl Pipeline {
                 timings,
             }),
         };
-        // On the CPU the two images run side by side: their pyramids are partly sequential, so
-        // one image alone leaves cores idle. A GPU backend takes them in turn (one queue).
-        let both = if self.backend.kind() == crate::BackendKind::Cpu {
-            rayon::join(
-                || self.backend.features(src, &opts.detector),
-                || self.backend.features(dst, &opts.detector),
-            )
-        } else {
-            (
-                self.backend.features(src, &opts.detector),
-                self.backend.features(dst, &opts.detector),
-            )
-        };
-        let (fs, fd) = match both {
-            (Ok(a), Ok(b)) => (a, b),
-            (Err(e), _) | (_, Err(e)) => return Err(empty(e.to_string(), timings)),
+        // Both images at once: side by side on the CPU, both frames in flight on the GPU.
+        let mut both = self.backend.features_many(&[src, dst], &opts.detector);
+        let (b, a) = (both.pop(), both.pop());
+        let (fs, fd) = match (a, b) {
+            (Some(Ok(a)), Some(Ok(b))) => (a, b),
+            (Some(Err(e)), _) | (_, Some(Err(e))) => return Err(empty(e.to_string(), timings)),
+            _ => return Err(empty("the backend lost an image".into(), timings)),
         };
         timings.detect = fs.detect_ms + fd.detect_ms;
         timings.describe = fs.describe_ms + fd.describe_ms;

@@ -117,6 +117,35 @@ fn gray_bit_exact_vs_cpu() {
             cpu::gray::gray_of(&rgb),
             "{a}"
         );
+        // What the pipeline calls (`fuse::fuse_frames`), on both backends.
+        let want = cpu::gray::gray_of(&rgb);
+        assert_eq!(
+            Backend::gray(g, &rgb).expect("gpu backend gray"),
+            want,
+            "{a}"
+        );
+        assert_eq!(
+            irfuse::backend::CpuBackend
+                .gray(&rgb)
+                .expect("cpu backend gray"),
+            want,
+            "{a}"
+        );
+    }
+    let short = Rgb8 {
+        width: 4,
+        height: 4,
+        data: vec![0; 47],
+    };
+    for b in [g as &dyn Backend, &irfuse::backend::CpuBackend] {
+        match b.gray(&short) {
+            Err(irfuse::Error::InvalidInput(m)) => assert!(m.contains("47 bytes"), "{m}"),
+            other => panic!(
+                "{:?}: short rgb buffer gave {:?}",
+                b.kind(),
+                other.map(|g| g.width)
+            ),
+        }
     }
 }
 
@@ -189,11 +218,11 @@ fn nms_bit_exact_vs_cpu() {
         let got = g.with(|g| g.nms(&s, w, h, w * h)).expect("nms");
         assert_eq!(got, want, "{w}x{h} ties");
         // A capacity far below the survivor count takes the overflow path and loses nothing.
-        let before = g.with(|g| Ok(g.overflow_reruns)).expect("state");
+        let before = g.with(|g| Ok(g.overflow_reruns())).expect("state");
         let got = g.with(|g| g.nms(&s, w, h, 1)).expect("nms overflow");
         assert_eq!(got, want, "{w}x{h} overflow");
         if want.len() > 1 {
-            assert!(g.with(|g| Ok(g.overflow_reruns)).expect("state") > before);
+            assert!(g.with(|g| Ok(g.overflow_reruns())).expect("state") > before);
         }
         // Real score maps.
         let img = blobs(w, h, 17);
@@ -364,18 +393,14 @@ fn features_overflow_rule_bit_exact_vs_cpu() {
             panic!("second GPU backend: {e}");
         }
     };
-    small
-        .with(|g| {
-            g.initial_capacity = Some(8);
-            Ok(())
-        })
-        .expect("state");
+    let mut small = small;
+    small.gpu_mut().initial_capacity = Some(8);
     let img = load_gray(ASSETS[0]);
     let opts = DetectorOptions::default();
     let got = small.features(&img, &opts).expect("gpu features");
     assert_same_features(&got, &detect_and_describe(&img, &opts), "overflow");
     assert!(
-        small.with(|g| Ok(g.overflow_reruns)).expect("state") > 0,
+        small.with(|g| Ok(g.overflow_reruns())).expect("state") > 0,
         "no level overflowed"
     );
 }
@@ -727,11 +752,11 @@ fn buffers_are_reused_across_frames() {
     let a = blobs(640, 512, 1);
     let b = blobs(640, 512, 2);
     gpu.features(&a, &opts).expect("frame 1");
-    let created = gpu.with(|g| Ok(g.res.pool.created)).expect("state");
+    let created = gpu.with(|g| Ok(g.res.created())).expect("state");
     gpu.features(&b, &opts).expect("frame 2");
     gpu.features(&a, &opts).expect("frame 3");
     assert_eq!(
-        gpu.with(|g| Ok(g.res.pool.created)).expect("state"),
+        gpu.with(|g| Ok(g.res.created())).expect("state"),
         created,
         "a same-size frame allocated"
     );
@@ -823,6 +848,176 @@ fn fuse_report_names_the_adapter_and_gpu_stage_times() {
                 .and_then(|v| v.as_f64())
                 .is_some_and(|v| v >= 0.0),
             "{stage}: {gpu:?}"
+        );
+    }
+}
+
+// ---- concurrent callers ---------------------------------------------------------------------
+
+/// Generated registration pairs (thermal, RGB, a warp into the RGB frame), small enough that
+/// several fit in one test on a software rasteriser.
+fn small_pairs(n: usize) -> Vec<(Gray8, Rgb8, [f32; 9])> {
+    let photos = ["tno_vi_05", "tno_vi_14", "tno_vi_22"];
+    let mut r = SplitMix64::new(77);
+    (0..n)
+        .map(|i| {
+            let photo = load_rgb(&format!("assets/photos/{}.png", photos[i % photos.len()]));
+            let p = irfuse::bench::generated_pair(&photo, (320, 256), (480, 320), 10 + i as u64)
+                .expect("pair");
+            let h = random_h_inv(&mut r, (320, 256), (480, 320));
+            (p.thermal, p.rgb, h)
+        })
+        .collect()
+}
+
+/// One pair's device work as the pipeline does it: gray, both frames' features, the composite.
+struct PairOut {
+    gray: Gray8,
+    thermal: Features,
+    rgb: Features,
+    composite: Rgb8,
+    valid: u64,
+}
+
+fn run_pair(g: &GpuBackend, (thermal, rgb, h): &(Gray8, Rgb8, [f32; 9])) -> PairOut {
+    let opts = DetectorOptions::default();
+    let lut = irfuse::compose::Palette::Iron.lut();
+    let weights = |s: &irfuse::compose::OverlayStats| {
+        Ok(
+            irfuse::compose::choose_weights(s, None, irfuse::compose::GammaMode::Balanced)?
+                .blend_params(),
+        )
+    };
+    let gray = Backend::gray(g, rgb).expect("gray");
+    let mut f = g.features_many(&[thermal, &gray], &opts);
+    let fr = f.pop().expect("two results").expect("rgb features");
+    let ft = f.pop().expect("two results").expect("thermal features");
+    let c = g.compose(thermal, rgb, h, &lut, &weights).expect("compose");
+    PairOut {
+        gray,
+        thermal: ft,
+        rgb: fr,
+        composite: c.image,
+        valid: c.stats.valid_pixels,
+    }
+}
+
+fn assert_same_pair(got: &PairOut, want: &PairOut, what: &str) {
+    assert_eq!(got.gray, want.gray, "{what}: gray");
+    assert_same_features(&got.thermal, &want.thermal, &format!("{what}: thermal"));
+    assert_same_features(&got.rgb, &want.rgb, &format!("{what}: rgb"));
+    assert!(got.composite == want.composite, "{what}: composite differs");
+    assert_eq!(got.valid, want.valid, "{what}: valid pixels");
+}
+
+#[test]
+fn concurrent_pairs_equal_sequential_and_the_pool_stays_bounded() {
+    // A backend of its own, so the buffer counts are this test's alone.
+    let gpu = match GpuBackend::any() {
+        Ok(b) => b,
+        Err(e) => {
+            if backend().is_none() {
+                return;
+            }
+            panic!("GPU backend: {e}");
+        }
+    };
+    const THREADS: usize = 3;
+    const ROUNDS: usize = 4;
+    let pairs = small_pairs(4);
+    let want: Vec<PairOut> = pairs.iter().map(|p| run_pair(&gpu, p)).collect();
+    assert!(
+        want.iter()
+            .all(|w| w.thermal.keypoints.len() > 50 && w.valid > 0),
+        "the test pairs must give key points and overlap"
+    );
+    // Every size class one pair needs now exists; a caller holds at most one pair's buffers,
+    // so THREADS concurrent callers never need more than THREADS times as many.
+    let sequential = gpu.with(|g| Ok(g.res.created())).expect("state");
+    gpu.stage_timings();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    std::thread::scope(|s| {
+        for t in 0..THREADS {
+            let (gpu, pairs, want, next) = (&gpu, &pairs, &want, &next);
+            s.spawn(move || {
+                let mut done = 0;
+                loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    if k >= ROUNDS * pairs.len() {
+                        break;
+                    }
+                    let i = k % pairs.len();
+                    let got = run_pair(gpu, &pairs[i]);
+                    assert_same_pair(&got, &want[i], &format!("thread {t}, pair {i}, job {k}"));
+                    done += 1;
+                }
+                // Device time is accounted to the thread that submitted the work.
+                let mine = gpu.stage_timings();
+                if gpu.has_timestamps() && done > 0 {
+                    for stage in ["gray", "fast", "describe", "warp", "blend"] {
+                        assert!(mine.iter().any(|(l, _)| l == stage), "{stage}: {mine:?}");
+                    }
+                }
+            });
+        }
+    });
+    assert!(
+        gpu.stage_timings().is_empty(),
+        "the main thread submitted nothing during the concurrent rounds"
+    );
+    let created = gpu.with(|g| Ok(g.res.created())).expect("state");
+    assert!(
+        created <= THREADS * sequential,
+        "{created} buffers after {} concurrent pairs; one sequential pass made {sequential}",
+        ROUNDS * pairs.len()
+    );
+    if gpu.has_timestamps() {
+        // Query sets are reused, and all are back once the callers are done: a caller has at
+        // most three submissions in flight (two frames' detection, one description), and sets
+        // come in three sizes.
+        let sets = gpu.with(|g| Ok(g.res.free_query_sets())).expect("state");
+        assert!((1..=9 * THREADS).contains(&sets), "{sets} query sets");
+    }
+}
+
+#[test]
+fn features_many_equals_one_call_per_image() {
+    let g = gpu_or_skip!();
+    let opts = DetectorOptions::default();
+    let imgs = [
+        blobs(300, 200, 1),
+        noise(1, 1, 2),
+        load_gray(ASSETS[2]),
+        blobs(257, 131, 3),
+        blobs(640, 512, 4),
+    ];
+    let refs: Vec<&Gray8> = imgs.iter().collect();
+    let got = g.features_many(&refs, &opts);
+    assert_eq!(got.len(), imgs.len());
+    for (i, (got, img)) in got.iter().zip(&imgs).enumerate() {
+        let got = got.as_ref().expect("gpu features");
+        assert_same_features(got, &detect_and_describe(img, &opts), &format!("image {i}"));
+    }
+    // A bad image fails alone; its neighbours still run.
+    let bad = Gray8 {
+        width: 10,
+        height: 10,
+        data: vec![0; 3],
+    };
+    let r = g.features_many(&[&imgs[0], &bad, &imgs[3]], &opts);
+    assert!(matches!(r[1], Err(irfuse::Error::InvalidInput(_))));
+    assert_same_features(
+        r[2].as_ref().expect("after a bad image"),
+        &detect_and_describe(&imgs[3], &opts),
+        "after a bad image",
+    );
+    assert!(r[0].is_ok());
+    let cpu = irfuse::backend::CpuBackend.features_many(&refs, &opts);
+    for (c, img) in cpu.iter().zip(&imgs) {
+        assert_same_features(
+            c.as_ref().expect("cpu"),
+            &detect_and_describe(img, &opts),
+            "cpu",
         );
     }
 }

@@ -1,18 +1,81 @@
-//! One submission: recorded passes, clears and copies, then a single `queue.submit`, one wait and
-//! the read-backs. Recording first lets the parameter arena be sized and written once, and lets
-//! each pass carry a begin/end timestamp pair when the device supports them.
+//! One submission: recorded passes, clears and copies, then a single `queue.submit` and the
+//! read-backs. Recording first lets the parameter arena be sized and written once, and lets each
+//! pass carry a begin/end timestamp pair when the device supports them.
+//!
+//! [`Batch::start`] submits and returns an [`InFlight`] without waiting; [`InFlight::wait`] waits
+//! for that submission alone and reads it back. Everything a submission touches (work buffers,
+//! its parameter arena, its query set, its staging buffers) is checked out for it alone and
+//! returned to [`Resources`] only after its read-back, so any number of submissions from any
+//! threads can be in flight at once without sharing a byte (docs/GPU.md, Submissions).
 use super::context::{Context, Kernel};
 use super::pool::BufferPool;
+use super::Gpu;
 use crate::{Error, Result};
+use std::sync::{mpsc, Mutex, MutexGuard};
+use std::time::Duration;
 
-/// What a submission needs beyond the context: reused across submissions and frames.
+/// What submissions draw on, shared by every thread: the buffer pool and free query sets. Each
+/// lock is held only to take or return an item, never across recording or waiting.
 #[derive(Default)]
 pub struct Resources {
-    pub pool: BufferPool,
-    /// Uniform arena: one `Context::uniform_align` slot per dispatch.
-    arena: Option<wgpu::Buffer>,
-    queries: Option<wgpu::QuerySet>,
-    query_capacity: u32,
+    pool: Mutex<BufferPool>,
+    /// Free timestamp query sets with their query counts; one per submission in flight.
+    queries: Mutex<Vec<(u32, wgpu::QuerySet)>>,
+}
+
+/// A poisoned lock only means another thread panicked while holding it; the free lists are
+/// valid after any partial operation, so their contents stay usable.
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl Resources {
+    /// A pooled buffer of at least `size` bytes with exactly `usage`, checked out to the caller.
+    pub fn get(&self, device: &wgpu::Device, size: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
+        lock(&self.pool).get(device, size, usage)
+    }
+
+    /// Returns a buffer once no submission in flight uses it.
+    pub fn put(&self, buf: wgpu::Buffer) {
+        lock(&self.pool).put(buf)
+    }
+
+    /// Buffers created since the backend was opened (reuse and boundedness tests watch it).
+    pub fn created(&self) -> usize {
+        lock(&self.pool).created
+    }
+
+    fn take_queries(&self, device: &wgpu::Device, needed: u32) -> Option<(u32, wgpu::QuerySet)> {
+        if needed > wgpu::QUERY_SET_MAX_QUERIES {
+            return None;
+        }
+        let mut free = lock(&self.queries);
+        // Best fit, so a small submission does not hold the set a large one needs.
+        let best = (free.iter().enumerate())
+            .filter(|(_, (n, _))| *n >= needed)
+            .min_by_key(|(_, (n, _))| *n)
+            .map(|(i, _)| i);
+        if let Some(i) = best {
+            return Some(free.swap_remove(i));
+        }
+        drop(free);
+        let count = needed.next_power_of_two().min(wgpu::QUERY_SET_MAX_QUERIES);
+        let set = device.create_query_set(&wgpu::QuerySetDescriptor {
+            label: Some("irfuse timestamps"),
+            ty: wgpu::QueryType::Timestamp,
+            count,
+        });
+        Some((count, set))
+    }
+
+    fn put_queries(&self, q: (u32, wgpu::QuerySet)) {
+        lock(&self.queries).push(q);
+    }
+
+    /// Query sets created and now free (a test checks they are reused, not made per submission).
+    pub fn free_query_sets(&self) -> usize {
+        lock(&self.queries).len()
+    }
 }
 
 struct Dispatch<'a> {
@@ -129,11 +192,18 @@ impl<'a> Batch<'a> {
         self.reads.len() - 1
     }
 
-    /// Submits everything, waits, and returns the read-backs and per-pass GPU timings (empty
-    /// when the device has no timestamp queries).
-    pub fn submit(self, res: &mut Resources) -> Result<(Vec<Vec<u8>>, PassTimings)> {
+    /// Submits everything, waits for this submission, and returns the read-backs and per-pass
+    /// GPU timings (empty when the device has no timestamp queries).
+    pub fn submit(self, g: &'a Gpu) -> Result<(Vec<Vec<u8>>, PassTimings)> {
+        self.start(g)?.wait()
+    }
+
+    /// Writes the parameters, records and submits; returns without waiting for the GPU.
+    pub fn start(self, g: &'a Gpu) -> Result<InFlight<'a>> {
         let ctx = self.ctx;
+        let res = &g.res;
         let dev = &ctx.device;
+        // Error scopes are per thread in wgpu, so concurrent submissions keep their errors apart.
         let oom = dev.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let validation = dev.push_error_scope(wgpu::ErrorFilter::Validation);
 
@@ -156,37 +226,19 @@ impl<'a> Batch<'a> {
                 .max(align as usize),
             0,
         );
-        if res
-            .arena
-            .as_ref()
-            .map_or(true, |a| a.size() < params.len() as u64)
-        {
-            res.arena = Some(dev.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("irfuse params"),
-                size: (params.len() as u64).next_power_of_two(),
-                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            }));
-        }
-        let arena = res
-            .arena
-            .clone()
-            .ok_or_else(|| Error::Processing("no arena".into()))?;
+        // This submission's own arena: a second submission in flight never overwrites it.
+        let arena = res.get(
+            dev,
+            params.len() as u64,
+            wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        );
         ctx.queue.write_buffer(&arena, 0, &params);
 
-        let timed = ctx.timestamps && passes > 0;
-        if timed && res.query_capacity < 2 * passes {
-            let count = (2 * passes)
-                .next_power_of_two()
-                .min(wgpu::QUERY_SET_MAX_QUERIES);
-            res.queries = Some(dev.create_query_set(&wgpu::QuerySetDescriptor {
-                label: Some("irfuse timestamps"),
-                ty: wgpu::QueryType::Timestamp,
-                count,
-            }));
-            res.query_capacity = count;
-        }
-        let timed = timed && res.query_capacity >= 2 * passes;
+        let queries = if ctx.timestamps && passes > 0 {
+            res.take_queries(dev, 2 * passes)
+        } else {
+            None
+        };
 
         let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("irfuse batch"),
@@ -198,17 +250,13 @@ impl<'a> Batch<'a> {
                 Step::Pass { label, dispatches } => {
                     let q = labels.len() as u32;
                     labels.push(*label);
-                    let tw = if timed {
-                        res.queries
-                            .as_ref()
-                            .map(|qs| wgpu::ComputePassTimestampWrites {
-                                query_set: qs,
-                                beginning_of_pass_write_index: Some(2 * q),
-                                end_of_pass_write_index: Some(2 * q + 1),
-                            })
-                    } else {
-                        None
-                    };
+                    let tw = queries
+                        .as_ref()
+                        .map(|(_, qs)| wgpu::ComputePassTimestampWrites {
+                            query_set: qs,
+                            beginning_of_pass_write_index: Some(2 * q),
+                            end_of_pass_write_index: Some(2 * q + 1),
+                        });
                     let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                         label: Some(label),
                         timestamp_writes: tw,
@@ -251,56 +299,126 @@ impl<'a> Batch<'a> {
         }
 
         let map_usage = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
-        let mut staging = Vec::with_capacity(self.reads.len() + 1);
+        let mut staging = Vec::with_capacity(self.reads.len());
         for (src, off, size) in &self.reads {
             let padded = size.next_multiple_of(4).max(4);
-            let st = res.pool.get(dev, padded, map_usage);
+            let st = res.get(dev, padded, map_usage);
             enc.copy_buffer_to_buffer(src, *off, &st, 0, Some(padded));
             staging.push((st, *size));
         }
-        let n_ts = 2 * labels.len() as u64;
-        let mut ts_buffers = None;
-        if timed {
-            if let Some(qs) = res.queries.as_ref() {
-                let resolve = res.pool.get(
-                    dev,
-                    8 * n_ts,
-                    wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
-                );
-                let st = res.pool.get(dev, 8 * n_ts, map_usage);
-                enc.resolve_query_set(qs, 0..n_ts as u32, &resolve, 0);
-                enc.copy_buffer_to_buffer(&resolve, 0, &st, 0, Some(8 * n_ts));
-                ts_buffers = Some((resolve, st));
+        let timestamps = queries.map(|queries| {
+            let n = 2 * labels.len() as u64;
+            let resolve = res.get(
+                dev,
+                8 * n,
+                wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+            );
+            let st = res.get(dev, 8 * n, map_usage);
+            enc.resolve_query_set(&queries.1, 0..n as u32, &resolve, 0);
+            enc.copy_buffer_to_buffer(&resolve, 0, &st, 0, Some(8 * n));
+            Timestamps {
+                queries,
+                resolve,
+                staging: st,
+                labels,
             }
-        }
-        ctx.queue.submit([enc.finish()]);
+        });
+        let index = ctx.queue.submit([enc.finish()]);
 
-        let mut all: Vec<(wgpu::Buffer, u64)> = staging.clone();
-        if let Some((_, st)) = &ts_buffers {
-            all.push((st.clone(), 8 * n_ts));
+        // Each map reports on the channel; the callback may run on whichever thread's poll
+        // finds the submission done, so `wait` counts reports rather than trusting its own poll.
+        let (tx, mapped) = mpsc::channel();
+        let mut maps = 0;
+        let ts_map = timestamps
+            .as_ref()
+            .map(|t| (&t.staging, t.labels.len() as u64 * 16));
+        for (st, size) in staging
+            .iter()
+            .map(|(b, s)| (b, s.next_multiple_of(4).max(4)))
+            .chain(ts_map)
+        {
+            let tx = tx.clone();
+            st.slice(0..size).map_async(wgpu::MapMode::Read, move |r| {
+                let _ = tx.send(r.is_ok());
+            });
+            maps += 1;
         }
-        let failed = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-        for (st, size) in &all {
-            let f = failed.clone();
-            st.slice(0..size.next_multiple_of(4).max(4))
-                .map_async(wgpu::MapMode::Read, move |r| {
-                    if r.is_err() {
-                        f.store(true, std::sync::atomic::Ordering::SeqCst);
-                    }
-                });
-        }
-        dev.poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| Error::Processing(format!("GPU wait failed: {e}")))?;
+        drop(tx);
         let verr = pollster::block_on(validation.pop());
         let merr = pollster::block_on(oom.pop());
         if let Some(e) = verr.or(merr) {
             return Err(Error::Processing(format!("GPU error: {e}")));
         }
-        if failed.load(std::sync::atomic::Ordering::SeqCst) {
+        Ok(InFlight {
+            g,
+            index,
+            staging,
+            timestamps,
+            arena,
+            mapped,
+            maps,
+        })
+    }
+}
+
+struct Timestamps {
+    queries: (u32, wgpu::QuerySet),
+    resolve: wgpu::Buffer,
+    staging: wgpu::Buffer,
+    labels: Vec<&'static str>,
+}
+
+/// A submitted batch whose read-backs are still on the device. Dropping it without
+/// [`InFlight::wait`] (an error elsewhere) drops its buffers instead of pooling them, which is
+/// always safe: wgpu keeps them alive until the GPU is done with them.
+pub struct InFlight<'a> {
+    g: &'a Gpu,
+    index: wgpu::SubmissionIndex,
+    staging: Vec<(wgpu::Buffer, u64)>,
+    timestamps: Option<Timestamps>,
+    arena: wgpu::Buffer,
+    mapped: mpsc::Receiver<bool>,
+    maps: usize,
+}
+
+impl InFlight<'_> {
+    /// Waits for this submission (not for later ones), then reads back and returns its buffers.
+    pub fn wait(self) -> Result<(Vec<Vec<u8>>, PassTimings)> {
+        let g = self.g;
+        let ctx = &g.ctx;
+        let dev = &ctx.device;
+        dev.poll(wgpu::PollType::Wait {
+            submission_index: Some(self.index),
+            timeout: None,
+        })
+        .map_err(|e| Error::Processing(format!("GPU wait failed: {e}")))?;
+        let mut all_mapped = true;
+        for _ in 0..self.maps {
+            loop {
+                match self.mapped.recv_timeout(Duration::from_millis(20)) {
+                    Ok(ok) => {
+                        all_mapped &= ok;
+                        break;
+                    }
+                    // Another thread's poll may be about to run the callback; polling here
+                    // runs it ourselves if nobody else does.
+                    Err(mpsc::RecvTimeoutError::Timeout) => {
+                        dev.poll(wgpu::PollType::Poll)
+                            .map_err(|e| Error::Processing(format!("GPU wait failed: {e}")))?;
+                    }
+                    Err(mpsc::RecvTimeoutError::Disconnected) => {
+                        return Err(Error::Processing(
+                            "GPU read-back was dropped before it mapped".into(),
+                        ))
+                    }
+                }
+            }
+        }
+        if !all_mapped {
             return Err(Error::Processing("GPU read-back failed to map".into()));
         }
-        let mut out = Vec::with_capacity(staging.len());
-        for (st, size) in staging {
+        let mut out = Vec::with_capacity(self.staging.len());
+        for (st, size) in self.staging {
             {
                 let view = st
                     .slice(0..size.next_multiple_of(4).max(4))
@@ -309,13 +427,15 @@ impl<'a> Batch<'a> {
                 out.push(view[..size as usize].to_vec());
             }
             st.unmap();
-            res.pool.put(st);
+            g.res.put(st);
         }
         let mut timings = Vec::new();
-        if let Some((resolve, st)) = ts_buffers {
+        if let Some(t) = self.timestamps {
+            let n = 2 * t.labels.len() as u64;
             {
-                let view = st
-                    .slice(0..8 * n_ts)
+                let view = t
+                    .staging
+                    .slice(0..8 * n)
                     .get_mapped_range()
                     .map_err(|e| Error::Processing(format!("GPU timestamps: {e}")))?;
                 // Parsed bytewise: a mapped range is not guaranteed to be 8-byte aligned.
@@ -323,15 +443,17 @@ impl<'a> Batch<'a> {
                     .chunks_exact(8)
                     .map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
                     .collect();
-                for (i, l) in labels.iter().enumerate() {
+                for (i, l) in t.labels.iter().enumerate() {
                     let dt = ticks[2 * i + 1].saturating_sub(ticks[2 * i]);
                     timings.push((*l, dt as f64 * ctx.timestamp_period * 1e-6));
                 }
             }
-            st.unmap();
-            res.pool.put(st);
-            res.pool.put(resolve);
+            t.staging.unmap();
+            g.res.put(t.staging);
+            g.res.put(t.resolve);
+            g.res.put_queries(t.queries);
         }
+        g.res.put(self.arena);
         Ok((out, timings))
     }
 }

@@ -8,7 +8,7 @@
 use super::batch::{groups_1d, Batch};
 use super::context::Context;
 use super::params::ComposeParams;
-use super::stages::{check_size, scratch, upload, words8};
+use super::stages::{check_size, scratch, upload, upload_rgb, words8};
 use super::Gpu;
 use crate::backend::{Backend, Composite};
 use crate::compose::weights::OverlaySums;
@@ -41,13 +41,6 @@ fn compose_params(h: &[f32; 9], src: (usize, usize), dst: (usize, usize)) -> Com
         dst_h: dst.1 as u32,
         ..Default::default()
     }
-}
-
-/// RGB bytes padded to whole 12-byte groups (4 pixels), the unit the kernels read.
-fn padded_rgb(rgb: &Rgb8) -> Vec<u8> {
-    let mut d = rgb.data.clone();
-    d.resize(12 * words8(rgb.width * rgb.height), 0);
-    d
 }
 
 fn rec_warp<'a>(
@@ -138,7 +131,7 @@ fn check_gray(g: &Gray8) -> Result<()> {
 impl Gpu {
     /// `cpu::warp::warp_bilinear`: values and mask (within the float tolerance of DESIGN §2).
     pub fn warp(
-        &mut self,
+        &self,
         src: &Gray8,
         h_inv: &[f32; 9],
         dw: usize,
@@ -151,17 +144,17 @@ impl Gpu {
         }
         check_size(&self.ctx, src.width, src.height, 1)?;
         check_size(&self.ctx, dw, dh, 1)?;
-        let Gpu { ctx, res, .. } = self;
+        let ctx = &self.ctx;
         let p = compose_params(h_inv, (src.width, src.height), (dw, dh));
-        let s = upload(ctx, &mut res.pool, &src.data);
-        let warped = scratch(ctx, &mut res.pool, 4 * words8(dw * dh));
-        let mask = scratch(ctx, &mut res.pool, 4 * words8(dw * dh));
+        let s = upload(self, &src.data);
+        let warped = scratch(self, 4 * words8(dw * dh));
+        let mask = scratch(self, 4 * words8(dw * dh));
         let mut b = Batch::new(ctx);
         b.pass("warp");
         rec_warp(&mut b, ctx, &p, &s, &warped, &mask);
         b.read(&warped, 0, (dw * dh) as u64);
         b.read(&mask, 0, (dw * dh) as u64);
-        let (r, t) = b.submit(res)?;
+        let (r, t) = b.submit(self)?;
         self.release([s, warped, mask]);
         self.add_timings(&t);
         Ok((Gray8::from_vec(dw, dh, r[0].clone()), r[1].clone()))
@@ -169,7 +162,7 @@ impl Gpu {
 
     /// `compose::weights::overlay_sums` of given warped values and mask (bit-exact).
     pub fn overlay_sums(
-        &mut self,
+        &self,
         warped: &Gray8,
         valid: &[u8],
         rgb: &Rgb8,
@@ -189,20 +182,20 @@ impl Gpu {
             return Ok(OverlaySums::default());
         }
         check_size(&self.ctx, w, h, 3)?;
-        let Gpu { ctx, res, .. } = self;
+        let ctx = &self.ctx;
         let p = compose_params(&[0.0; 9], (0, 0), (w, h));
-        let wb = upload(ctx, &mut res.pool, &warped.data);
-        let mb = upload(ctx, &mut res.pool, valid);
-        let rb = upload(ctx, &mut res.pool, &padded_rgb(rgb));
-        let lb = upload(ctx, &mut res.pool, bytemuck::cast_slice(&lut_luma(lut)));
+        let wb = upload(self, &warped.data);
+        let mb = upload(self, valid);
+        let rb = upload_rgb(self, rgb);
+        let lb = upload(self, bytemuck::cast_slice(&lut_luma(lut)));
         let g = stats_groups(w * h);
         let parts = (g.0 * g.1) as usize * 5;
-        let pb = scratch(ctx, &mut res.pool, 4 * parts);
+        let pb = scratch(self, 4 * parts);
         let mut b = Batch::new(ctx);
         b.pass("stats");
         rec_stats(&mut b, ctx, &p, &wb, &mb, &rb, &lb, &pb);
         b.read(&pb, 0, 4 * parts as u64);
-        let (r, t) = b.submit(res)?;
+        let (r, t) = b.submit(self)?;
         self.release([wb, mb, rb, lb, pb]);
         self.add_timings(&t);
         Ok(sum_partials(&r[0]))
@@ -210,7 +203,7 @@ impl Gpu {
 
     /// `cpu::blend::blend` (bit-exact given the same warped values and mask).
     pub fn blend(
-        &mut self,
+        &self,
         warped: &Gray8,
         valid: &[u8],
         rgb: &Rgb8,
@@ -231,20 +224,16 @@ impl Gpu {
             return Ok(rgb.clone());
         }
         check_size(&self.ctx, w, h, 3)?;
-        let Gpu { ctx, res, .. } = self;
+        let ctx = &self.ctx;
         let p = ComposeParams {
             gamma: bp.gamma,
             ..compose_params(&[0.0; 9], (0, 0), (w, h))
         };
-        let wb = upload(ctx, &mut res.pool, &warped.data);
-        let mb = upload(ctx, &mut res.pool, valid);
-        let rb = upload(ctx, &mut res.pool, &padded_rgb(rgb));
-        let tb = upload(
-            ctx,
-            &mut res.pool,
-            bytemuck::cast_slice(&blend_terms(lut, bp)),
-        );
-        let ob = scratch(ctx, &mut res.pool, 12 * words8(w * h));
+        let wb = upload(self, &warped.data);
+        let mb = upload(self, valid);
+        let rb = upload_rgb(self, rgb);
+        let tb = upload(self, bytemuck::cast_slice(&blend_terms(lut, bp)));
+        let ob = scratch(self, 12 * words8(w * h));
         let mut b = Batch::new(ctx);
         b.pass("blend");
         b.dispatch(
@@ -254,7 +243,7 @@ impl Gpu {
             groups_1d(words8(w * h), 256),
         );
         b.read(&ob, 0, 3 * (w * h) as u64);
-        let (r, t) = b.submit(res)?;
+        let (r, t) = b.submit(self)?;
         self.release([wb, mb, rb, tb, ob]);
         self.add_timings(&t);
         Ok(Rgb8::from_vec(w, h, r[0].clone()))
@@ -262,7 +251,7 @@ impl Gpu {
 
     /// The whole compose stage: warp, statistics, weights (host), blend.
     pub fn compose(
-        &mut self,
+        &self,
         thermal: &Gray8,
         rgb: &Rgb8,
         h_inv: &[f32; 9],
@@ -280,31 +269,27 @@ impl Gpu {
         check_size(&self.ctx, thermal.width, thermal.height, 1)?;
         check_size(&self.ctx, w, h, 3)?;
         let n = w * h;
-        let Gpu { ctx, res, .. } = self;
+        let ctx = &self.ctx;
         let p = compose_params(h_inv, (thermal.width, thermal.height), (w, h));
-        let sb = upload(ctx, &mut res.pool, &thermal.data);
-        let rb = upload(ctx, &mut res.pool, &padded_rgb(rgb));
-        let lb = upload(ctx, &mut res.pool, bytemuck::cast_slice(&lut_luma(lut)));
-        let wb = scratch(ctx, &mut res.pool, 4 * words8(n));
-        let mb = scratch(ctx, &mut res.pool, 4 * words8(n));
+        let sb = upload(self, &thermal.data);
+        let rb = upload_rgb(self, rgb);
+        let lb = upload(self, bytemuck::cast_slice(&lut_luma(lut)));
+        let wb = scratch(self, 4 * words8(n));
+        let mb = scratch(self, 4 * words8(n));
         let g = stats_groups(n);
         let parts = (g.0 * g.1) as usize * 5;
-        let pb = scratch(ctx, &mut res.pool, 4 * parts);
+        let pb = scratch(self, 4 * parts);
         let mut b = Batch::new(ctx);
         b.pass("warp");
         rec_warp(&mut b, ctx, &p, &sb, &wb, &mb);
         b.pass("stats");
         rec_stats(&mut b, ctx, &p, &wb, &mb, &rb, &lb, &pb);
         b.read(&pb, 0, 4 * parts as u64);
-        let (r, mut timings) = b.submit(res)?;
+        let (r, mut timings) = b.submit(self)?;
         let stats = sum_partials(&r[0]).stats();
         let bp = weights(&stats)?;
-        let tb = upload(
-            ctx,
-            &mut res.pool,
-            bytemuck::cast_slice(&blend_terms(lut, &bp)),
-        );
-        let ob = scratch(ctx, &mut res.pool, 12 * words8(n));
+        let tb = upload(self, bytemuck::cast_slice(&blend_terms(lut, &bp)));
+        let ob = scratch(self, 12 * words8(n));
         let p2 = ComposeParams {
             gamma: bp.gamma,
             ..p
@@ -318,7 +303,7 @@ impl Gpu {
             groups_1d(words8(n), 256),
         );
         b.read(&ob, 0, 3 * n as u64);
-        let (r2, t2) = b.submit(res)?;
+        let (r2, t2) = b.submit(self)?;
         timings.extend(t2);
         let image = Rgb8::from_vec(w, h, r2[0].clone());
         self.release([sb, rb, lb, wb, mb, pb, tb, ob]);

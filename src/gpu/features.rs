@@ -7,8 +7,12 @@
 //! Host: selection with `features::select` (budgets, grid, the total order).
 //! Submission 2 (description): per level, orientation bins then descriptors of the chosen points;
 //! read back bins and descriptors only.
-use super::batch::Batch;
-use super::plan::{packed_tables, plan, Reduce};
+//!
+//! The three phases (submit detection; wait, select, submit description; wait, assemble) are
+//! separate steps so that [`detect_and_describe_many`] can keep several frames in flight from
+//! one thread: the GPU works on one frame while the host selects or assembles another.
+use super::batch::{Batch, InFlight};
+use super::plan::{packed_tables, plan, PyramidPlan, Reduce};
 use super::stages::{
     check_size, decode_candidates, decode_descriptors, rec_bilinear, rec_describe, rec_fast,
     rec_halve, rec_nms, rec_orient, rec_smooth, scratch, upload, words16, words8,
@@ -32,7 +36,101 @@ fn has_interior(w: usize, h: usize) -> bool {
     w > 2 * BORDER && h > 2 * BORDER
 }
 
-pub fn detect_and_describe(g: &mut Gpu, img: &Gray8, opts: &DetectorOptions) -> Result<Features> {
+/// `crate::features::detect_and_describe` on the GPU.
+pub fn detect_and_describe(g: &Gpu, img: &Gray8, opts: &DetectorOptions) -> Result<Features> {
+    match start(g, img, opts)? {
+        Started::Done(f) => Ok(f),
+        Started::Detecting(d) => d.select_and_describe()?.finish(),
+    }
+}
+
+/// Frames kept in flight by [`detect_and_describe_many`]: frame k's detection is submitted while
+/// frame k−1 is selected and described and frame k−2 is assembled.
+const DEPTH: usize = 3;
+
+/// [`detect_and_describe`] of each image, software-pipelined from the calling thread: at most
+/// [`DEPTH`] frames are in flight at once, each in a different phase, so the GPU queue always
+/// holds the next frame's work while the host does the previous one's selection. Results are
+/// those of one call per image, in order (each frame's buffers are its own).
+pub fn detect_and_describe_many(
+    g: &Gpu,
+    imgs: &[&Gray8],
+    opts: &DetectorOptions,
+) -> Vec<Result<Features>> {
+    let n = imgs.len();
+    let mut out: Vec<Option<Result<Features>>> = (0..n).map(|_| None).collect();
+    let mut detecting: Vec<Option<Box<Detecting>>> = (0..n).map(|_| None).collect();
+    let mut describing: Vec<Option<Describing>> = (0..n).map(|_| None).collect();
+    for k in 0..n + DEPTH - 1 {
+        if k < n {
+            match start(g, imgs[k], opts) {
+                Ok(Started::Done(f)) => out[k] = Some(Ok(f)),
+                Ok(Started::Detecting(d)) => detecting[k] = Some(d),
+                Err(e) => out[k] = Some(Err(e)),
+            }
+        }
+        if let Some(j) = k.checked_sub(1).filter(|&j| j < n) {
+            if let Some(d) = detecting[j].take() {
+                match d.select_and_describe() {
+                    Ok(s) => describing[j] = Some(s),
+                    Err(e) => out[j] = Some(Err(e)),
+                }
+            }
+        }
+        if let Some(j) = k.checked_sub(2).filter(|&j| j < n) {
+            if let Some(s) = describing[j].take() {
+                out[j] = Some(s.finish());
+            }
+        }
+    }
+    out.into_iter()
+        .map(|r| r.unwrap_or_else(|| Err(Error::Processing("GPU frame was never run".into()))))
+        .collect()
+}
+
+enum Started<'g> {
+    /// Nothing to run on the device (no level has an interior).
+    Done(Features),
+    Detecting(Box<Detecting<'g>>),
+}
+
+/// A frame whose detection submission is in flight.
+struct Detecting<'g> {
+    g: &'g Gpu,
+    opts: DetectorOptions,
+    t0: std::time::Instant,
+    p: PyramidPlan,
+    active: Vec<usize>,
+    caps: Vec<usize>,
+    /// Every pooled buffer the frame holds; returned when it is assembled.
+    owned: Vec<wgpu::Buffer>,
+    level_bufs: Vec<wgpu::Buffer>,
+    score_bufs: Vec<Option<wgpu::Buffer>>,
+    smooth_bufs: Vec<Option<wgpu::Buffer>>,
+    counts_read: usize,
+    cand_reads: Vec<Option<usize>>,
+    flight: InFlight<'g>,
+}
+
+/// A frame whose description submission is in flight (or that has no key points).
+struct Describing<'g> {
+    g: &'g Gpu,
+    p: PyramidPlan,
+    owned: Vec<wgpu::Buffer>,
+    chosen: Vec<LevelCandidate>,
+    /// `order[j]` is the position in `chosen` of GPU item j (the GPU takes points by level).
+    order: Vec<usize>,
+    candidates: usize,
+    detect_ms: f64,
+    t1: std::time::Instant,
+    timings: Vec<(&'static str, f64)>,
+    reruns: usize,
+    /// None when no point was chosen.
+    flight: Option<(InFlight<'g>, usize, usize)>,
+}
+
+/// Phase 1: checks, plans and submits the detection of `img`.
+fn start<'g>(g: &'g Gpu, img: &Gray8, opts: &DetectorOptions) -> Result<Started<'g>> {
     let t0 = std::time::Instant::now();
     if img.data.len() != img.width * img.height {
         return Err(Error::InvalidInput(format!(
@@ -55,10 +153,10 @@ pub fn detect_and_describe(g: &mut Gpu, img: &Gray8, opts: &DetectorOptions) -> 
         .collect();
     if active.is_empty() {
         // No level has an interior: the reference finds no candidates either.
-        return Ok(Features {
+        return Ok(Started::Done(Features {
             detect_ms: t0.elapsed().as_secs_f64() * 1e3,
             ..Default::default()
-        });
+        }));
     }
     check_size(&g.ctx, img.width, img.height, 1)?;
     for l in &p.levels {
@@ -103,12 +201,10 @@ pub fn detect_and_describe(g: &mut Gpu, img: &Gray8, opts: &DetectorOptions) -> 
         })
         .collect();
 
-    let Gpu {
-        ctx, res, statics, ..
-    } = g;
+    let (ctx, statics) = (&g.ctx, &g.statics);
     let mut owned: Vec<wgpu::Buffer> = Vec::new();
-    let input = upload(ctx, &mut res.pool, &img.data);
-    let tab = upload(ctx, &mut res.pool, bytemuck::cast_slice(&tables));
+    let input = upload(g, &img.data);
+    let tab = upload(g, bytemuck::cast_slice(&tables));
     owned.push(tab.clone());
     let mut b = Batch::new(ctx);
     b.pass("pyramid");
@@ -122,7 +218,7 @@ pub fn detect_and_describe(g: &mut Gpu, img: &Gray8, opts: &DetectorOptions) -> 
             Reduce::Halve(w, h) => ((w, h), true),
             Reduce::Bilinear(w, h) => ((w, h), false),
         };
-        let dst = scratch(ctx, &mut res.pool, 4 * words8(d.0 * d.1));
+        let dst = scratch(g, 4 * words8(d.0 * d.1));
         if is_halve {
             rec_halve(&mut b, ctx, &statics.dummy, &src, cur, &dst, d);
         } else {
@@ -136,7 +232,7 @@ pub fn detect_and_describe(g: &mut Gpu, img: &Gray8, opts: &DetectorOptions) -> 
     let mut level_bufs = vec![src];
     for l in 1..n_levels {
         let (a, d) = (&p.levels[l - 1], &p.levels[l]);
-        let dst = scratch(ctx, &mut res.pool, 4 * words8(d.width * d.height));
+        let dst = scratch(g, 4 * words8(d.width * d.height));
         rec_bilinear(
             &mut b,
             ctx,
@@ -151,7 +247,7 @@ pub fn detect_and_describe(g: &mut Gpu, img: &Gray8, opts: &DetectorOptions) -> 
         owned.push(dst.clone());
         level_bufs.push(dst);
     }
-    let counts = scratch(ctx, &mut res.pool, 4 * n_levels);
+    let counts = scratch(g, 4 * n_levels);
     owned.push(counts.clone());
     b.clear(&counts);
     let mut score_bufs = vec![None; n_levels];
@@ -160,7 +256,7 @@ pub fn detect_and_describe(g: &mut Gpu, img: &Gray8, opts: &DetectorOptions) -> 
     b.pass("fast");
     for &l in &active {
         let lv = &p.levels[l];
-        let s = scratch(ctx, &mut res.pool, 4 * words16(lv.width * lv.height));
+        let s = scratch(g, 4 * words16(lv.width * lv.height));
         rec_fast(
             &mut b,
             ctx,
@@ -178,7 +274,7 @@ pub fn detect_and_describe(g: &mut Gpu, img: &Gray8, opts: &DetectorOptions) -> 
     b.pass("nms");
     for &l in &active {
         let lv = &p.levels[l];
-        let c = scratch(ctx, &mut res.pool, 8 * caps[l]);
+        let c = scratch(g, 8 * caps[l]);
         if let Some(s) = &score_bufs[l] {
             rec_nms(&mut b, ctx, s, lv.width, lv.height, &c, &counts, caps[l], l);
         }
@@ -188,8 +284,8 @@ pub fn detect_and_describe(g: &mut Gpu, img: &Gray8, opts: &DetectorOptions) -> 
     b.pass("smooth");
     for &l in &active {
         let lv = &p.levels[l];
-        let tmp = scratch(ctx, &mut res.pool, 4 * words16(lv.width * lv.height));
-        let out = scratch(ctx, &mut res.pool, 4 * words8(lv.width * lv.height));
+        let tmp = scratch(g, 4 * words16(lv.width * lv.height));
+        let out = scratch(g, 4 * words8(lv.width * lv.height));
         rec_smooth(&mut b, ctx, &level_bufs[l], &tmp, &out, lv.width, lv.height);
         owned.push(tmp);
         owned.push(out.clone());
@@ -202,169 +298,245 @@ pub fn detect_and_describe(g: &mut Gpu, img: &Gray8, opts: &DetectorOptions) -> 
             cand_reads[l] = Some(b.read(c, 0, 8 * caps[l] as u64));
         }
     }
-    let (r, t1) = b.submit(res)?;
-    let count: Vec<usize> = r[counts_read]
-        .chunks_exact(4)
-        .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as usize)
-        .collect();
-    let mut per_level: Vec<Vec<LevelCandidate>> = vec![Vec::new(); n_levels];
-    let mut overflow = Vec::new();
-    for &l in &active {
-        if count[l] > caps[l] {
-            overflow.push(l);
-        } else if let Some(i) = cand_reads[l] {
-            per_level[l] = tag(decode_candidates(&r[i], count[l]), l);
-        }
-    }
-    let mut timings = t1;
-    let reruns = overflow.len();
-    if !overflow.is_empty() {
-        // Overflow rule: re-run suppression of those levels with the exact count as capacity.
-        // The survivor set is a function of the score map, so the re-run must find that count.
-        let counts2 = scratch(ctx, &mut res.pool, 4 * n_levels);
-        let mut b = Batch::new(ctx);
-        b.clear(&counts2);
-        b.pass("nms");
-        let mut reads = Vec::new();
-        for &l in &overflow {
-            let lv = &p.levels[l];
-            let c = scratch(ctx, &mut res.pool, 8 * count[l]);
-            if let Some(s) = &score_bufs[l] {
-                rec_nms(
-                    &mut b, ctx, s, lv.width, lv.height, &c, &counts2, count[l], l,
-                );
-            }
-            reads.push((l, b.read(&c, 0, 8 * count[l] as u64)));
-            owned.push(c);
-        }
-        let cr = b.read(&counts2, 0, 4 * n_levels as u64);
-        owned.push(counts2);
-        let (r2, t2) = b.submit(res)?;
-        for (l, i) in reads {
-            let n2 = u32::from_le_bytes([
-                r2[cr][4 * l],
-                r2[cr][4 * l + 1],
-                r2[cr][4 * l + 2],
-                r2[cr][4 * l + 3],
-            ]) as usize;
-            if n2 != count[l] {
-                return Err(Error::Processing(format!(
-                    "GPU suppression is not deterministic: level {l} gave {} then {n2} survivors",
-                    count[l]
-                )));
-            }
-            per_level[l] = tag(decode_candidates(&r2[i], n2), l);
-        }
-        timings.extend(t2);
-    }
+    let flight = b.start(g)?;
+    Ok(Started::Detecting(Box::new(Detecting {
+        g,
+        opts: opts.clone(),
+        t0,
+        p,
+        active,
+        caps,
+        owned,
+        level_bufs,
+        score_bufs,
+        smooth_bufs,
+        counts_read,
+        cand_reads,
+        flight,
+    })))
+}
 
-    let candidates = per_level.iter().map(|c| c.len()).sum();
-    let scales: Vec<f64> = p.levels.iter().map(|l| l.scale).collect();
-    let budgets = level_budgets(opts.max_keypoints, &scales);
-    let mut chosen: Vec<LevelCandidate> = per_level
-        .into_iter()
-        .zip(&p.levels)
-        .zip(&budgets)
-        .flat_map(|((c, lv), &bud)| select_level(c, lv.width, lv.height, bud))
-        .collect();
-    chosen.sort_unstable_by_key(order_key);
-    let detect_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let t1 = std::time::Instant::now();
+impl<'g> Detecting<'g> {
+    /// Phase 2: waits for detection, applies the overflow rule, selects on the host and submits
+    /// the description of the chosen points.
+    fn select_and_describe(self: Box<Self>) -> Result<Describing<'g>> {
+        let Detecting {
+            g,
+            opts,
+            t0,
+            p,
+            active,
+            caps,
+            mut owned,
+            level_bufs,
+            score_bufs,
+            smooth_bufs,
+            counts_read,
+            cand_reads,
+            flight,
+        } = *self;
+        let ctx = &g.ctx;
+        let n_levels = p.levels.len();
+        let (r, t1) = flight.wait()?;
+        let count: Vec<usize> = r[counts_read]
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as usize)
+            .collect();
+        let mut per_level: Vec<Vec<LevelCandidate>> = vec![Vec::new(); n_levels];
+        let mut overflow = Vec::new();
+        for &l in &active {
+            if count[l] > caps[l] {
+                overflow.push(l);
+            } else if let Some(i) = cand_reads[l] {
+                per_level[l] = tag(decode_candidates(&r[i], count[l]), l);
+            }
+        }
+        let mut timings = t1;
+        let reruns = overflow.len();
+        if !overflow.is_empty() {
+            // Overflow rule: re-run suppression of those levels with the exact count as
+            // capacity. The survivor set is a function of the score map, so the re-run must find
+            // that count.
+            let counts2 = scratch(g, 4 * n_levels);
+            let mut b = Batch::new(ctx);
+            b.clear(&counts2);
+            b.pass("nms");
+            let mut reads = Vec::new();
+            for &l in &overflow {
+                let lv = &p.levels[l];
+                let c = scratch(g, 8 * count[l]);
+                if let Some(s) = &score_bufs[l] {
+                    rec_nms(
+                        &mut b, ctx, s, lv.width, lv.height, &c, &counts2, count[l], l,
+                    );
+                }
+                reads.push((l, b.read(&c, 0, 8 * count[l] as u64)));
+                owned.push(c);
+            }
+            let cr = b.read(&counts2, 0, 4 * n_levels as u64);
+            owned.push(counts2);
+            let (r2, t2) = b.submit(g)?;
+            for (l, i) in reads {
+                let n2 = u32::from_le_bytes([
+                    r2[cr][4 * l],
+                    r2[cr][4 * l + 1],
+                    r2[cr][4 * l + 2],
+                    r2[cr][4 * l + 3],
+                ]) as usize;
+                if n2 != count[l] {
+                    return Err(Error::Processing(format!(
+                        "GPU suppression is not deterministic: level {l} gave {} then {n2} survivors",
+                        count[l]
+                    )));
+                }
+                per_level[l] = tag(decode_candidates(&r2[i], n2), l);
+            }
+            timings.extend(t2);
+        }
 
-    let n = chosen.len();
-    let mut keypoints = Vec::with_capacity(n);
-    let mut descriptors = Vec::with_capacity(n);
-    if n > 0 {
-        // The GPU processes the points grouped by level (one dispatch per level); `order[j]` is
-        // the position in `chosen` of GPU item j.
+        let candidates = per_level.iter().map(|c| c.len()).sum();
+        let scales: Vec<f64> = p.levels.iter().map(|l| l.scale).collect();
+        let budgets = level_budgets(opts.max_keypoints, &scales);
+        let mut chosen: Vec<LevelCandidate> = per_level
+            .into_iter()
+            .zip(&p.levels)
+            .zip(&budgets)
+            .flat_map(|((c, lv), &bud)| select_level(c, lv.width, lv.height, bud))
+            .collect();
+        chosen.sort_unstable_by_key(order_key);
+        let detect_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let t1 = std::time::Instant::now();
+
+        let n = chosen.len();
         let mut order: Vec<usize> = (0..n).collect();
         order.sort_by_key(|&i| chosen[i].level);
-        let packed: Vec<u32> = order
-            .iter()
-            .map(|&i| chosen[i].c.x as u32 | (chosen[i].c.y as u32) << 16)
-            .collect();
-        let kps = upload(ctx, &mut res.pool, bytemuck::cast_slice(&packed));
-        let bins = scratch(ctx, &mut res.pool, 4 * n);
-        let desc = scratch(ctx, &mut res.pool, 32 * n);
-        let mut ranges = Vec::new();
-        let mut j = 0;
-        while j < n {
-            let l = chosen[order[j]].level as usize;
-            let first = j;
-            while j < n && chosen[order[j]].level as usize == l {
-                j += 1;
+        let mut flight = None;
+        if n > 0 {
+            let packed: Vec<u32> = order
+                .iter()
+                .map(|&i| chosen[i].c.x as u32 | (chosen[i].c.y as u32) << 16)
+                .collect();
+            let kps = upload(g, bytemuck::cast_slice(&packed));
+            let bins = scratch(g, 4 * n);
+            let desc = scratch(g, 32 * n);
+            let mut ranges = Vec::new();
+            let mut j = 0;
+            while j < n {
+                let l = chosen[order[j]].level as usize;
+                let first = j;
+                while j < n && chosen[order[j]].level as usize == l {
+                    j += 1;
+                }
+                ranges.push((l, first, j - first));
             }
-            ranges.push((l, first, j - first));
-        }
-        let mut b = Batch::new(ctx);
-        b.pass("orient");
-        for &(l, first, count) in &ranges {
-            rec_orient(
-                &mut b,
-                ctx,
-                &level_bufs[l],
-                p.levels[l].width,
-                &kps,
-                &statics.orient_tables,
-                &bins,
-                first,
-                count,
-            );
-        }
-        b.pass("describe");
-        for &(l, first, count) in &ranges {
-            if let Some(sm) = &smooth_bufs[l] {
-                rec_describe(
+            let mut b = Batch::new(ctx);
+            b.pass("orient");
+            for &(l, first, count) in &ranges {
+                rec_orient(
                     &mut b,
                     ctx,
-                    sm,
+                    &level_bufs[l],
                     p.levels[l].width,
                     &kps,
+                    &g.statics.orient_tables,
                     &bins,
-                    &statics.pattern,
-                    &desc,
                     first,
                     count,
                 );
             }
+            b.pass("describe");
+            for &(l, first, count) in &ranges {
+                if let Some(sm) = &smooth_bufs[l] {
+                    rec_describe(
+                        &mut b,
+                        ctx,
+                        sm,
+                        p.levels[l].width,
+                        &kps,
+                        &bins,
+                        &g.statics.pattern,
+                        &desc,
+                        first,
+                        count,
+                    );
+                }
+            }
+            let rb = b.read(&bins, 0, 4 * n as u64);
+            let rd = b.read(&desc, 0, 32 * n as u64);
+            owned.extend([kps, bins, desc]);
+            flight = Some((b.start(g)?, rb, rd));
         }
-        let rb = b.read(&bins, 0, 4 * n as u64);
-        let rd = b.read(&desc, 0, 32 * n as u64);
-        owned.extend([kps, bins, desc]);
-        let (r3, t3) = b.submit(res)?;
-        timings.extend(t3);
-        let gbins: Vec<u8> = r3[rb].chunks_exact(4).map(|c| c[0]).collect();
-        let gdesc = decode_descriptors(&r3[rd], n);
-        let mut slot = vec![0usize; n];
-        for (j, &i) in order.iter().enumerate() {
-            slot[i] = j;
-        }
-        for (k, &j) in chosen.iter().zip(&slot) {
-            let lv = &p.levels[k.level as usize];
-            let (ox, oy) = lv.map.to_original(k.c.x as f64, k.c.y as f64);
-            keypoints.push(Keypoint {
-                x: ox,
-                y: oy,
-                level: k.level,
-                lx: k.c.x,
-                ly: k.c.y,
-                score: k.c.score,
-                bin: gbins[j],
-                scale: lv.scale,
-            });
-            descriptors.push(gdesc[j]);
-        }
+        Ok(Describing {
+            g,
+            p,
+            owned,
+            chosen,
+            order,
+            candidates,
+            detect_ms,
+            t1,
+            timings,
+            reruns,
+            flight,
+        })
     }
-    g.release(owned);
-    g.add_timings(&timings);
-    g.overflow_reruns += reruns;
-    Ok(Features {
-        keypoints,
-        descriptors,
-        candidates,
-        detect_ms,
-        describe_ms: t1.elapsed().as_secs_f64() * 1e3,
-    })
+}
+
+impl Describing<'_> {
+    /// Phase 3: waits for description and writes the key points back in the total order.
+    fn finish(self) -> Result<Features> {
+        let Describing {
+            g,
+            p,
+            owned,
+            chosen,
+            order,
+            candidates,
+            detect_ms,
+            t1,
+            mut timings,
+            reruns,
+            flight,
+        } = self;
+        let n = chosen.len();
+        let mut keypoints = Vec::with_capacity(n);
+        let mut descriptors = Vec::with_capacity(n);
+        if let Some((flight, rb, rd)) = flight {
+            let (r3, t3) = flight.wait()?;
+            timings.extend(t3);
+            let gbins: Vec<u8> = r3[rb].chunks_exact(4).map(|c| c[0]).collect();
+            let gdesc = decode_descriptors(&r3[rd], n);
+            let mut slot = vec![0usize; n];
+            for (j, &i) in order.iter().enumerate() {
+                slot[i] = j;
+            }
+            for (k, &j) in chosen.iter().zip(&slot) {
+                let lv = &p.levels[k.level as usize];
+                let (ox, oy) = lv.map.to_original(k.c.x as f64, k.c.y as f64);
+                keypoints.push(Keypoint {
+                    x: ox,
+                    y: oy,
+                    level: k.level,
+                    lx: k.c.x,
+                    ly: k.c.y,
+                    score: k.c.score,
+                    bin: gbins[j],
+                    scale: lv.scale,
+                });
+                descriptors.push(gdesc[j]);
+            }
+        }
+        g.release(owned);
+        g.add_timings(&timings);
+        g.count_overflow_reruns(reruns);
+        Ok(Features {
+            keypoints,
+            descriptors,
+            candidates,
+            detect_ms,
+            describe_ms: t1.elapsed().as_secs_f64() * 1e3,
+        })
+    }
 }
 
 fn tag(c: Vec<crate::cpu::nms::Candidate>, level: usize) -> Vec<LevelCandidate> {

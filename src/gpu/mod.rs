@@ -5,7 +5,9 @@
 //! The device, pipelines and bind-group layouts are created once in [`GpuBackend::new`]; work
 //! buffers come from a pool keyed by size and are reused across frames. A `features` call is two
 //! submissions (detection, then orientation + description), reading back only the compacted
-//! candidates, the orientation bins and the descriptors.
+//! candidates, the orientation bins and the descriptors. Calls from several threads run at once:
+//! each waits for its own submissions only, so one pair's upload, kernels and read-back overlap
+//! another's.
 
 pub mod batch;
 pub mod compose;
@@ -25,7 +27,10 @@ use crate::image::{Gray8, Rgb8};
 use crate::{Error, Result};
 use batch::Resources;
 use context::{AdapterPolicy, Context};
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
+use std::thread::ThreadId;
 
 pub use context::describe_adapter;
 
@@ -42,18 +47,27 @@ pub(crate) struct Statics {
     pub dummy: wgpu::Buffer,
 }
 
-/// Mutable per-device state behind the backend's lock.
+/// The device and everything submissions share. Every method takes `&self`: the device and queue
+/// are internally synchronised, and the shared free lists ([`Resources`]) and timing accounts are
+/// locked only to take or return an item, so callers on different threads record, submit and
+/// wait for their own submissions at the same time (docs/GPU.md, Submissions).
 pub struct Gpu {
     pub ctx: Context,
     pub res: Resources,
     pub(crate) statics: Statics,
-    /// GPU milliseconds per stage since the last [`Gpu::take_timings`].
-    timings: Vec<(String, f64)>,
+    /// GPU milliseconds per stage, per calling thread, since that thread's last
+    /// [`Gpu::take_timings`]: a batch worker gets its own pair's device time, not its
+    /// neighbours'.
+    timings: Mutex<HashMap<ThreadId, Vec<(String, f64)>>>,
     /// Candidate-buffer capacity per level before the overflow rule; None = the default rule.
     pub initial_capacity: Option<usize>,
     /// How many levels needed the overflow re-run (tests watch it).
-    pub overflow_reruns: usize,
+    overflow_reruns: AtomicUsize,
 }
+
+/// Threads whose timings are kept at once; beyond it, accounts of other threads (most likely
+/// ended ones that never collected them) are dropped, so thread churn cannot grow the map.
+const MAX_TIMING_THREADS: usize = 256;
 
 impl Gpu {
     pub fn new(adapter: wgpu::Adapter) -> Result<Gpu> {
@@ -91,31 +105,51 @@ impl Gpu {
             ctx,
             res: Resources::default(),
             statics,
-            timings: Vec::new(),
+            timings: Mutex::new(HashMap::new()),
             initial_capacity: None,
-            overflow_reruns: 0,
+            overflow_reruns: AtomicUsize::new(0),
         })
     }
 
-    pub(crate) fn release(&mut self, bufs: impl IntoIterator<Item = wgpu::Buffer>) {
+    pub(crate) fn release(&self, bufs: impl IntoIterator<Item = wgpu::Buffer>) {
         for b in bufs {
-            self.res.pool.put(b);
+            self.res.put(b);
         }
     }
 
-    pub(crate) fn add_timings(&mut self, t: &[(&'static str, f64)]) {
+    pub(crate) fn add_timings(&self, t: &[(&'static str, f64)]) {
+        if t.is_empty() {
+            return;
+        }
+        let me = std::thread::current().id();
+        let mut all = self.timings.lock().unwrap_or_else(|e| e.into_inner());
+        if all.len() >= MAX_TIMING_THREADS && !all.contains_key(&me) {
+            all.clear();
+        }
+        let mine = all.entry(me).or_default();
         for (label, ms) in t {
-            match self.timings.iter_mut().find(|(l, _)| l == label) {
+            match mine.iter_mut().find(|(l, _)| l == label) {
                 Some((_, v)) => *v += ms,
-                None => self.timings.push((label.to_string(), *ms)),
+                None => mine.push((label.to_string(), *ms)),
             }
         }
     }
 
-    /// GPU time per stage (from timestamp queries) accumulated since the last call; empty when
-    /// the adapter has no timestamp queries.
-    pub fn take_timings(&mut self) -> Vec<(String, f64)> {
-        std::mem::take(&mut self.timings)
+    /// GPU time per stage (from timestamp queries) of the work this thread submitted since its
+    /// last call; empty when the adapter has no timestamp queries.
+    pub fn take_timings(&self) -> Vec<(String, f64)> {
+        let me = std::thread::current().id();
+        let mut all = self.timings.lock().unwrap_or_else(|e| e.into_inner());
+        all.remove(&me).unwrap_or_default()
+    }
+
+    pub(crate) fn count_overflow_reruns(&self, n: usize) {
+        self.overflow_reruns.fetch_add(n, Ordering::Relaxed);
+    }
+
+    /// Levels that needed the compaction overflow re-run since the backend was opened.
+    pub fn overflow_reruns(&self) -> usize {
+        self.overflow_reruns.load(Ordering::Relaxed)
     }
 
     /// Whether a run's GPU errors escaped every error scope (then results are not trusted).
@@ -134,9 +168,18 @@ impl Gpu {
     }
 }
 
-/// The wgpu backend.
+/// A copy of `e` for each image of a failed many-image call, keeping its exit-code class.
+fn same_kind(e: &Error) -> Error {
+    match e {
+        Error::InvalidInput(m) => Error::InvalidInput(m.clone()),
+        Error::Processing(m) => Error::Processing(m.clone()),
+        other => Error::Processing(other.to_string()),
+    }
+}
+
+/// The wgpu backend. Shared by reference between threads; concurrent calls overlap on the GPU.
 pub struct GpuBackend {
-    gpu: Mutex<Gpu>,
+    gpu: Gpu,
     adapter: String,
 }
 
@@ -155,26 +198,37 @@ impl GpuBackend {
     pub fn with_adapter(adapter: wgpu::Adapter) -> Result<GpuBackend> {
         let name = describe_adapter(&adapter.get_info());
         Ok(GpuBackend {
-            gpu: Mutex::new(Gpu::new(adapter)?),
+            gpu: Gpu::new(adapter)?,
             adapter: name,
         })
     }
 
-    /// Runs `f` with the device state locked.
-    pub fn with<T>(&self, f: impl FnOnce(&mut Gpu) -> Result<T>) -> Result<T> {
-        let mut g = self.gpu.lock().map_err(|_| {
-            Error::Processing("GPU backend state poisoned by an earlier panic".into())
-        })?;
-        let r = f(&mut g);
-        let u = g.check_uncaptured();
+    /// Runs `f` on the device state inside this thread's own error scopes, so a GPU error of
+    /// this call (an allocation outside a submission included) fails this call and no other.
+    pub fn with<T>(&self, f: impl FnOnce(&Gpu) -> Result<T>) -> Result<T> {
+        let dev = &self.gpu.ctx.device;
+        let oom = dev.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation = dev.push_error_scope(wgpu::ErrorFilter::Validation);
+        let r = f(&self.gpu);
+        let verr = pollster::block_on(validation.pop());
+        let merr = pollster::block_on(oom.pop());
+        let u = self.gpu.check_uncaptured();
         let r = r?;
+        if let Some(e) = verr.or(merr) {
+            return Err(Error::Processing(format!("GPU error: {e}")));
+        }
         u?;
         Ok(r)
     }
 
+    /// The device state for settings such as [`Gpu::initial_capacity`].
+    pub fn gpu_mut(&mut self) -> &mut Gpu {
+        &mut self.gpu
+    }
+
     /// Whether the device writes timestamps (GPU stage timings are available).
     pub fn has_timestamps(&self) -> bool {
-        self.gpu.lock().map(|g| g.ctx.timestamps).unwrap_or(false)
+        self.gpu.ctx.timestamps
     }
 }
 
@@ -187,8 +241,20 @@ impl Backend for GpuBackend {
         self.adapter.clone()
     }
 
+    fn gray(&self, rgb: &Rgb8) -> Result<Gray8> {
+        self.with(|g| g.gray(rgb))
+    }
+
     fn features(&self, img: &Gray8, opts: &DetectorOptions) -> Result<Features> {
         self.with(|g| features::detect_and_describe(g, img, opts))
+    }
+
+    fn features_many(&self, imgs: &[&Gray8], opts: &DetectorOptions) -> Vec<Result<Features>> {
+        match self.with(|g| Ok(features::detect_and_describe_many(g, imgs, opts))) {
+            Ok(v) => v,
+            // An error outside every submission (e.g. an allocation) fails the whole call.
+            Err(e) => imgs.iter().map(|_| Err(same_kind(&e))).collect(),
+        }
     }
 
     fn compose(
@@ -203,9 +269,6 @@ impl Backend for GpuBackend {
     }
 
     fn stage_timings(&self) -> Vec<(String, f64)> {
-        self.gpu
-            .lock()
-            .map(|mut g| g.take_timings())
-            .unwrap_or_default()
+        self.gpu.take_timings()
     }
 }

@@ -3,7 +3,6 @@
 use super::batch::{groups_1d, Batch};
 use super::context::Context;
 use super::params::{GpuCandidate, ImageParams};
-use super::pool::BufferPool;
 use super::{Gpu, WORK};
 use crate::cpu::describe::Descriptor;
 use crate::cpu::fast::CircleRule;
@@ -22,24 +21,37 @@ pub fn words16(n: usize) -> usize {
     n.div_ceil(2)
 }
 
-/// A pooled work buffer holding `bytes`, zero-padded to a whole word.
-pub fn upload(ctx: &Context, pool: &mut BufferPool, bytes: &[u8]) -> wgpu::Buffer {
-    let buf = pool.get(&ctx.device, bytes.len() as u64, WORK);
+/// A pooled work buffer holding `bytes`, zero-padded to a whole word, checked out to the caller.
+pub fn upload(g: &Gpu, bytes: &[u8]) -> wgpu::Buffer {
+    upload_padded(g, bytes, bytes.len().next_multiple_of(4))
+}
+
+/// A pooled work buffer holding `bytes` then zeros up to `len` bytes (a multiple of 4). The
+/// frame is written straight from the caller's slice: only the last partial word is copied.
+pub fn upload_padded(g: &Gpu, bytes: &[u8], len: usize) -> wgpu::Buffer {
+    let ctx = &g.ctx;
+    let len = len.max(bytes.len()).next_multiple_of(4);
+    let buf = g.res.get(&ctx.device, len as u64, WORK);
     let whole = bytes.len() / 4 * 4;
     if whole > 0 {
         ctx.queue.write_buffer(&buf, 0, &bytes[..whole]);
     }
-    if whole < bytes.len() {
-        let mut tail = [0u8; 4];
+    if whole < len {
+        let mut tail = vec![0u8; len - whole];
         tail[..bytes.len() - whole].copy_from_slice(&bytes[whole..]);
         ctx.queue.write_buffer(&buf, whole as u64, &tail);
     }
     buf
 }
 
+/// An RGB frame as the kernels read it: whole 12-byte groups (4 pixels), zero-padded.
+pub fn upload_rgb(g: &Gpu, rgb: &Rgb8) -> wgpu::Buffer {
+    upload_padded(g, &rgb.data, 12 * words8(rgb.width * rgb.height))
+}
+
 /// A pooled work buffer of at least `bytes` bytes (at least one word); contents unspecified.
-pub fn scratch(ctx: &Context, pool: &mut BufferPool, bytes: usize) -> wgpu::Buffer {
-    pool.get(&ctx.device, bytes.max(4) as u64, WORK)
+pub fn scratch(g: &Gpu, bytes: usize) -> wgpu::Buffer {
+    g.res.get(&g.ctx.device, bytes.max(4) as u64, WORK)
 }
 
 /// Rejects sizes whose buffers or coordinates the kernels cannot address.
@@ -318,7 +330,7 @@ fn check_disk(img: &Gray8, x: usize, y: usize) -> Result<()> {
 /// Standalone stages, one submission each; the same results as the functions of `crate::cpu`.
 impl Gpu {
     /// `cpu::gray::gray_of`.
-    pub fn gray(&mut self, rgb: &Rgb8) -> Result<Gray8> {
+    pub fn gray(&self, rgb: &Rgb8) -> Result<Gray8> {
         let (w, h) = (rgb.width, rgb.height);
         if rgb.data.len() != 3 * w * h {
             return Err(Error::InvalidInput(format!(
@@ -330,35 +342,30 @@ impl Gpu {
             return Ok(Gray8::new(w, h));
         }
         check_size(&self.ctx, w, h, 3)?;
-        let Gpu { ctx, res, .. } = self;
-        // The kernel reads whole 12-byte groups: pad the input to a multiple of 4 pixels.
-        let mut data = rgb.data.clone();
-        data.resize(12 * words8(w * h), 0);
-        let src = upload(ctx, &mut res.pool, &data);
-        let out = scratch(ctx, &mut res.pool, 4 * words8(w * h));
+        let ctx = &self.ctx;
+        let src = upload_rgb(self, rgb);
+        let out = scratch(self, 4 * words8(w * h));
         let mut b = Batch::new(ctx);
         b.pass("gray");
         rec_gray(&mut b, ctx, &src, &out, w, h);
         b.read(&out, 0, (w * h) as u64);
-        let (r, t) = b.submit(res)?;
+        let (r, t) = b.submit(self)?;
         self.release([src, out]);
         self.add_timings(&t);
         Ok(to_gray(w, h, &r[0]))
     }
 
     /// `cpu::resize::halve`.
-    pub fn halve(&mut self, img: &Gray8) -> Result<Gray8> {
+    pub fn halve(&self, img: &Gray8) -> Result<Gray8> {
         check_plane(img)?;
         let (dw, dh) = (img.width / 2, img.height / 2);
         if dw * dh == 0 {
             return Ok(Gray8::new(dw, dh));
         }
         check_size(&self.ctx, img.width, img.height, 1)?;
-        let Gpu {
-            ctx, res, statics, ..
-        } = self;
-        let src = upload(ctx, &mut res.pool, &img.data);
-        let out = scratch(ctx, &mut res.pool, 4 * words8(dw * dh));
+        let (ctx, statics) = (&self.ctx, &self.statics);
+        let src = upload(self, &img.data);
+        let out = scratch(self, 4 * words8(dw * dh));
         let mut b = Batch::new(ctx);
         b.pass("pyramid");
         rec_halve(
@@ -371,14 +378,14 @@ impl Gpu {
             (dw, dh),
         );
         b.read(&out, 0, (dw * dh) as u64);
-        let (r, t) = b.submit(res)?;
+        let (r, t) = b.submit(self)?;
         self.release([src, out]);
         self.add_timings(&t);
         Ok(to_gray(dw, dh, &r[0]))
     }
 
     /// `cpu::resize::resize_bilinear`.
-    pub fn resize(&mut self, img: &Gray8, dw: usize, dh: usize) -> Result<Gray8> {
+    pub fn resize(&self, img: &Gray8, dw: usize, dh: usize) -> Result<Gray8> {
         check_plane(img)?;
         if dw * dh == 0 {
             return Ok(Gray8::new(dw, dh));
@@ -389,11 +396,11 @@ impl Gpu {
         check_size(&self.ctx, img.width, img.height, 1)?;
         check_size(&self.ctx, dw, dh, 1)?;
         let (tx, ty) = super::plan::packed_tables((img.width, img.height), (dw, dh));
-        let Gpu { ctx, res, .. } = self;
+        let ctx = &self.ctx;
         let tables: Vec<u32> = tx.iter().chain(&ty).copied().collect();
-        let tab = upload(ctx, &mut res.pool, bytemuck::cast_slice(&tables));
-        let src = upload(ctx, &mut res.pool, &img.data);
-        let out = scratch(ctx, &mut res.pool, 4 * words8(dw * dh));
+        let tab = upload(self, bytemuck::cast_slice(&tables));
+        let src = upload(self, &img.data);
+        let out = scratch(self, 4 * words8(dw * dh));
         let mut b = Batch::new(ctx);
         b.pass("pyramid");
         rec_bilinear(
@@ -407,7 +414,7 @@ impl Gpu {
             (dw, dh),
         );
         b.read(&out, 0, (dw * dh) as u64);
-        let (r, t) = b.submit(res)?;
+        let (r, t) = b.submit(self)?;
         self.release([tab, src, out]);
         self.add_timings(&t);
         Ok(to_gray(dw, dh, &r[0]))
@@ -415,7 +422,7 @@ impl Gpu {
 
     /// `cpu::fast::score_map`.
     pub fn score_map(
-        &mut self,
+        &self,
         img: &Gray8,
         threshold: u8,
         rule: CircleRule,
@@ -427,14 +434,14 @@ impl Gpu {
             return Ok(Vec::new());
         }
         check_size(&self.ctx, w, h, 2)?;
-        let Gpu { ctx, res, .. } = self;
-        let src = upload(ctx, &mut res.pool, &img.data);
-        let out = scratch(ctx, &mut res.pool, 4 * words16(w * h));
+        let ctx = &self.ctx;
+        let src = upload(self, &img.data);
+        let out = scratch(self, 4 * words16(w * h));
         let mut b = Batch::new(ctx);
         b.pass("fast");
         rec_fast(&mut b, ctx, &src, w, h, &out, threshold, rule, border);
         b.read(&out, 0, 2 * (w * h) as u64);
-        let (r, t) = b.submit(res)?;
+        let (r, t) = b.submit(self)?;
         self.release([src, out]);
         self.add_timings(&t);
         Ok(to_u16(w * h, &r[0]))
@@ -443,7 +450,7 @@ impl Gpu {
     /// `cpu::nms::nms`, survivors in raster order. `capacity` below the survivor count exercises
     /// the overflow rule: the level is re-run with the exact count as its capacity.
     pub fn nms(
-        &mut self,
+        &self,
         scores: &[u16],
         w: usize,
         h: usize,
@@ -460,18 +467,18 @@ impl Gpu {
         }
         check_size(&self.ctx, w, h, 2)?;
         let mut capacity = capacity.max(1);
-        let src = upload(&self.ctx, &mut self.res.pool, bytemuck::cast_slice(scores));
+        let src = upload(self, bytemuck::cast_slice(scores));
         loop {
-            let Gpu { ctx, res, .. } = self;
-            let cands = scratch(ctx, &mut res.pool, 8 * capacity);
-            let counts = scratch(ctx, &mut res.pool, 4);
+            let ctx = &self.ctx;
+            let cands = scratch(self, 8 * capacity);
+            let counts = scratch(self, 4);
             let mut b = Batch::new(ctx);
             b.clear(&counts);
             b.pass("nms");
             rec_nms(&mut b, ctx, &src, w, h, &cands, &counts, capacity, 0);
             b.read(&counts, 0, 4);
             b.read(&cands, 0, 8 * capacity as u64);
-            let submitted = b.submit(res);
+            let submitted = b.submit(self);
             self.release([cands, counts]);
             let (r, t) = match submitted {
                 Ok(v) => v,
@@ -485,7 +492,7 @@ impl Gpu {
             if n > capacity {
                 // The counter is exact, so one re-run with that capacity holds every survivor.
                 capacity = n;
-                self.overflow_reruns += 1;
+                self.count_overflow_reruns(1);
                 continue;
             }
             self.release([src]);
@@ -494,29 +501,29 @@ impl Gpu {
     }
 
     /// `cpu::smooth::smooth`.
-    pub fn smooth(&mut self, img: &Gray8) -> Result<Gray8> {
+    pub fn smooth(&self, img: &Gray8) -> Result<Gray8> {
         check_plane(img)?;
         let (w, h) = (img.width, img.height);
         if w * h == 0 {
             return Ok(Gray8::new(w, h));
         }
         check_size(&self.ctx, w, h, 2)?;
-        let Gpu { ctx, res, .. } = self;
-        let src = upload(ctx, &mut res.pool, &img.data);
-        let tmp = scratch(ctx, &mut res.pool, 4 * words16(w * h));
-        let out = scratch(ctx, &mut res.pool, 4 * words8(w * h));
+        let ctx = &self.ctx;
+        let src = upload(self, &img.data);
+        let tmp = scratch(self, 4 * words16(w * h));
+        let out = scratch(self, 4 * words8(w * h));
         let mut b = Batch::new(ctx);
         b.pass("smooth");
         rec_smooth(&mut b, ctx, &src, &tmp, &out, w, h);
         b.read(&out, 0, (w * h) as u64);
-        let (r, t) = b.submit(res)?;
+        let (r, t) = b.submit(self)?;
         self.release([src, tmp, out]);
         self.add_timings(&t);
         Ok(to_gray(w, h, &r[0]))
     }
 
     /// `cpu::orient::{moments, orientation_bin}` for each point (the disk must fit).
-    pub fn orientation_bins(&mut self, img: &Gray8, points: &[(u16, u16)]) -> Result<Vec<u8>> {
+    pub fn orientation_bins(&self, img: &Gray8, points: &[(u16, u16)]) -> Result<Vec<u8>> {
         check_plane(img)?;
         for &(x, y) in points {
             check_disk(img, x as usize, y as usize)?;
@@ -529,12 +536,10 @@ impl Gpu {
             .iter()
             .map(|&(x, y)| x as u32 | (y as u32) << 16)
             .collect();
-        let Gpu {
-            ctx, res, statics, ..
-        } = self;
-        let src = upload(ctx, &mut res.pool, &img.data);
-        let kps = upload(ctx, &mut res.pool, bytemuck::cast_slice(&packed));
-        let bins = scratch(ctx, &mut res.pool, 4 * points.len());
+        let (ctx, statics) = (&self.ctx, &self.statics);
+        let src = upload(self, &img.data);
+        let kps = upload(self, bytemuck::cast_slice(&packed));
+        let bins = scratch(self, 4 * points.len());
         let mut b = Batch::new(ctx);
         b.pass("orient");
         rec_orient(
@@ -549,18 +554,14 @@ impl Gpu {
             points.len(),
         );
         b.read(&bins, 0, 4 * points.len() as u64);
-        let (r, t) = b.submit(res)?;
+        let (r, t) = b.submit(self)?;
         self.release([src, kps, bins]);
         self.add_timings(&t);
         Ok(r[0].chunks_exact(4).map(|c| c[0]).collect())
     }
 
     /// `cpu::describe::describe` with the standard pattern's table for each point's bin.
-    pub fn describe(
-        &mut self,
-        smoothed: &Gray8,
-        points: &[(u16, u16, u8)],
-    ) -> Result<Vec<Descriptor>> {
+    pub fn describe(&self, smoothed: &Gray8, points: &[(u16, u16, u8)]) -> Result<Vec<Descriptor>> {
         check_plane(smoothed)?;
         for &(x, y, bin) in points {
             check_disk(smoothed, x as usize, y as usize)?;
@@ -580,13 +581,11 @@ impl Gpu {
             .collect();
         let bins: Vec<u32> = points.iter().map(|&(_, _, b)| b as u32).collect();
         let n = points.len();
-        let Gpu {
-            ctx, res, statics, ..
-        } = self;
-        let src = upload(ctx, &mut res.pool, &smoothed.data);
-        let kps = upload(ctx, &mut res.pool, bytemuck::cast_slice(&packed));
-        let bbuf = upload(ctx, &mut res.pool, bytemuck::cast_slice(&bins));
-        let desc = scratch(ctx, &mut res.pool, 32 * n);
+        let (ctx, statics) = (&self.ctx, &self.statics);
+        let src = upload(self, &smoothed.data);
+        let kps = upload(self, bytemuck::cast_slice(&packed));
+        let bbuf = upload(self, bytemuck::cast_slice(&bins));
+        let desc = scratch(self, 32 * n);
         let mut b = Batch::new(ctx);
         b.pass("describe");
         rec_describe(
@@ -602,7 +601,7 @@ impl Gpu {
             n,
         );
         b.read(&desc, 0, 32 * n as u64);
-        let (r, t) = b.submit(res)?;
+        let (r, t) = b.submit(self)?;
         self.release([src, kps, bbuf, desc]);
         self.add_timings(&t);
         Ok(decode_descriptors(&r[0], n))
