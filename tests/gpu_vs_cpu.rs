@@ -981,6 +981,43 @@ fn concurrent_pairs_equal_sequential_and_the_pool_stays_bounded() {
 }
 
 #[test]
+fn a_submission_in_flight_does_not_block_other_callers() {
+    let g = gpu_or_skip!();
+    let img = blobs(400, 300, 9);
+    let opts = DetectorOptions::default();
+    let want = detect_and_describe(&img, &opts);
+    g.with(|gpu| {
+        // This thread's submission stays un-waited while another thread runs a whole call:
+        // nothing a submission holds is needed by anyone else's.
+        let buf = gpu.res.get(
+            &gpu.ctx.device,
+            64,
+            wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
+        );
+        let mut b = irfuse::gpu::batch::Batch::new(&gpu.ctx);
+        b.clear(&buf);
+        b.read(&buf, 0, 64);
+        let pending = b.start(gpu)?;
+        let other = std::thread::scope(|s| s.spawn(|| g.features(&img, &opts)).join());
+        let got = other
+            .expect("other caller panicked")
+            .expect("other caller's features");
+        assert_same_features(&got, &want, "while another submission is in flight");
+        assert!(
+            gpu.res.peak_in_flight() >= 2,
+            "the two callers' submissions never overlapped"
+        );
+        let (r, _) = pending.wait()?;
+        assert_eq!(r[0], vec![0u8; 64]);
+        gpu.res.put(buf);
+        Ok(())
+    })
+    .expect("gpu");
+}
+
+#[test]
 fn features_many_equals_one_call_per_image() {
     let g = gpu_or_skip!();
     let opts = DetectorOptions::default();

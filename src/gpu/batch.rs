@@ -11,6 +11,7 @@ use super::context::{Context, Kernel};
 use super::pool::BufferPool;
 use super::Gpu;
 use crate::{Error, Result};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{mpsc, Mutex, MutexGuard};
 use std::time::Duration;
 
@@ -21,6 +22,26 @@ pub struct Resources {
     pool: Mutex<BufferPool>,
     /// Free timestamp query sets with their query counts; one per submission in flight.
     queries: Mutex<Vec<(u32, wgpu::QuerySet)>>,
+    /// Submissions started and not yet waited for, and the most there ever were at once.
+    in_flight: AtomicUsize,
+    peak_in_flight: AtomicUsize,
+}
+
+/// Counts one submission in flight for as long as it lives.
+struct FlightToken<'a>(&'a Resources);
+
+impl<'a> FlightToken<'a> {
+    fn new(res: &'a Resources) -> Self {
+        let now = res.in_flight.fetch_add(1, Ordering::SeqCst) + 1;
+        res.peak_in_flight.fetch_max(now, Ordering::SeqCst);
+        FlightToken(res)
+    }
+}
+
+impl Drop for FlightToken<'_> {
+    fn drop(&mut self) {
+        self.0.in_flight.fetch_sub(1, Ordering::SeqCst);
+    }
 }
 
 /// A poisoned lock only means another thread panicked while holding it; the free lists are
@@ -70,6 +91,11 @@ impl Resources {
 
     fn put_queries(&self, q: (u32, wgpu::QuerySet)) {
         lock(&self.queries).push(q);
+    }
+
+    /// The most submissions that were ever in flight at once (1 means nothing overlapped).
+    pub fn peak_in_flight(&self) -> usize {
+        self.peak_in_flight.load(Ordering::SeqCst)
     }
 
     /// Query sets created and now free (a test checks they are reused, not made per submission).
@@ -324,6 +350,7 @@ impl<'a> Batch<'a> {
             }
         });
         let index = ctx.queue.submit([enc.finish()]);
+        let token = FlightToken::new(res);
 
         // Each map reports on the channel; the callback may run on whichever thread's poll
         // finds the submission done, so `wait` counts reports rather than trusting its own poll.
@@ -351,6 +378,7 @@ impl<'a> Batch<'a> {
         }
         Ok(InFlight {
             g,
+            _token: token,
             index,
             staging,
             timestamps,
@@ -373,6 +401,7 @@ struct Timestamps {
 /// always safe: wgpu keeps them alive until the GPU is done with them.
 pub struct InFlight<'a> {
     g: &'a Gpu,
+    _token: FlightToken<'a>,
     index: wgpu::SubmissionIndex,
     staging: Vec<(wgpu::Buffer, u64)>,
     timestamps: Option<Timestamps>,
