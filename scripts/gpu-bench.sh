@@ -8,6 +8,11 @@
 # has the engine's stage medians and, where the adapter has timestamp queries, the GPU device
 # time of each stage (gpu_* rows). IRFUSE_ADAPTER=substring picks the adapter.
 #
+# When the GPU backend ran, it then runs the batch benchmark on it (scripts/batch-bench.sh:
+# a generated flight through `irfuse batch --backend gpu`, --jobs 1 vs --jobs 2, where concurrent
+# pairs overlap on the device) and appends that table too. BATCH_CAPTURES (default 60) and
+# BATCH_SIZES (default 640x512:1920x1080) size the flight; BATCH_CAPTURES=0 skips it.
+#
 # On a machine whose Vulkan loader is missing (a bare GPU node), bring it first; DESIGN.md and
 # the device notes describe unpacking libvulkan1 and pointing VK_DRIVER_FILES at the vendor ICD.
 set -euo pipefail
@@ -52,4 +57,10 @@ awk '
     print ""
     for (i = 1; i <= n; i++) printf "- %s: %s\n", b[i], a[i]
   }' "$json" | tee "$out"
+
+captures=${BATCH_CAPTURES:-60}
+if [ "$captures" -gt 0 ] && grep -q '"backend": "gpu"' "$json"; then
+  echo >>"$out"
+  scripts/batch-bench.sh "$captures" "${BATCH_SIZES:-640x512:1920x1080}" gpu jpg | tee -a "$out"
+fi
 echo "wrote $out" >&2

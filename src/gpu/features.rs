@@ -98,7 +98,9 @@ enum Started<'g> {
 struct Detecting<'g> {
     g: &'g Gpu,
     opts: DetectorOptions,
-    t0: std::time::Instant,
+    /// Host time spent on this frame's detection so far (its own phases only, so frames
+    /// pipelined by `detect_and_describe_many` do not count each other's time).
+    detect: std::time::Duration,
     p: PyramidPlan,
     active: Vec<usize>,
     caps: Vec<usize>,
@@ -122,7 +124,8 @@ struct Describing<'g> {
     order: Vec<usize>,
     candidates: usize,
     detect_ms: f64,
-    t1: std::time::Instant,
+    /// Host time spent on this frame's description so far.
+    describe: std::time::Duration,
     timings: Vec<(&'static str, f64)>,
     reruns: usize,
     /// None when no point was chosen.
@@ -302,7 +305,7 @@ fn start<'g>(g: &'g Gpu, img: &Gray8, opts: &DetectorOptions) -> Result<Started<
     Ok(Started::Detecting(Box::new(Detecting {
         g,
         opts: opts.clone(),
-        t0,
+        detect: t0.elapsed(),
         p,
         active,
         caps,
@@ -323,7 +326,7 @@ impl<'g> Detecting<'g> {
         let Detecting {
             g,
             opts,
-            t0,
+            detect,
             p,
             active,
             caps,
@@ -335,6 +338,7 @@ impl<'g> Detecting<'g> {
             cand_reads,
             flight,
         } = *self;
+        let t0 = std::time::Instant::now();
         let ctx = &g.ctx;
         let n_levels = p.levels.len();
         let (r, t1) = flight.wait()?;
@@ -404,7 +408,7 @@ impl<'g> Detecting<'g> {
             .flat_map(|((c, lv), &bud)| select_level(c, lv.width, lv.height, bud))
             .collect();
         chosen.sort_unstable_by_key(order_key);
-        let detect_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let detect_ms = (detect + t0.elapsed()).as_secs_f64() * 1e3;
         let t1 = std::time::Instant::now();
 
         let n = chosen.len();
@@ -474,7 +478,7 @@ impl<'g> Detecting<'g> {
             order,
             candidates,
             detect_ms,
-            t1,
+            describe: t1.elapsed(),
             timings,
             reruns,
             flight,
@@ -493,11 +497,12 @@ impl Describing<'_> {
             order,
             candidates,
             detect_ms,
-            t1,
+            describe,
             mut timings,
             reruns,
             flight,
         } = self;
+        let t1 = std::time::Instant::now();
         let n = chosen.len();
         let mut keypoints = Vec::with_capacity(n);
         let mut descriptors = Vec::with_capacity(n);
@@ -534,7 +539,7 @@ impl Describing<'_> {
             descriptors,
             candidates,
             detect_ms,
-            describe_ms: t1.elapsed().as_secs_f64() * 1e3,
+            describe_ms: (describe + t1.elapsed()).as_secs_f64() * 1e3,
         })
     }
 }
