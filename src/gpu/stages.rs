@@ -478,15 +478,9 @@ impl Gpu {
             rec_nms(&mut b, ctx, &src, w, h, &cands, &counts, capacity, 0);
             b.read(&counts, 0, 4);
             b.read(&cands, 0, 8 * capacity as u64);
-            let submitted = b.submit(self);
+            // On failure the buffers are dropped, not pooled: the GPU may still be using them.
+            let (r, t) = b.submit(self)?;
             self.release([cands, counts]);
-            let (r, t) = match submitted {
-                Ok(v) => v,
-                Err(e) => {
-                    self.release([src]);
-                    return Err(e);
-                }
-            };
             self.add_timings(&t);
             let n = u32::from_le_bytes([r[0][0], r[0][1], r[0][2], r[0][3]]) as usize;
             if n > capacity {
