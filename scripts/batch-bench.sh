@@ -33,6 +33,7 @@ echo "| run | pairs | wall s | pairs/s | decode / fuse / encode (worker time) | 
 echo "|---|---:|---:|---:|---|---:|"
 run "jobs 1" --jobs 1
 run "jobs 2" --jobs 2
+run "jobs 2, no fusion metrics" --jobs 2 --no-metrics
 run "jobs 2, decode + encode only" --jobs 2 --io-only
 python3 - "$work" <<'PY'
 import json, sys, os
@@ -40,5 +41,7 @@ w = sys.argv[1]
 full = json.load(open(os.path.join(w, "jobs 2.json")))
 io = json.load(open(os.path.join(w, "jobs 2, decode + encode only.json")))
 print()
-print(f"fusion adds {100 * (full['wall_s'] / io['wall_s'] - 1):.0f}% to the decode + encode time (jobs 2, wall clock)")
+nm = json.load(open(os.path.join(w, "jobs 2, no fusion metrics.json")))
+print(f"fusion adds {100 * (full['wall_s'] / io['wall_s'] - 1):.0f}% to the decode + encode time "
+      f"({100 * (nm['wall_s'] / io['wall_s'] - 1):.0f}% without the fusion metrics; jobs 2, wall clock)")
 PY

@@ -144,9 +144,10 @@ pub struct ComposeArgs {
     #[arg(long)]
     pub no_metrics: bool,
     /// Compute the report's metrics with the longer side reduced to at most this by 2×2 box
-    /// halvings (0 = full resolution, as `irfuse metrics` scores a file).
-    #[arg(long, default_value_t = 1024)]
-    pub metrics_max_side: usize,
+    /// halvings (0 = full resolution, as `irfuse metrics` scores a file). Default: 1024 for
+    /// `fuse`, 512 for `batch` (a flight's throughput; the metrics cost more than the fusion).
+    #[arg(long)]
+    pub metrics_max_side: Option<usize>,
 }
 
 #[derive(Args, Debug)]

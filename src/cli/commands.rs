@@ -95,6 +95,10 @@ fn load_prior(path: &Path) -> Result<Prior> {
     })
 }
 
+/// Default working size of the report's metrics for one pair, and for the pairs of a flight.
+const FUSE_METRICS_MAX_SIDE: usize = 1024;
+const BATCH_METRICS_MAX_SIDE: usize = 512;
+
 fn compose_options(c: &ComposeArgs) -> Result<ComposeOptions> {
     if c.edge_strength.is_some() && c.mode != irfuse::compose::FusionMode::Edges {
         return Err(Error::InvalidInput(format!(
@@ -113,7 +117,7 @@ fn compose_options(c: &ComposeArgs) -> Result<ComposeOptions> {
         isotherm_color: c.isotherm_color,
         legend: c.legend,
         metrics: !c.no_metrics,
-        metrics_max_side: c.metrics_max_side,
+        metrics_max_side: c.metrics_max_side.unwrap_or(FUSE_METRICS_MAX_SIDE),
     };
     irfuse::compose::render::validate(&o)?;
     Ok(o)
@@ -570,7 +574,9 @@ fn batch(a: &BatchArgs) -> Result<i32> {
             )));
         }
     }
-    let template = fuse_job(&a.thermal, None, &a.method, &a.compose)?;
+    let mut compose = a.compose.clone();
+    compose.metrics_max_side = compose.metrics_max_side.or(Some(BATCH_METRICS_MAX_SIDE));
+    let template = fuse_job(&a.thermal, None, &a.method, &compose)?;
     let pipeline = Pipeline::new(a.backend)?;
     let jobs = a.jobs.unwrap_or_else(|| {
         std::thread::available_parallelism()
