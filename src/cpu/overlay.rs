@@ -6,7 +6,7 @@
 //! (the GPU reference); the passes are only arranged so each large buffer is read as few times as
 //! possible:
 //!
-//! 1. per row: the span of columns that can be valid ([`crate::cpu::warp::row_span`]), the warp of
+//! 1. per row: the span of columns that can be valid (`cpu::warp::row_span`), the warp of
 //!    that span, and its exact integer sums, taken while the warped values and the RGB row are in
 //!    registers or L1; integer sums do not depend on the order rows are added in;
 //! 2. per row: the blend of the span is written into the (uninitialised) output straight from the
@@ -31,14 +31,7 @@ pub fn compose(
     lut: &[[u8; 3]; 256],
     weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
 ) -> Result<(Rgb8, OverlayStats, BlendParams)> {
-    compose_with(
-        thermal,
-        rgb,
-        h_inv,
-        lut,
-        weights,
-        crate::cpu::simd::has_avx2(),
-    )
+    compose_with(thermal, rgb, h_inv, lut, weights, true)
 }
 
 /// [`compose`] with the warp kernel chosen by the caller (`simd`: the AVX2 kernel where the CPU

@@ -28,6 +28,12 @@
 //!
 //! The `a + t * (b - a)` form reproduces `a` exactly when `t == 0`, which is why the identity and
 //! integer translations are bit-exact copies.
+//!
+//! Speed without changing a bit: each row is evaluated only over the columns that can be valid
+//! (`row_span`, a conservative interval from the linear bounds of the test; the rest of the row
+//! is invalid by proof, not by sampling), by an AVX2 kernel (`warp_simd`, the same operations in
+//! eight lanes) where the CPU has it and by the scalar loop below otherwise. Tests compare both
+//! kernels, with and without spans, against the whole-row scalar loop.
 use crate::compose::OverlaySums;
 use crate::cpu::gray::luma;
 use crate::image::Gray8;
@@ -108,11 +114,13 @@ impl<'a> RowWarper<'a> {
     /// # Panics
     /// If the source buffer does not match its size, or a side is 2²⁴ or more.
     pub(crate) fn new(src: &'a Gray8, h: &[f32; 9], dst_w: usize) -> Self {
-        Self::with_kernel(src, h, dst_w, crate::cpu::simd::has_avx2())
+        Self::with_kernel(src, h, dst_w, true)
     }
 
+    /// `simd`: use the AVX2 kernel if the CPU has it (tests compare both kernels).
     pub(crate) fn with_kernel(src: &'a Gray8, h: &[f32; 9], dst_w: usize, simd: bool) -> Self {
         check_source(src);
+        let simd = simd && crate::cpu::simd::has_avx2();
         // The AVX2 kernel forms indices in i32 lanes.
         let fits = (src.height + 1) * src.width + 4 < i32::MAX as usize;
         let padded = (simd && fits && !src.is_empty()).then(|| {
