@@ -81,28 +81,28 @@ pub fn detect_and_describe(img: &Gray8, opts: &DetectorOptions) -> Features {
         opts.max_side,
         2 * BORDER + 1,
     );
-    let per_level: Vec<(Vec<LevelCandidate>, Gray8)> = levels
+    let scales: Vec<f64> = levels.iter().map(|l| l.scale).collect();
+    let budgets = level_budgets(opts.max_keypoints, &scales);
+    // Each level is scored, suppressed, selected and smoothed on its own, in parallel.
+    let per_level: Vec<(Vec<LevelCandidate>, usize, Gray8)> = levels
         .par_iter()
+        .zip(&budgets)
         .enumerate()
-        .map(|(l, lev)| {
+        .map(|(l, (lev, &budget))| {
             let s = score_map(&lev.image, opts.threshold, opts.rule, BORDER);
-            let c = nms(&s, lev.image.width, lev.image.height)
+            let c: Vec<LevelCandidate> = nms(&s, lev.image.width, lev.image.height)
                 .into_iter()
                 .map(|c| LevelCandidate { level: l as u8, c })
                 .collect();
-            (c, smooth(&lev.image))
+            let found = c.len();
+            let kept = select_level(c, lev.image.width, lev.image.height, budget);
+            (kept, found, smooth(&lev.image))
         })
         .collect();
-    let candidates = per_level.iter().map(|(c, _)| c.len()).sum();
-    let scales: Vec<f64> = levels.iter().map(|l| l.scale).collect();
-    let budgets = level_budgets(opts.max_keypoints, &scales);
+    let candidates = per_level.iter().map(|(_, n, _)| n).sum();
     let mut chosen: Vec<LevelCandidate> = per_level
         .iter()
-        .zip(&levels)
-        .zip(&budgets)
-        .flat_map(|(((c, _), lev), &b)| {
-            select_level(c.clone(), lev.image.width, lev.image.height, b)
-        })
+        .flat_map(|(kept, _, _)| kept.iter().copied())
         .collect();
     select::sort_by_packed_key(&mut chosen);
     let detect_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -119,7 +119,7 @@ pub fn detect_and_describe(img: &Gray8, opts: &DetectorOptions) -> Features {
             let (m10, m01) = disk.moments(&lev.image, x, y);
             let bin = orientation_bin(m10, m01, &dirs);
             let d = describe(
-                &per_level[k.level as usize].1,
+                &per_level[k.level as usize].2,
                 x,
                 y,
                 &pattern.rotated[bin as usize],
