@@ -328,7 +328,7 @@ pub struct BatchArgs {
     #[arg(long)]
     pub tolerance_ms: Option<f64>,
     /// Largest clock offset the estimate considers, in seconds.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = irfuse::flight::sync::DEFAULT_MAX_OFFSET_S)]
     pub max_offset_s: f64,
     #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     pub backend: BackendChoice,
