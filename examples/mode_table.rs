@@ -77,7 +77,7 @@ fn main() -> irfuse::Result<()> {
                 no_fallback: false,
                 options_json: serde_json::Value::Null,
             };
-            let fused = fuse_files(&pipeline, &job)?;
+            let (_, fused) = fuse_files(&pipeline, &job)?;
             let r = &fused.report;
             let Some(m) = &r.metrics else {
                 println!(

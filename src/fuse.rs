@@ -1,6 +1,6 @@
 //! One frame pair end to end: load, register, compose, report. Shared by `irfuse fuse`, `demo`
 //! and the batch runner, so a flight's pairs are fused exactly as single frames are.
-use crate::image::{Gray8, Rgb8};
+use crate::image::Rgb8;
 use crate::io::{read, thermal::ThermalInput};
 use crate::pipeline::{FailedRegistration, Pipeline, Prior, RegisterOptions, Registration};
 use crate::report::{Inputs, Report};
@@ -25,7 +25,6 @@ pub struct FuseJob {
 }
 
 /// Decoded frames of a pair, ready for [`fuse_frames`].
-#[derive(Clone)]
 pub struct LoadedPair {
     pub thermal: ThermalInput,
     pub rgb: Rgb8,
@@ -41,8 +40,6 @@ pub struct Fused {
     pub composite: Option<Rgb8>,
     pub failed: Option<String>,
     pub registration: Registration,
-    pub thermal_gray: Gray8,
-    pub rgb: Rgb8,
 }
 
 /// Reads both frames of `job` (and the camera prior of a FLIR file fused alone).
@@ -106,10 +103,13 @@ pub fn prepare(
     })
 }
 
-/// Registers and composes a loaded pair; `thermal_name` is how the report names the source.
+/// Registers and composes a loaded pair with `register` (the pair's own options, or those with
+/// another prior); `thermal_name` is how the report names the source. The frames are borrowed,
+/// so a caller can fuse them again (the batch's temporal retry) without copying them.
 pub fn fuse_frames(
     pipeline: &Pipeline,
-    pair: LoadedPair,
+    pair: &LoadedPair,
+    register: &RegisterOptions,
     thermal_name: &str,
     job: &FuseJob,
 ) -> Result<Fused> {
@@ -118,16 +118,17 @@ pub fn fuse_frames(
         thermal,
         rgb,
         rgb_name,
-        register,
         decode_ms,
+        ..
     } = pair;
-    let rgb_gray = pipeline.backend().gray(&rgb)?;
-    let (reg, failed) = split(pipeline.register(&thermal.gray, &rgb_gray, &register));
+    let decode_ms = *decode_ms;
+    let rgb_gray = pipeline.backend().gray(rgb)?;
+    let (reg, failed) = split(pipeline.register(&thermal.gray, &rgb_gray, register));
     let mut report = pipeline.report(&reg, failed.as_deref(), job.options_json.clone());
     report.timings_ms.decode = decode_ms;
     report.inputs = Inputs {
         src: thermal_name.to_string(),
-        dst: rgb_name,
+        dst: rgb_name.clone(),
         src_kind: thermal.kind.to_string(),
         notes: thermal.notes.clone(),
         src_size: [thermal.gray.width, thermal.gray.height],
@@ -143,7 +144,7 @@ pub fn fuse_frames(
         let r = crate::compose::render::render(
             pipeline,
             &thermal.values,
-            &rgb,
+            rgb,
             &reg.homography,
             &job.compose,
         )?;
@@ -166,15 +167,20 @@ pub fn fuse_frames(
         composite,
         failed,
         registration: reg,
-        thermal_gray: thermal.gray,
-        rgb,
     })
 }
 
-/// [`load_pair`] then [`fuse_frames`].
-pub fn fuse_files(pipeline: &Pipeline, job: &FuseJob) -> Result<Fused> {
+/// [`load_pair`] then [`fuse_frames`]; the frames come back too (for the match drawing).
+pub fn fuse_files(pipeline: &Pipeline, job: &FuseJob) -> Result<(LoadedPair, Fused)> {
     let pair = load_pair(job)?;
-    fuse_frames(pipeline, pair, &job.thermal.display().to_string(), job)
+    let fused = fuse_frames(
+        pipeline,
+        &pair,
+        &pair.register,
+        &job.thermal.display().to_string(),
+        job,
+    )?;
+    Ok((pair, fused))
 }
 
 pub fn split(

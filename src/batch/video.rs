@@ -29,30 +29,29 @@ pub fn write_video(pairs: &[StoredPair], dir: &Path, out: &Path) -> Result<()> {
         ));
     }
     let times: Vec<f64> = done.iter().map(|p| p.t).collect();
-    let mut list = String::new();
-    for (p, d) in done.iter().zip(durations(&times)) {
-        let abs = std::fs::canonicalize(dir.join(p.output.as_deref().unwrap_or_default()))
-            .map_err(|e| Error::io(dir.join(p.output.as_deref().unwrap_or_default()), e))?;
-        let s = abs.display().to_string().replace('\'', "'\\''");
-        list.push_str(&format!("file '{s}'\nduration {d:.6}\n"));
+    // The concat demuxer's quoting: the path in single quotes, each quote as '\''.
+    let mut files = Vec::with_capacity(done.len());
+    for p in &done {
+        let rel = dir.join(p.output.as_deref().unwrap_or_default());
+        let abs = std::fs::canonicalize(&rel).map_err(|e| Error::io(&rel, e))?;
+        files.push(abs.display().to_string().replace('\'', "'\\''"));
     }
-    // The concat demuxer applies the last duration only when the file is listed once more.
-    if let Some(p) = done.last() {
-        let abs = std::fs::canonicalize(dir.join(p.output.as_deref().unwrap_or_default()))
-            .map_err(|e| Error::io(dir, e))?;
-        list.push_str(&format!(
-            "file '{}'\n",
-            abs.display().to_string().replace('\'', "'\\''")
-        ));
+    let mut list = String::new();
+    for (f, d) in files.iter().zip(durations(&times)) {
+        list.push_str(&format!("file '{f}'\nduration {d:.6}\n"));
+    }
+    // The demuxer applies the last duration only when the file is listed once more.
+    if let Some(f) = files.last() {
+        list.push_str(&format!("file '{f}'\n"));
     }
     let list_path = crate::io::write::temp_path(&dir.join("video-list.txt"));
     std::fs::write(&list_path, list).map_err(|e| Error::io(&list_path, e))?;
-    let ext = out
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("mp4")
-        .to_string();
-    let tmp = crate::io::write::temp_path(out).with_extension(ext);
+    // ffmpeg picks the container from the extension, so the temporary name keeps it.
+    let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("mp4");
+    let mut tmp = crate::io::write::temp_path(out).into_os_string();
+    tmp.push(".");
+    tmp.push(ext);
+    let tmp = std::path::PathBuf::from(tmp);
     let status = Command::new("ffmpeg")
         .args([
             "-nostdin",

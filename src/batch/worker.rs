@@ -143,10 +143,11 @@ pub fn fuse_and_write(
     prior: Option<(&crate::pipeline::Prior, bool)>,
 ) -> (PairResult, Option<Homography>) {
     let id = pair.id.as_str();
-    let mut frames = frames.clone();
+    let mut register = std::borrow::Cow::Borrowed(&frames.register);
     if let Some((p, fallback)) = prior {
-        frames.register.prior = Some(p.clone());
-        frames.register.fallback_prior = fallback;
+        let r = register.to_mut();
+        r.prior = Some(p.clone());
+        r.fallback_prior = fallback;
     }
     let decode_ms = frames.decode_ms;
     if out.io_only {
@@ -169,7 +170,7 @@ pub fn fuse_and_write(
         };
     }
     let t = Instant::now();
-    let fused = match fuse::fuse_frames(pipeline, frames, &pair.thermal.name, template) {
+    let fused = match fuse::fuse_frames(pipeline, frames, &register, &pair.thermal.name, template) {
         Ok(f) => f,
         Err(e) => return (failed(id, "compose", e.to_string()), None),
     };

@@ -188,13 +188,13 @@ fn fuse(a: &FuseArgs) -> Result<i32> {
     }
     let job = fuse_job(&a.thermal, a.rgb.as_deref(), &a.method, &a.compose)?;
     let pipeline = Pipeline::new(a.backend)?;
-    let fused = irfuse::fuse::fuse_files(&pipeline, &job)?;
+    let (frames, fused) = irfuse::fuse::fuse_files(&pipeline, &job)?;
     let mut report = fused.report;
     if let Some(m) = &a.matches {
         write_matches(
             m,
-            &Rgb8::from_gray(&fused.thermal_gray),
-            &fused.rgb,
+            &Rgb8::from_gray(&frames.thermal.gray),
+            &frames.rgb,
             &fused.registration,
         )?;
     }

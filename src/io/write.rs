@@ -126,21 +126,24 @@ pub fn encode_image(path: &Path, img: &Rgb8) -> Result<Vec<u8>> {
     )
 }
 
-/// A fresh temporary name beside `path` of the kind the atomic writers use.
-pub fn temp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().to_string())
-        .unwrap_or_else(|| "out".into());
-    let dir = match path.parent() {
+fn parent_dir(path: &Path) -> PathBuf {
+    match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
-    };
-    dir.join(format!(
-        ".{name}.tmp-{}-{}",
+    }
+}
+
+/// A fresh temporary name beside `path`, `.<name>.tmp-<pid>-<seq>`: the name every atomic
+/// writer uses, and what [`remove_stale_temporaries`] recognises.
+pub fn temp_path(path: &Path) -> PathBuf {
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(path.file_name().unwrap_or_else(|| "out".as_ref()));
+    tmp_name.push(format!(
+        ".tmp-{}-{}",
         std::process::id(),
         SEQ.fetch_add(1, Ordering::Relaxed)
-    ))
+    ));
+    parent_dir(path).join(tmp_name)
 }
 
 /// Removes the temporary files that a killed writer left in `dir` (never a final name).
@@ -176,22 +179,15 @@ static SEQ: AtomicU64 = AtomicU64::new(0);
 /// Writes `bytes` to `path` atomically (see the module documentation); used for JSON reports and
 /// by the image writers.
 pub fn write_bytes_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let name = path.file_name().ok_or_else(|| {
-        Error::InvalidInput(format!("{}: output path has no file name", path.display()))
-    })?;
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
+    if path.file_name().is_none() {
+        return Err(Error::InvalidInput(format!(
+            "{}: output path has no file name",
+            path.display()
+        )));
+    }
+    let dir = parent_dir(path);
     fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-    let mut tmp_name = std::ffi::OsString::from(".");
-    tmp_name.push(name);
-    tmp_name.push(format!(
-        ".tmp-{}-{}",
-        std::process::id(),
-        SEQ.fetch_add(1, Ordering::Relaxed)
-    ));
-    let tmp = dir.join(tmp_name);
+    let tmp = temp_path(path);
 
     let result = write_and_sync(&tmp, bytes)
         .and_then(|()| fs::rename(&tmp, path).map_err(|e| Error::io(path, e)));
