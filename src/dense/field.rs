@@ -45,6 +45,47 @@ pub struct DstField {
     pub data: Vec<f32>,
 }
 
+/// Pixels this close to a border carry the clamp-to-edge artefacts of the blur and the
+/// derivatives: a cropped source sees a different field there than the scene around it has,
+/// which measurably biases the optimum (a same-image shift came out 1 px off with them). The
+/// similarity is therefore taken over the interior only (`Field::interior`).
+pub fn border_margin(sigma: f32) -> usize {
+    let s = if sigma.is_finite() && sigma > 0.0 { sigma } else { 0.0 };
+    (2.0 * s).ceil() as usize + 1
+}
+
+/// The rows and columns `m..len-m` of a `channels`-interleaved buffer; the whole of it when that
+/// would leave fewer than `MIN_INTERIOR` pixels per side.
+fn crop(data: &[f32], w: usize, h: usize, channels: usize, m: usize) -> (usize, usize, usize, Vec<f32>) {
+    const MIN_INTERIOR: usize = 4;
+    if w < 2 * m + MIN_INTERIOR || h < 2 * m + MIN_INTERIOR || data.len() != w * h * channels {
+        return (0, w, h, data.to_vec());
+    }
+    let (cw, ch) = (w - 2 * m, h - 2 * m);
+    let mut out = Vec::with_capacity(cw * ch * channels);
+    for y in m..h - m {
+        let row = (y * w + m) * channels;
+        out.extend_from_slice(&data[row..row + cw * channels]);
+    }
+    (m, cw, ch, out)
+}
+
+impl Field {
+    /// The interior without a border of `m` pixels, and the margin actually removed.
+    pub fn interior(&self, m: usize) -> (usize, Field) {
+        let (m, width, height, data) = crop(&self.data, self.width, self.height, 2, m);
+        (m, Field { width, height, data })
+    }
+}
+
+impl DstField {
+    /// See [`Field::interior`].
+    pub fn interior(&self, m: usize) -> (usize, DstField) {
+        let (m, width, height, data) = crop(&self.data, self.width, self.height, 6, m);
+        (m, DstField { width, height, data })
+    }
+}
+
 /// Gaussian weights for σ (σ <= 0 gives the identity kernel).
 fn gaussian_kernel(sigma: f32) -> Vec<f32> {
     if sigma.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {

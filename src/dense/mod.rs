@@ -497,7 +497,6 @@ mod tests {
     }
 
     #[test]
-    #[ignore = "issue 7 open: a same-image shift comes out 1.0 px off (needs < 0.5); under investigation"]
     fn recovers_a_small_shift_from_identity() {
         let big = scene(120, 90, 7);
         // src = big moved by (3, -2): src(p) = big(p + t), so H maps src p to p + t.

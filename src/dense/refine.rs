@@ -5,6 +5,7 @@
 //! matrix, i.e. 2 × (level pixels) rows materialised per iteration; here the per-pixel pass
 //! (`terms.rs`) reduces straight into JᵀJ and Jᵀr, which is also the shape a GPU pass produces.
 //! The damping rule is the same (λ down on success, up on failure).
+use super::field::border_margin;
 use super::terms::{similarity_terms, Frame, Photometric, Sums, NP};
 use super::{dst_level, local_scale, map_matrix, src_level, DenseOptions, DstLevel, SrcLevel};
 use crate::geometry::{normalize_homography, Homography};
@@ -35,6 +36,8 @@ pub(crate) struct LevelPair {
     /// src level px → normalised, dst level px → normalised.
     ns: Homography,
     nd: Homography,
+    /// Level pixels cropped from each side of the destination field.
+    pub dst_margin: usize,
 }
 
 fn normaliser(w: usize, h: usize) -> ([f32; 2], f32, Homography) {
@@ -65,10 +68,23 @@ impl LevelPair {
         Self::with_src(sl, dst, s, opts)
     }
 
+    /// The normalisation is that of the whole levels; the fields are cropped to their interiors
+    /// (`field::border_margin`) and the frame's centres moved to match, so the per-pixel pass sees
+    /// only pixels free of border artefacts without knowing about margins.
     pub fn with_src(sl: SrcLevel, dst: &Gray8, s: f64, opts: &DenseOptions) -> Self {
-        let dl = dst_level(dst, &sl.map, s, opts);
-        let (cs, rs, ns) = normaliser(sl.field.width, sl.field.height);
-        let (cd, rd, nd) = normaliser(dl.field.width, dl.field.height);
+        let mut dl = dst_level(dst, &sl.map, s, opts);
+        let (mut cs, rs, ns) = normaliser(sl.field.width, sl.field.height);
+        let (mut cd, rd, nd) = normaliser(dl.field.width, dl.field.height);
+        let margin = border_margin(opts.sigma);
+        let (ms, src_field) = sl.field.interior(margin);
+        let (md, dst_field) = dl.field.interior(margin);
+        for c in cs.iter_mut() {
+            *c -= ms as f32;
+        }
+        for c in cd.iter_mut() {
+            *c -= md as f32;
+        }
+        dl.field = dst_field;
         LevelPair {
             ds: map_matrix(&sl.map),
             dd: map_matrix(&dl.map),
@@ -78,10 +94,14 @@ impl LevelPair {
                 dst_c: cd,
                 dst_r: rd,
             },
-            src: sl,
+            src: SrcLevel {
+                map: sl.map,
+                field: src_field,
+            },
             dst: dl,
             ns,
             nd,
+            dst_margin: md,
         }
     }
 

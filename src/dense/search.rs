@@ -92,7 +92,8 @@ pub fn global_search(src: &Gray8, dst: &Gray8, opts: &DenseOptions) -> Vec<Peak>
             let scored: Vec<Peak> = (0..dw * dh)
                 .into_par_iter()
                 .filter_map(|i| {
-                    let t = dm.to_original((i % dw) as f64, (i / dw) as f64);
+                    let dm_off = lp.dst_margin as f64;
+                    let t = dm.to_original((i % dw) as f64 + dm_off, (i / dw) as f64 + dm_off);
                     let h = similarity_h(c, s, theta, t);
                     let p = lp.to_params(&h)?;
                     let m: [f32; 9] = std::array::from_fn(|k| p[k] as f32);
