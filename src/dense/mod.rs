@@ -508,7 +508,12 @@ mod tests {
             }
         }
         let init = Homography::new(1.0, 0.0, 10.0, 0.0, 1.0, 10.0, 0.0, 0.0, 1.0);
-        let r = register_dense(&src, &big, Some(&init), &DenseOptions::default()).unwrap();
+        // Accuracy only: the confidence gate is exercised by the cross-modal tests.
+        let opts = DenseOptions {
+            min_confidence: 0.0,
+            ..DenseOptions::default()
+        };
+        let r = register_dense(&src, &big, Some(&init), &opts).unwrap();
         let truth = Homography::new(1.0, 0.0, 13.0, 0.0, 1.0, 8.0, 0.0, 0.0, 1.0);
         let e =
             crate::eval::corner_error(&r.homography, &truth, (w, h), crate::eval::ErrorUnit::Src);
