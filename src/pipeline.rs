@@ -5,12 +5,13 @@ use crate::compose::{
     choose_weights, Color, FusionMode, GammaMode, Isotherm, OverlayStats, OverlayWeights, Palette,
     Span,
 };
+use crate::dense::{self, DenseOptions};
 use crate::eval::{corner_error, ErrorUnit};
 use crate::features::{DetectorOptions, Features, Keypoint};
 use crate::geometry::{self, Homography, Point, RansacConfig};
 use crate::image::{Gray8, Rgb8};
 use crate::matching::{match_descriptors, match_guided, Guide, Match, MatchOptions};
-use crate::report::{self, ErrorStats, OverlayReport, Report, SrcDst, Timings};
+use crate::report::{self, DenseReport, ErrorStats, OverlayReport, Report, SrcDst, Timings};
 use crate::{Error, Result};
 use std::time::Instant;
 
@@ -20,6 +21,12 @@ pub enum RegistrationPath {
     Features,
     Prior,
     FeaturesAndPrior,
+    /// Dense registration from a scale hint or a global search.
+    Dense,
+    /// Dense registration started from the prior.
+    DenseFromPrior,
+    /// Features, refined densely.
+    FeaturesDense,
 }
 
 impl RegistrationPath {
@@ -28,6 +35,9 @@ impl RegistrationPath {
             RegistrationPath::Features => "features",
             RegistrationPath::Prior => "prior",
             RegistrationPath::FeaturesAndPrior => "features+prior",
+            RegistrationPath::Dense => "dense",
+            RegistrationPath::DenseFromPrior => "dense+prior",
+            RegistrationPath::FeaturesDense => "features+dense",
         }
     }
 }
@@ -39,8 +49,39 @@ pub struct Prior {
     pub source: String,
 }
 
+/// Which registration paths run (`--register`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RegisterMethod {
+    /// The paper's feature pipeline; when it fails, the dense registration (cross-modal pairs).
+    Auto,
+    /// The feature pipeline only.
+    Features,
+    /// The dense registration only (from the prior, the scale hint, or a global search).
+    Dense,
+}
+
+impl std::str::FromStr for RegisterMethod {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "auto" => Ok(RegisterMethod::Auto),
+            "features" => Ok(RegisterMethod::Features),
+            "dense" => Ok(RegisterMethod::Dense),
+            _ => Err(format!(
+                "unknown registration method {s:?} (auto, features, dense)"
+            )),
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct RegisterOptions {
+    pub method: RegisterMethod,
+    /// The dense registration's options (its scale hint, its confidence threshold...).
+    pub dense: DenseOptions,
+    /// After a feature success, refine densely; the refinement is kept only when it is confident.
+    pub dense_refine: bool,
     pub detector: DetectorOptions,
     pub matching: MatchOptions,
     pub ransac: RansacConfig,
@@ -65,6 +106,9 @@ pub struct RegisterOptions {
 impl Default for RegisterOptions {
     fn default() -> Self {
         RegisterOptions {
+            method: RegisterMethod::Auto,
+            dense: DenseOptions::default(),
+            dense_refine: false,
             detector: DetectorOptions::default(),
             matching: MatchOptions::default(),
             ransac: RansacConfig::default(),
@@ -141,6 +185,7 @@ pub struct Registration {
     pub inlier_count: usize,
     pub errors: ErrorStats,
     pub timings: Timings,
+    pub dense: Option<DenseReport>,
 }
 
 /// A failed registration still carries what was measured, so the report can say why.
@@ -196,8 +241,13 @@ impl Pipeline {
                 inlier_count: 0,
                 errors: ErrorStats::default(),
                 timings,
+                dense: None,
             }),
         };
+        if opts.method == RegisterMethod::Dense {
+            let partial = empty(String::new(), timings).partial;
+            return self.register_dense_path(src, dst, opts, *partial, String::new());
+        }
         // Both images at once: side by side on the CPU, both frames in flight on the GPU.
         let mut both = self.backend.features_many(&[src, dst], &opts.detector);
         let (b, a) = (both.pop(), both.pop());
@@ -280,6 +330,7 @@ impl Pipeline {
             inlier_count: 0,
             errors: ErrorStats::default(),
             timings,
+            dense: None,
         };
         match outcome {
             Ok(est) => {
@@ -300,11 +351,17 @@ impl Pipeline {
                         )
                     ));
                 }
+                if opts.dense_refine {
+                    self.refine_features_densely(src, dst, opts, &mut reg);
+                }
                 Ok(reg)
             }
             Err((reason, inliers, count)) => {
                 reg.inliers = inliers;
                 reg.inlier_count = count;
+                if opts.method == RegisterMethod::Auto {
+                    return self.register_dense_path(src, dst, opts, reg, reason);
+                }
                 match (&opts.prior, opts.fallback_prior) {
                     (Some(prior), true) => {
                         reg.homography = prior.homography;
@@ -320,6 +377,106 @@ impl Pipeline {
                         partial: Box::new(reg),
                     }),
                 }
+            }
+        }
+    }
+
+    /// The dense registration (`crate::dense`) after the features failed for `why` (or were not
+    /// run): started from the prior when there is one, else from the scale hint, else from a
+    /// global search. A confident result is a success; otherwise `--fallback prior` uses the
+    /// prior and says so, and without it the registration fails with both reasons.
+    fn register_dense_path(
+        &self,
+        src: &Gray8,
+        dst: &Gray8,
+        opts: &RegisterOptions,
+        mut reg: Registration,
+        why: String,
+    ) -> std::result::Result<Registration, FailedRegistration> {
+        let t = Instant::now();
+        let (init, start) = match (&opts.prior, opts.dense.scale_hint) {
+            (Some(p), _) => (Some(p.homography), format!("prior ({})", p.source)),
+            (None, Some(s)) => (None, format!("scale hint {s}")),
+            (None, None) => (None, "search".to_string()),
+        };
+        let mut dopts = opts.dense.clone();
+        if init.is_none() && dopts.scale_hint.is_none() {
+            dopts.search = true;
+        }
+        let outcome = dense::register_dense_on(self.backend(), src, dst, init.as_ref(), &dopts);
+        reg.timings.dense = ms(t);
+        let features_note = if why.is_empty() {
+            String::new()
+        } else {
+            format!("features failed ({why}); ")
+        };
+        match outcome {
+            Ok(r) => {
+                reg.dense = Some(dense_report(&start, true, &r, &dopts));
+                reg.homography = r.homography;
+                reg.path = if init.is_some() {
+                    RegistrationPath::DenseFromPrior
+                } else {
+                    RegistrationPath::Dense
+                };
+                reg.inliers.clear();
+                reg.inlier_count = 0;
+                reg.errors = ErrorStats::default();
+                reg.note = Some(format!("{features_note}{}", r.note));
+                Ok(reg)
+            }
+            Err(f) => {
+                if let Some(p) = &f.partial {
+                    reg.dense = Some(dense_report(&start, false, p, &dopts));
+                }
+                let reason = format!("{features_note}dense registration failed: {}", f.reason);
+                match (&opts.prior, opts.fallback_prior) {
+                    (Some(prior), true) => {
+                        reg.homography = prior.homography;
+                        reg.path = RegistrationPath::Prior;
+                        reg.note = Some(format!("{reason}; using the {} prior", prior.source));
+                        Ok(reg)
+                    }
+                    _ => Err(FailedRegistration {
+                        reason,
+                        partial: Box::new(reg),
+                    }),
+                }
+            }
+        }
+    }
+
+    /// `--dense-refine`: the feature estimate as the dense start; kept only when confident.
+    fn refine_features_densely(
+        &self,
+        src: &Gray8,
+        dst: &Gray8,
+        opts: &RegisterOptions,
+        reg: &mut Registration,
+    ) {
+        let t = Instant::now();
+        let dopts = DenseOptions {
+            start_spread: 0.0,
+            ..opts.dense.clone()
+        };
+        let outcome =
+            dense::register_dense_on(self.backend(), src, dst, Some(&reg.homography), &dopts);
+        reg.timings.dense = ms(t);
+        match outcome {
+            Ok(r) => {
+                reg.dense = Some(dense_report("features", true, &r, &dopts));
+                reg.homography = r.homography;
+                reg.path = RegistrationPath::FeaturesDense;
+            }
+            Err(f) => {
+                if let Some(p) = &f.partial {
+                    reg.dense = Some(dense_report("features", false, p, &dopts));
+                }
+                let note = format!("dense refinement not kept: {}", f.reason);
+                reg.note = Some(match reg.note.take() {
+                    Some(n) => format!("{n}; {note}"),
+                    None => note,
+                });
             }
         }
     }
@@ -385,6 +542,7 @@ impl Pipeline {
             matches: reg.matches.len(),
             inliers: reg.inlier_count,
             reprojection_error_px: reg.errors.clone(),
+            dense: reg.dense.clone(),
             overlay: None,
             backend: report::BackendReport {
                 kind: self.backend.kind(),
@@ -400,6 +558,25 @@ impl Pipeline {
             metrics: None,
             options: opts,
         }
+    }
+}
+
+fn dense_report(
+    start: &str,
+    accepted: bool,
+    r: &dense::DenseResult,
+    o: &DenseOptions,
+) -> DenseReport {
+    DenseReport {
+        start: start.to_string(),
+        accepted,
+        homography: report::matrix_rows(&r.homography),
+        similarity: r.similarity,
+        initial_similarity: r.initial_similarity,
+        confidence: r.confidence,
+        threshold: o.min_confidence,
+        ms: r.ms,
+        note: r.note.clone(),
     }
 }
 

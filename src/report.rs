@@ -5,7 +5,8 @@ use serde::{Deserialize, Serialize};
 pub struct Report {
     /// Thermal (SRC) px -> RGB (DST) px, h33 = 1.
     pub homography: [[f64; 3]; 3],
-    /// "features" | "prior" | "features+prior" | "failed".
+    /// "features" | "prior" | "features+prior" | "dense" | "dense+prior" | "features+dense" |
+    /// "failed".
     pub registration: String,
     /// Why registration failed or fell back; absent on a clean success.
     #[serde(skip_serializing_if = "Option::is_none", default)]
@@ -14,6 +15,9 @@ pub struct Report {
     pub matches: usize,
     pub inliers: usize,
     pub reprojection_error_px: ErrorStats,
+    /// The dense (cross-modal) registration, when it ran: its similarity and confidence.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub dense: Option<DenseReport>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub overlay: Option<OverlayReport>,
     pub backend: BackendReport,
@@ -36,6 +40,25 @@ pub struct Report {
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub metrics: Option<crate::compose::render::MetricsReport>,
     pub options: serde_json::Value,
+}
+
+/// What the dense registration measured (`crate::dense`), also when it failed.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct DenseReport {
+    /// How it was started: "features", "prior", "scale hint", "search".
+    pub start: String,
+    /// Whether its result was used (confident, not ambiguous).
+    pub accepted: bool,
+    /// Its optimum, thermal px -> RGB px (when not accepted: for diagnosis only, never used).
+    pub homography: [[f64; 3]; 3],
+    /// ρ at the optimum and at the start (correlation of orientation fields, −1..1).
+    pub similarity: f64,
+    pub initial_similarity: f64,
+    /// z-score of ρ against moved alignments; compared with `threshold`.
+    pub confidence: f64,
+    pub threshold: f64,
+    pub ms: f64,
+    pub note: String,
 }
 
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
@@ -79,6 +102,9 @@ pub struct Timings {
     #[serde(rename = "match")]
     pub matching: f64,
     pub homography: f64,
+    /// Dense registration (0 when it did not run).
+    #[serde(default)]
+    pub dense: f64,
     pub warp_blend: f64,
     /// Fusion metrics of the composite (0 when not computed).
     #[serde(default)]

@@ -6,6 +6,9 @@ use irfuse::dense::{register_dense, DenseOptions};
 use irfuse::eval::{corner_error, ErrorUnit};
 use irfuse::eval_crossmodal::{load_registered, make_set, CrossModalOptions, CrossModalPair};
 use std::path::Path;
+use std::process::Command;
+
+mod common;
 
 const TNO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/ivf/tno");
 
@@ -75,4 +78,153 @@ fn wrong_scene_pairs_are_reported_as_failures() {
     }
     let rate = accepted.len() as f64 / all.len() as f64;
     assert!(rate <= 0.02, "false-success rate {rate:.3}: {accepted:?}");
+}
+
+/// A generated pair written as PNGs: (thermal path, visible path, pair).
+fn write_pair(dir: &Path, p: &CrossModalPair, visible: &irfuse::image::Gray8) -> (String, String) {
+    let (t, v) = (dir.join("thermal.png"), dir.join("visible.png"));
+    image::GrayImage::from_raw(
+        p.thermal.width as u32,
+        p.thermal.height as u32,
+        p.thermal.data.clone(),
+    )
+    .unwrap()
+    .save(&t)
+    .unwrap();
+    image::GrayImage::from_raw(
+        visible.width as u32,
+        visible.height as u32,
+        visible.data.clone(),
+    )
+    .unwrap()
+    .save(&v)
+    .unwrap();
+    (t.display().to_string(), v.display().to_string())
+}
+
+fn fuse(args: &[&str]) -> (i32, serde_json::Value, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("r.json");
+    let out = Command::new(common::bin())
+        .args(args)
+        .args(["--backend", "cpu", "--no-metrics", "--report"])
+        .arg(&report)
+        .output()
+        .unwrap();
+    let rep = std::fs::read_to_string(&report)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(serde_json::Value::Null);
+    (
+        out.status.code().unwrap_or(-1),
+        rep,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// `fuse` on a cross-modal pair: the features fail, the dense path registers it, the report
+/// says so with its confidence, and the result is where the truth is.
+#[test]
+fn fuse_registers_a_crossmodal_pair_densely() {
+    let all = pairs();
+    let p = all.iter().find(|p| p.name == "07").unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let (t, v) = write_pair(dir.path(), p, &p.visible);
+    let out = dir.path().join("c.png");
+    let hint = format!("{}", p.shrink);
+    let (code, rep, err) = fuse(&[
+        "fuse",
+        "--thermal",
+        &t,
+        "--rgb",
+        &v,
+        "-o",
+        out.to_str().unwrap(),
+        "--scale-hint",
+        &hint,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(rep["registration"], "dense", "{rep}");
+    assert!(out.exists());
+    let d = &rep["dense"];
+    assert_eq!(d["accepted"], true);
+    assert!(d["confidence"].as_f64().unwrap() >= d["threshold"].as_f64().unwrap());
+    assert!(rep["registration_note"]
+        .as_str()
+        .unwrap()
+        .contains("features failed"));
+    let h: Vec<f64> = rep["homography"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|r| r.as_array().unwrap().iter().map(|v| v.as_f64().unwrap()))
+        .collect();
+    let h = irfuse::geometry::Homography::from_row_slice(&h);
+    let size = (p.thermal.width, p.thermal.height);
+    let e = corner_error(&h, &p.truth, size, ErrorUnit::Src);
+    assert!(e <= 3.0, "error {e} thermal px");
+}
+
+/// A thermal frame against another scene: reported as failed, exit 1, no composite; with a prior
+/// and `--fallback prior` the prior is used and the report says why.
+#[test]
+fn fuse_fails_honestly_on_a_wrong_scene() {
+    let all = pairs();
+    let p = all.iter().find(|p| p.name == "07").unwrap();
+    let other = all.iter().find(|q| q.name == "19").unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let (t, v) = write_pair(dir.path(), p, &other.visible);
+    let out = dir.path().join("c.png");
+    let hint = format!("{}", p.shrink);
+    let (code, rep, err) = fuse(&[
+        "fuse",
+        "--thermal",
+        &t,
+        "--rgb",
+        &v,
+        "-o",
+        out.to_str().unwrap(),
+        "--scale-hint",
+        &hint,
+    ]);
+    assert_eq!(code, 1, "{err}");
+    assert_eq!(rep["registration"], "failed", "{rep}");
+    assert!(err.contains("dense registration failed"), "{err}");
+    assert_eq!(rep["dense"]["accepted"], false);
+    assert!(!out.exists());
+
+    let prior = dir.path().join("prior.json");
+    let c = irfuse::dense::centred_scaling(
+        (p.thermal.width, p.thermal.height),
+        (other.visible.width, other.visible.height),
+        p.shrink,
+    );
+    let rows: Vec<Vec<f64>> = (0..3)
+        .map(|i| (0..3).map(|j| c[(i, j)]).collect())
+        .collect();
+    std::fs::write(
+        &prior,
+        serde_json::json!({ "homography": rows }).to_string(),
+    )
+    .unwrap();
+    let (code, rep, err) = fuse(&[
+        "fuse",
+        "--thermal",
+        &t,
+        "--rgb",
+        &v,
+        "-o",
+        out.to_str().unwrap(),
+        "--prior",
+        prior.to_str().unwrap(),
+        "--fallback",
+        "prior",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(rep["registration"], "prior", "{rep}");
+    let note = rep["registration_note"].as_str().unwrap();
+    assert!(
+        note.contains("dense registration failed") && note.contains("using the"),
+        "{note}"
+    );
 }

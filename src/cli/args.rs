@@ -97,6 +97,21 @@ pub struct MethodArgs {
     /// Default: `prior` whenever a prior exists (--prior, --calib, or a FLIR camera alignment).
     #[arg(long, value_enum)]
     pub fallback: Option<Fallback>,
+    /// Registration paths: `auto` (features; when they fail, the dense cross-modal registration
+    /// from the prior, the scale hint, or a global search), `features` (the paper's pipeline
+    /// only) or `dense` (the dense registration only). See docs/CROSSMODAL.md.
+    #[arg(long, default_value = "auto")]
+    pub register: irfuse::pipeline::RegisterMethod,
+    /// Known scale ratio, RGB px per thermal px (from the focal lengths and pixel pitches): the
+    /// dense registration starts from the centred scaling by it instead of a global search.
+    #[arg(long)]
+    pub scale_hint: Option<f64>,
+    /// Confidence below which a dense registration is a failure (docs/CROSSMODAL.md).
+    #[arg(long, default_value_t = irfuse::dense::confidence::DEFAULT_MIN_CONFIDENCE)]
+    pub min_confidence: f64,
+    /// After a feature success, refine the homography densely (kept only when confident).
+    #[arg(long)]
+    pub dense_refine: bool,
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]

@@ -51,6 +51,23 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
             "--keypoints and --levels must be positive, --max-side at least 64".into(),
         ));
     }
+    if let Some(s) = m.scale_hint {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(Error::InvalidInput(format!(
+                "--scale-hint {s} must be a positive number"
+            )));
+        }
+    }
+    if !m.min_confidence.is_finite() {
+        return Err(Error::InvalidInput(
+            "--min-confidence must be a number".into(),
+        ));
+    }
+    o.method = m.register;
+    o.dense.scale_hint = m.scale_hint;
+    o.dense.min_confidence = m.min_confidence;
+    o.dense.search = m.scale_hint.is_none();
+    o.dense_refine = m.dense_refine;
     if let Some(p) = &m.prior {
         o.prior = Some(load_prior(p)?);
     }
@@ -212,12 +229,19 @@ fn fuse(a: &FuseArgs) -> Result<i32> {
             report.inputs.dst
         )));
     }
+    let how = match &report.dense {
+        Some(d) if d.accepted => format!(
+            "dense ρ {:.3}, confidence {:.1} of {:.1}",
+            d.similarity, d.confidence, d.threshold
+        ),
+        _ => format!(
+            "{} inliers of {} matches, rms {:.2} px",
+            report.inliers, report.matches, report.reprojection_error_px.rms
+        ),
+    };
     eprintln!(
-        "irfuse: {} ({} inliers of {} matches, rms {:.2} px) -> {}",
+        "irfuse: {} ({how}) -> {}",
         report.registration,
-        report.inliers,
-        report.matches,
-        report.reprojection_error_px.rms,
         a.output.display()
     );
     if let Some(n) = &report.registration_note {

@@ -50,13 +50,23 @@ pub struct DstField {
 /// which measurably biases the optimum (a same-image shift came out 1 px off with them). The
 /// similarity is therefore taken over the interior only (`Field::interior`).
 pub fn border_margin(sigma: f32) -> usize {
-    let s = if sigma.is_finite() && sigma > 0.0 { sigma } else { 0.0 };
+    let s = if sigma.is_finite() && sigma > 0.0 {
+        sigma
+    } else {
+        0.0
+    };
     (2.0 * s).ceil() as usize + 1
 }
 
 /// The rows and columns `m..len-m` of a `channels`-interleaved buffer; the whole of it when that
 /// would leave fewer than `MIN_INTERIOR` pixels per side.
-fn crop(data: &[f32], w: usize, h: usize, channels: usize, m: usize) -> (usize, usize, usize, Vec<f32>) {
+fn crop(
+    data: &[f32],
+    w: usize,
+    h: usize,
+    channels: usize,
+    m: usize,
+) -> (usize, usize, usize, Vec<f32>) {
     const MIN_INTERIOR: usize = 4;
     if w < 2 * m + MIN_INTERIOR || h < 2 * m + MIN_INTERIOR || data.len() != w * h * channels {
         return (0, w, h, data.to_vec());
@@ -74,7 +84,14 @@ impl Field {
     /// The interior without a border of `m` pixels, and the margin actually removed.
     pub fn interior(&self, m: usize) -> (usize, Field) {
         let (m, width, height, data) = crop(&self.data, self.width, self.height, 2, m);
-        (m, Field { width, height, data })
+        (
+            m,
+            Field {
+                width,
+                height,
+                data,
+            },
+        )
     }
 }
 
@@ -82,7 +99,14 @@ impl DstField {
     /// See [`Field::interior`].
     pub fn interior(&self, m: usize) -> (usize, DstField) {
         let (m, width, height, data) = crop(&self.data, self.width, self.height, 6, m);
-        (m, DstField { width, height, data })
+        (
+            m,
+            DstField {
+                width,
+                height,
+                data,
+            },
+        )
     }
 }
 

@@ -24,6 +24,7 @@ pub mod confidence;
 pub mod field;
 pub mod refine;
 pub mod search;
+pub mod starts;
 pub mod terms;
 
 pub use field::structure_image;
@@ -65,6 +66,17 @@ pub struct DenseOptions {
     pub min_overlap: f64,
     /// Below this confidence the registration is a failure (see `confidence.rs`).
     pub min_confidence: f64,
+    /// Starts around an initial H or hint: moved by this share of the footprint, scaled by 1 ± it
+    /// (`starts.rs`); 0 = the initial H alone.
+    pub start_spread: f64,
+    /// … and rotated by ± this many degrees.
+    pub start_rotation_deg: f64,
+    /// Optima farther apart than this (mean corner distance, source px) are distinct.
+    pub distinct_px: f64,
+    /// Distinct coarse optima refined at the finest level.
+    pub fine_candidates: usize,
+    /// A distinct optimum within this ρ of the best makes the registration ambiguous.
+    pub ambiguity_margin: f64,
 }
 
 impl Default for DenseOptions {
@@ -84,6 +96,11 @@ impl Default for DenseOptions {
             eps_factor: 1.0,
             min_overlap: 0.5,
             min_confidence: confidence::DEFAULT_MIN_CONFIDENCE,
+            start_spread: 0.03,
+            start_rotation_deg: 2.0,
+            distinct_px: 3.0,
+            fine_candidates: 3,
+            ambiguity_margin: 0.01,
         }
     }
 }
@@ -117,6 +134,8 @@ pub enum FailureKind {
     NoAlignment,
     /// An optimum was found, but it does not stand out of the null: it must not be trusted.
     LowConfidence,
+    /// Starts around the prior reach different optima that score alike.
+    Ambiguous,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -301,6 +320,17 @@ fn level_sides(src: &Gray8, opts: &DenseOptions) -> Vec<usize> {
     sides
 }
 
+/// [`register_dense`] with the per-pixel passes on `backend`.
+pub fn register_dense_on(
+    _backend: &dyn crate::backend::Backend,
+    src: &Gray8,
+    dst: &Gray8,
+    init: Option<&Homography>,
+    opts: &DenseOptions,
+) -> Result<DenseResult, DenseFailure> {
+    register_dense(src, dst, init, opts)
+}
+
 /// Registers `src` (thermal) onto `dst` (visible). See the module documentation.
 ///
 /// `init`: a starting H (src px → dst px). Without it, `opts.search` picks a global search or
@@ -317,7 +347,15 @@ pub fn register_dense(
     let init = validate(src, dst, init, opts)?;
     let sides = level_sides(src, opts);
     let (starts, how) = match init {
-        Some(h) => (vec![h], "initial H".to_string()),
+        Some(h) => (
+            starts::around(
+                (src.width, src.height),
+                &h,
+                opts.start_spread,
+                opts.start_rotation_deg,
+            ),
+            "initial H".to_string(),
+        ),
         None if opts.search => {
             let peaks = search::global_search(src, dst, opts);
             if peaks.is_empty() {
@@ -336,55 +374,91 @@ pub fn register_dense(
             let s = opts
                 .scale_hint
                 .unwrap_or(dst.width.max(dst.height) as f64 / src.width.max(src.height) as f64);
+            let h = centred_scaling((src.width, src.height), (dst.width, dst.height), s);
             (
-                vec![centred_scaling(
+                starts::around(
                     (src.width, src.height),
-                    (dst.width, dst.height),
-                    s,
-                )],
+                    &h,
+                    opts.start_spread,
+                    opts.start_rotation_deg,
+                ),
                 format!("centred scaling by {s:.3}"),
             )
         }
     };
 
-    // Every start goes through the coarse levels; only the best reaches the finest one, which is
-    // where most of the time would go.
+    // Every start goes through the coarse levels; the best few distinct ones reach the finest
+    // level, which is where most of the time would go.
     let (coarse, finest) = sides.split_at(sides.len() - 1);
-    let mut best: Option<(refine::Refined, Homography, usize)> = None;
-    for start in &starts {
-        let mut h = *start;
-        let mut iters = 0;
-        let mut last = None;
-        for &side in coarse {
-            let r = refine::refine_level(src, dst, &h, side, opts);
-            iters += r.iterations;
-            h = r.homography;
-            last = Some(r);
-        }
-        let score = last.as_ref().map_or(f64::NEG_INFINITY, |r| r.similarity);
-        let better = match &best {
-            None => true,
-            Some((b, _, _)) => score > b.similarity,
-        };
-        if better {
-            let r = last.unwrap_or(refine::Refined {
+    let finest = finest[0];
+    let mut coarse_done: Vec<(refine::Refined, Homography, usize)> = starts
+        .iter()
+        .map(|start| {
+            let mut h = *start;
+            let mut iters = 0;
+            let mut last = None;
+            for &side in coarse {
+                let r = refine::refine_level(src, dst, &h, side, opts);
+                iters += r.iterations;
+                h = r.homography;
+                last = Some(r);
+            }
+            let r = last.unwrap_or_else(|| refine::Refined {
                 homography: h,
-                similarity: f64::NEG_INFINITY,
+                similarity: refine::similarity_at(src, dst, &h, finest, opts),
                 initial_similarity: f64::NEG_INFINITY,
                 iterations: 0,
                 converged: false,
                 overlap: 0.0,
             });
-            best = Some((r, *start, iters));
+            (r, *start, iters)
+        })
+        .collect();
+    // Stable: equal scores keep the order of the starts (the prior first).
+    coarse_done.sort_by(|a, b| b.0.similarity.total_cmp(&a.0.similarity));
+    let size = (src.width, src.height);
+    let apart = |a: &Homography, b: &Homography| {
+        crate::eval::corner_error(a, b, size, crate::eval::ErrorUnit::Src)
+    };
+    let mut picked: Vec<&(refine::Refined, Homography, usize)> = Vec::new();
+    for c in &coarse_done {
+        if picked.len() >= opts.fine_candidates.max(1) {
+            break;
+        }
+        if c.0.similarity.is_finite()
+            && picked
+                .iter()
+                .all(|p| apart(&p.0.homography, &c.0.homography) > opts.distinct_px)
+        {
+            picked.push(c);
         }
     }
-    let Some((coarse_best, start, mut iterations)) = best else {
-        return Err(fail(FailureKind::NoAlignment, "no start to refine"));
-    };
-    let fine = refine::refine_level(src, dst, &coarse_best.homography, finest[0], opts);
-    iterations += fine.iterations;
-    let initial_similarity = refine::similarity_at(src, dst, &start, finest[0], opts);
-    let judged = confidence::judge(src, dst, &fine.homography, finest[0], opts);
+    if picked.is_empty() {
+        return Err(fail(FailureKind::NoAlignment, "no start could be refined"));
+    }
+    let mut fines: Vec<(refine::Refined, Homography, usize)> = picked
+        .iter()
+        .map(|(c, start, iters)| {
+            let f = refine::refine_level(src, dst, &c.homography, finest, opts);
+            let it = iters + f.iterations;
+            (f, *start, it)
+        })
+        .collect();
+    fines.sort_by(|a, b| b.0.similarity.total_cmp(&a.0.similarity));
+    let (fine, start, iterations) = fines.remove(0);
+    // A different optimum that scores nearly as well: the data cannot tell them apart.
+    let rival = fines
+        .iter()
+        .filter(|f| apart(&f.0.homography, &fine.homography) > opts.distinct_px)
+        .map(|f| f.0.similarity)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let agree = coarse_done
+        .iter()
+        .filter(|c| apart(&c.0.homography, &fine.homography) <= opts.distinct_px)
+        .count();
+    let initial_similarity = refine::similarity_at(src, dst, &start, finest, opts);
+    let judged = confidence::judge(src, dst, &fine.homography, finest, opts);
+    let ambiguous = rival.is_finite() && rival >= fine.similarity - opts.ambiguity_margin;
 
     let result = DenseResult {
         homography: fine.homography,
@@ -394,15 +468,21 @@ pub fn register_dense(
         iterations,
         converged: fine.converged,
         note: format!(
-            "dense: from {how}; ρ {:.3} → {:.3}; overlap {:.0}%; null ρ mean {:.3} max {:.3}; \
-             confidence {:.2} (threshold {:.2})",
+            "dense: from {how}; {agree} of {} starts agree; ρ {:.3} → {:.3}; overlap {:.0}%; \
+             null ρ mean {:.3} max {:.3}; confidence {:.2} (threshold {:.2}){}",
+            coarse_done.len(),
             initial_similarity,
             fine.similarity,
             100.0 * fine.overlap,
             judged.null_mean,
             judged.null_max,
             judged.confidence,
-            opts.min_confidence
+            opts.min_confidence,
+            if rival.is_finite() {
+                format!("; best distinct rival ρ {rival:.3}")
+            } else {
+                String::new()
+            }
         ),
         ms: t0.elapsed().as_secs_f64() * 1e3,
     };
@@ -412,6 +492,16 @@ pub fn register_dense(
             reason: format!(
                 "only {:.0}% of the source lands in the destination",
                 100.0 * fine.overlap
+            ),
+            partial: Some(Box::new(result)),
+        });
+    }
+    if ambiguous {
+        return Err(DenseFailure {
+            kind: FailureKind::Ambiguous,
+            reason: format!(
+                "two dense optima more than {:.1} px apart score alike (ρ {:.3} and {rival:.3})",
+                opts.distinct_px, fine.similarity
             ),
             partial: Some(Box::new(result)),
         });
