@@ -14,7 +14,7 @@ use crate::geometry::Homography;
 /// scaled by 1 ± `spread` and rotated by ±`rot_deg` about the footprint's centre: 9 starts.
 pub fn around(src: (usize, usize), h: &Homography, spread: f64, rot_deg: f64) -> Vec<Homography> {
     let mut out = vec![*h];
-    if !(spread > 0.0) {
+    if spread.is_nan() || spread <= 0.0 {
         return out;
     }
     let c = ((src.0 as f64 - 1.0) / 2.0, (src.1 as f64 - 1.0) / 2.0);
