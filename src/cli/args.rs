@@ -109,6 +109,10 @@ pub struct MethodArgs {
     /// Confidence below which a dense registration is a failure (docs/CROSSMODAL.md).
     #[arg(long, default_value_t = irfuse::dense::confidence::DEFAULT_MIN_CONFIDENCE)]
     pub min_confidence: f64,
+    /// Motion model of the dense registration: `homography` (8 parameters) or `affine` (6; for a
+    /// scene with one object and little around it, where perspective is not pinned down).
+    #[arg(long, default_value = "homography")]
+    pub dense_model: irfuse::dense::Motion,
     /// After a feature success, refine the homography densely (kept only when confident).
     #[arg(long)]
     pub dense_refine: bool,

@@ -68,6 +68,7 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
     o.dense.min_confidence = m.min_confidence;
     o.dense.search = m.scale_hint.is_none();
     o.dense_refine = m.dense_refine;
+    o.dense.model = m.dense_model;
     if let Some(p) = &m.prior {
         o.prior = Some(load_prior(p)?);
     }

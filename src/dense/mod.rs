@@ -34,9 +34,31 @@ use crate::geometry::{normalize_homography, Homography};
 use crate::image::Gray8;
 use std::time::Instant;
 
+/// The motion refined: a full homography, or an affine map (perspective entries held), for
+/// scenes whose structure is too local to pin 8 parameters (one object near the lens).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Motion {
+    Homography,
+    Affine,
+}
+
+impl std::str::FromStr for Motion {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "homography" => Ok(Motion::Homography),
+            "affine" => Ok(Motion::Affine),
+            _ => Err(format!("unknown motion model {s:?} (homography, affine)")),
+        }
+    }
+}
+
 /// Options of [`register_dense`]. The defaults are what `docs/CROSSMODAL.md` measured.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct DenseOptions {
+    /// The motion model refined.
+    pub model: Motion,
     /// Pyramid levels refined, coarse to fine (each twice the size of the previous).
     pub levels: usize,
     /// Long side of the source at the finest level (capped at the source's own size).
@@ -82,6 +104,7 @@ pub struct DenseOptions {
 impl Default for DenseOptions {
     fn default() -> Self {
         DenseOptions {
+            model: Motion::Homography,
             levels: 3,
             finest_side: 256,
             max_iterations: 20,
@@ -609,5 +632,29 @@ mod tests {
             crate::eval::corner_error(&r.homography, &truth, (w, h), crate::eval::ErrorUnit::Src);
         assert!(e < 0.5, "error {e}: {}", r.note);
         assert!(r.similarity > r.initial_similarity);
+    }
+
+    #[test]
+    fn the_affine_model_keeps_the_perspective_entries() {
+        let big = scene(120, 90, 3);
+        let (w, h) = (100, 70);
+        let mut src = Gray8::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                src.data[y * w + x] = big.get(x + 12, y + 9);
+            }
+        }
+        let init = Homography::new(1.0, 0.0, 10.0, 0.0, 1.0, 10.0, 0.0, 0.0, 1.0);
+        let opts = DenseOptions {
+            model: Motion::Affine,
+            min_confidence: 0.0,
+            ..DenseOptions::default()
+        };
+        let r = register_dense(&src, &big, Some(&init), &opts).unwrap();
+        assert_eq!((r.homography[(2, 0)], r.homography[(2, 1)]), (0.0, 0.0));
+        let truth = Homography::new(1.0, 0.0, 12.0, 0.0, 1.0, 9.0, 0.0, 0.0, 1.0);
+        let e =
+            crate::eval::corner_error(&r.homography, &truth, (w, h), crate::eval::ErrorUnit::Src);
+        assert!(e < 0.5, "error {e}: {}", r.note);
     }
 }

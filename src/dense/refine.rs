@@ -231,6 +231,17 @@ pub fn refine_level(
             }
             g[i] = cur.jtr[i];
         }
+        if opts.model == super::Motion::Affine {
+            // The perspective entries stay at the start's values (0 from an affine start).
+            for k in [6, 7] {
+                for j in 0..NP {
+                    a[(k, j)] = 0.0;
+                    a[(j, k)] = 0.0;
+                }
+                a[(k, k)] = 1.0;
+                g[k] = 0.0;
+            }
+        }
         let mut accepted = false;
         while lambda < 1e8 {
             let mut damped = a;
