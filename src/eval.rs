@@ -19,6 +19,10 @@ pub struct TruthPair {
     pub src: String,
     pub dst: String,
     pub homography: [[f64; 3]; 3],
+    /// The camera pair's known scale ratio (RGB px per thermal px), when the set records it:
+    /// `eval-register` gives it to the dense registration as `--scale-hint` would.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale_hint: Option<f64>,
 }
 
 impl TruthSet {
@@ -282,6 +286,7 @@ pub fn write_synth_set(
             src: src_name,
             dst: dst_name,
             homography: crate::report::matrix_rows(&h),
+            scale_hint: None,
         });
     }
     let set = TruthSet { pairs };

@@ -229,6 +229,7 @@ pub fn write_set(pairs: &[CrossModalPair], dir: &Path) -> Result<TruthSet> {
             src: s,
             dst: d,
             homography: crate::report::matrix_rows(&p.truth),
+            scale_hint: Some(p.shrink),
         });
     }
     let set = TruthSet { pairs: out };

@@ -412,7 +412,16 @@ fn eval_register(a: &EvalArgs) -> Result<i32> {
         };
         let (src, dst) = (load(&p.src)?, load(&p.dst)?);
         let truth = eval::to_matrix(&p.homography);
-        let (reg, failed) = split(pipeline.register(&src, &dst, &opts));
+        let pair_opts = match (p.scale_hint, a.method.scale_hint) {
+            (Some(s), None) if s.is_finite() && s > 0.0 => {
+                let mut o = opts.clone();
+                o.dense.scale_hint = Some(s);
+                o.dense.search = false;
+                std::borrow::Cow::Owned(o)
+            }
+            _ => std::borrow::Cow::Borrowed(&opts),
+        };
+        let (reg, failed) = split(pipeline.register(&src, &dst, &pair_opts));
         let ms = t.elapsed().as_secs_f64() * 1e3;
         let error = (!reg.matches.is_empty() || failed.is_none())
             .then(|| eval::corner_error(&reg.homography, &truth, (src.width, src.height), a.unit));
