@@ -280,6 +280,37 @@ pub fn similarity_terms_seq(
     total
 }
 
+/// One evaluation of [`similarity_terms_many`]: the parameters of one call of
+/// [`similarity_terms`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Eval {
+    pub m: [f32; 9],
+    pub photo: Photometric,
+    pub jacobian: bool,
+}
+
+/// The sums of several evaluations against one field pair, in the order of `evals`; each equal
+/// bit for bit to its own [`similarity_terms`] call (both reduce rows in row order).
+pub fn similarity_terms_many(
+    src: &Field,
+    dst: &DstField,
+    frame: &Frame,
+    evals: &[Eval],
+) -> Vec<Sums> {
+    // Fewer evaluations than threads would leave cores idle one evaluation per thread; the
+    // row-parallel call gives the same bits.
+    if evals.len() < rayon::current_num_threads() {
+        return evals
+            .iter()
+            .map(|e| similarity_terms(src, dst, &e.m, frame, &e.photo, e.jacobian))
+            .collect();
+    }
+    evals
+        .par_iter()
+        .map(|e| similarity_terms_seq(src, dst, &e.m, frame, &e.photo, e.jacobian))
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -361,6 +392,45 @@ mod tests {
         // the derivative of the bilinear interpolant, and pixels cross the valid border: agreement
         // to 20% is what that approximation gives, and enough for Gauss–Newton.
         assert!((g - num).abs() < 0.2 * num.abs().max(1.0), "{g} vs {num}");
+    }
+
+    #[test]
+    fn many_equals_one_call_per_eval() {
+        let img = scene(37, 23);
+        let (s, d) = (orientation_field(&img, 1.0, 1.0), dst_field(&img, 1.0, 1.0));
+        let f = ident_frame(37, 23);
+        let photo = Photometric {
+            gain: 0.9,
+            bias: [0.01, -0.02],
+        };
+        let evals: Vec<Eval> = (0..12)
+            .map(|i| {
+                let t = i as f32 * 0.05;
+                Eval {
+                    m: [1.0 + t * 0.1, 0.01, t, -0.01, 1.0, -t, 0.001 * t, 0.0, 1.0],
+                    photo: if i % 2 == 0 { PH } else { photo },
+                    jacobian: i % 3 == 0,
+                }
+            })
+            .chain([Eval {
+                m: [f32::NAN; 9],
+                photo: PH,
+                jacobian: true,
+            }])
+            .collect();
+        // Both branches: more evaluations than threads (one thread), and fewer (64 threads).
+        for threads in [1, 64] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("thread pool");
+            let got = pool.install(|| similarity_terms_many(&s, &d, &f, &evals));
+            assert_eq!(got.len(), evals.len());
+            for (g, e) in got.iter().zip(&evals) {
+                assert_eq!(*g, similarity_terms(&s, &d, &e.m, &f, &e.photo, e.jacobian));
+            }
+        }
+        assert!(similarity_terms_many(&s, &d, &f, &[]).is_empty());
     }
 
     #[test]
