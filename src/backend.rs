@@ -1,6 +1,8 @@
 //! The per-pixel stages behind one interface, so the pipeline never knows which backend ran them.
 use crate::compose::OverlayStats;
 use crate::cpu::blend::BlendParams;
+use crate::dense::field::{DstField, Field};
+use crate::dense::terms::{Eval, Frame, Sums};
 use crate::features::{DetectorOptions, Features};
 use crate::image::{Gray8, Rgb8};
 use crate::Result;
@@ -77,6 +79,21 @@ pub trait Backend: Send + Sync {
         weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
     ) -> Result<Composite>;
 
+    /// The dense-registration sums (`dense::terms`) of several parameter vectors against one
+    /// source/destination field pair, in the order of `evals`.
+    fn dense_terms(
+        &self,
+        src: &Field,
+        dst: &DstField,
+        frame: &Frame,
+        evals: &[Eval],
+    ) -> Result<Vec<Sums>> {
+        check_dense_fields(src, dst)?;
+        Ok(crate::dense::terms::similarity_terms_many(
+            src, dst, frame, evals,
+        ))
+    }
+
     /// Device time per stage (milliseconds, from GPU timestamp queries) accumulated since the
     /// last call, which resets it. Empty for backends or adapters without such timers.
     fn stage_timings(&self) -> Vec<(String, f64)> {
@@ -144,6 +161,22 @@ fn check_rgb(rgb: &Rgb8) -> Result<()> {
     Ok(())
 }
 
+/// The dense kernels index by the declared size too: 2 floats per source pixel, 6 per
+/// destination pixel, or an error.
+pub fn check_dense_fields(src: &Field, dst: &DstField) -> Result<()> {
+    let check = |what: &str, w: usize, h: usize, channels: usize, len: usize| {
+        let want = w.checked_mul(h).and_then(|n| n.checked_mul(channels));
+        if want != Some(len) {
+            return Err(crate::Error::InvalidInput(format!(
+                "dense {what} field buffer holds {len} floats for {w}x{h} with {channels} channels"
+            )));
+        }
+        Ok(())
+    };
+    check("source", src.width, src.height, 2, src.data.len())?;
+    check("destination", dst.width, dst.height, 6, dst.data.len())
+}
+
 /// Resolves the user's choice (and `IRFUSE_BACKEND` when the choice is `auto`).
 pub fn select(choice: BackendChoice) -> Result<Box<dyn Backend>> {
     let choice = match (choice, std::env::var("IRFUSE_BACKEND")) {
@@ -163,5 +196,63 @@ pub fn select(choice: BackendChoice) -> Result<Box<dyn Backend>> {
             }
         }
         BackendChoice::Gpu => Ok(Box::new(crate::gpu::GpuBackend::any()?)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dense::terms::Photometric;
+
+    #[test]
+    fn dense_terms_rejects_buffers_of_the_wrong_size() {
+        let src = Field {
+            width: 4,
+            height: 3,
+            data: vec![0.1; 24],
+        };
+        let dst = DstField {
+            width: 5,
+            height: 2,
+            data: vec![0.2; 60],
+        };
+        let frame = Frame {
+            src_c: [1.5, 1.0],
+            src_r: 2.0,
+            dst_c: [2.0, 0.5],
+            dst_r: 2.0,
+        };
+        let evals = [Eval {
+            m: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            photo: Photometric {
+                gain: 1.0,
+                bias: [0.0; 2],
+            },
+            jacobian: true,
+        }];
+        let ok = CpuBackend
+            .dense_terms(&src, &dst, &frame, &evals)
+            .expect("valid");
+        assert_eq!(ok.len(), 1);
+        let short = Field {
+            data: vec![0.1; 23],
+            ..src.clone()
+        };
+        assert!(CpuBackend
+            .dense_terms(&short, &dst, &frame, &evals)
+            .is_err());
+        let long = DstField {
+            data: vec![0.2; 66],
+            ..dst.clone()
+        };
+        assert!(CpuBackend.dense_terms(&src, &long, &frame, &evals).is_err());
+        let overflow = DstField {
+            width: usize::MAX / 2,
+            height: 4,
+            data: Vec::new(),
+        };
+        assert!(CpuBackend
+            .dense_terms(&src, &overflow, &frame, &evals)
+            .is_err());
     }
 }
