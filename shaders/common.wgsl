@@ -59,6 +59,29 @@ struct ComposeParams {
     _pad1: u32,
 }
 
+// The parameters of one dense-terms dispatch. Keep in sync with src/gpu/params.rs
+// (DenseParams): same field order, 64 bytes. The f32 pairs are separate scalars so that the
+// struct has no vec2 alignment padding.
+struct DenseParams {
+    src_w: u32,
+    src_h: u32,
+    dst_w: u32,
+    dst_h: u32,
+    src_cx: f32,
+    src_cy: f32,
+    src_r: f32,
+    dst_cx: f32,
+    dst_cy: f32,
+    dst_r: f32,
+    // Tiles per evaluation, first tile and first evaluation of this dispatch.
+    tiles: u32,
+    tile0: u32,
+    eval0: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
 // Byte `i % 4` of a packed word.
 fn byte_of(w: u32, i: u32) -> u32 {
     return (w >> (8u * (i & 3u))) & 0xffu;

@@ -31,6 +31,8 @@ pub struct Kernels {
     pub warp: Kernel,
     pub stats: Kernel,
     pub blend: Kernel,
+    pub dense_similarity: Kernel,
+    pub dense_gauss_newton: Kernel,
 }
 
 pub struct Context {
@@ -244,6 +246,7 @@ impl Context {
             module("describe"),
         );
         let (warp, stats, blend) = (module("warp"), module("stats"), module("blend"));
+        let dense = module("dense_terms");
         let d = &device;
         let kernels = Kernels {
             gray: kernel(d, &gray, "gray", "main", &[R, W], (256, 1)),
@@ -258,6 +261,22 @@ impl Context {
             warp: kernel(d, &warp, "warp", "main", &[R, W, W], (256, 1)),
             stats: kernel(d, &stats, "stats", "main", &[R, R, R, R, W], (256, 1)),
             blend: kernel(d, &blend, "blend", "main", &[R, R, R, R, W], (256, 1)),
+            dense_similarity: kernel(
+                d,
+                &dense,
+                "dense_terms",
+                "similarity",
+                &[R, R, R, W],
+                (64, 1),
+            ),
+            dense_gauss_newton: kernel(
+                d,
+                &dense,
+                "dense_terms",
+                "gauss_newton",
+                &[R, R, R, W],
+                (64, 1),
+            ),
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Processing(format!(

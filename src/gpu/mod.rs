@@ -12,6 +12,7 @@
 pub mod batch;
 pub mod compose;
 pub mod context;
+pub mod dense;
 pub mod features;
 pub mod params;
 pub mod plan;
@@ -22,6 +23,8 @@ pub mod stages;
 use crate::backend::{Backend, BackendKind, Composite};
 use crate::compose::OverlayStats;
 use crate::cpu::blend::BlendParams;
+use crate::dense::field::{DstField, Field};
+use crate::dense::terms::{Eval, Frame, Sums};
 use crate::features::{DetectorOptions, Features};
 use crate::image::{Gray8, Rgb8};
 use crate::{Error, Result};
@@ -63,6 +66,8 @@ pub struct Gpu {
     pub initial_capacity: Option<usize>,
     /// How many levels needed the overflow re-run (tests watch it).
     overflow_reruns: AtomicUsize,
+    /// Dispatch and buffer limits of `dense_terms`; None = the device's (tests narrow them).
+    pub dense_limits: Option<dense::DenseLimits>,
 }
 
 /// Threads whose timings are kept at once; beyond it, accounts of other threads (most likely
@@ -108,6 +113,7 @@ impl Gpu {
             timings: Mutex::new(HashMap::new()),
             initial_capacity: None,
             overflow_reruns: AtomicUsize::new(0),
+            dense_limits: None,
         })
     }
 
@@ -266,6 +272,16 @@ impl Backend for GpuBackend {
         weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
     ) -> Result<Composite> {
         self.with(|g| g.compose(thermal, rgb, h_inv, lut, weights))
+    }
+
+    fn dense_terms(
+        &self,
+        src: &Field,
+        dst: &DstField,
+        frame: &Frame,
+        evals: &[Eval],
+    ) -> Result<Vec<Sums>> {
+        self.with(|g| g.dense_terms(src, dst, frame, evals))
     }
 
     fn stage_timings(&self) -> Vec<(String, f64)> {

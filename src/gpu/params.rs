@@ -41,6 +41,27 @@ pub struct ComposeParams {
     pub _pad: [u32; 2],
 }
 
+/// One dense-terms dispatch (`DenseParams` in shaders/common.wgsl).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct DenseParams {
+    pub src_w: u32,
+    pub src_h: u32,
+    pub dst_w: u32,
+    pub dst_h: u32,
+    /// `dense::terms::Frame`.
+    pub src_c: [f32; 2],
+    pub src_r: f32,
+    pub dst_c: [f32; 2],
+    pub dst_r: f32,
+    /// Tiles per evaluation (the stride of the partial sums), and the first tile and first
+    /// evaluation (of the bound evaluation buffer) this dispatch covers.
+    pub tiles: u32,
+    pub tile0: u32,
+    pub eval0: u32,
+    pub _pad: [u32; 3],
+}
+
 /// A compacted suppression survivor as shaders/nms.wgsl writes it: score, then x | y << 16.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
@@ -55,9 +76,11 @@ mod tests {
 
     #[test]
     fn sizes_match_the_wgsl_layout() {
-        // 16 u32 fields in ImageParams, 20 in ComposeParams (naga's layout of the same structs).
+        // 16 u32 fields in ImageParams, 20 in ComposeParams, 16 in DenseParams (naga's layout
+        // of the same structs).
         assert_eq!(std::mem::size_of::<ImageParams>(), 64);
         assert_eq!(std::mem::size_of::<ComposeParams>(), 80);
+        assert_eq!(std::mem::size_of::<DenseParams>(), 64);
         assert_eq!(std::mem::size_of::<GpuCandidate>(), 8);
     }
 }

@@ -15,6 +15,10 @@ pub const STAGES: &[(&str, &str)] = &[
     ("warp", include_str!("../../shaders/warp.wgsl")),
     ("stats", include_str!("../../shaders/stats.wgsl")),
     ("blend", include_str!("../../shaders/blend.wgsl")),
+    (
+        "dense_terms",
+        include_str!("../../shaders/dense_terms.wgsl"),
+    ),
 ];
 
 /// The full source of one stage module.
@@ -89,6 +93,10 @@ mod tests {
         assert_eq!(
             size_of("ComposeParams"),
             Some(std::mem::size_of::<super::super::params::ComposeParams>())
+        );
+        assert_eq!(
+            size_of("DenseParams"),
+            Some(std::mem::size_of::<super::super::params::DenseParams>())
         );
     }
 }
