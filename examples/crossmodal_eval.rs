@@ -124,12 +124,13 @@ fn main() -> irfuse::Result<()> {
                     };
                     match register_dense(&p.thermal, dst, None, &o) {
                         Ok(r) => {
+                            let cpu = irfuse::backend::CpuBackend;
                             let rt = irfuse::dense::refine::similarity_at(
-                                &p.thermal, dst, &p.truth, 256, &o,
-                            );
+                                &cpu, &p.thermal, dst, &p.truth, 256, &o,
+                            )?;
                             let rf = irfuse::dense::refine::refine_level(
-                                &p.thermal, dst, &p.truth, 256, &o,
-                            );
+                                &cpu, &p.thermal, dst, &p.truth, 256, &o,
+                            )?;
                             let ef = irfuse::eval::corner_error(
                                 &rf.homography,
                                 &p.truth,

@@ -81,39 +81,64 @@ pub fn null_alignments(src: &Gray8, h: &Homography) -> Vec<Homography> {
 
 /// Judges `h` at source long side `side`. Null alignments that cannot be evaluated or leave too
 /// little overlap are skipped; with fewer than 4 left the confidence is 0 (not enough evidence).
-pub fn judge(src: &Gray8, dst: &Gray8, h: &Homography, side: usize, opts: &DenseOptions) -> Judged {
+pub fn judge(
+    engine: &dyn crate::backend::Backend,
+    src: &Gray8,
+    dst: &Gray8,
+    h: &Homography,
+    side: usize,
+    opts: &DenseOptions,
+) -> Result<Judged, super::DenseFailure> {
     let lp = LevelPair::new(src, dst, h, side, opts);
     let unit = super::terms::Photometric {
         gain: 1.0,
         bias: [0.0; 2],
     };
-    let rho = |h: &Homography, need: f64| -> Option<f64> {
-        let p = lp.to_params(h)?;
-        let s = lp.sums(&p, &unit, false);
-        (s.n >= need && s.n > 0.0).then(|| s.similarity())
-    };
-    let similarity = rho(h, 0.0).unwrap_or(0.0);
+    // The optimum and its null alignments in one backend call.
+    let mut hs = vec![*h];
+    hs.extend(null_alignments(src, h));
+    let params: Vec<Option<[f64; 9]>> = hs.iter().map(|a| lp.to_params(a)).collect();
+    let evals: Vec<super::terms::Eval> = params
+        .iter()
+        .flatten()
+        .map(|p| super::terms::Eval {
+            m: std::array::from_fn(|i| p[i] as f32),
+            photo: unit,
+            jacobian: false,
+        })
+        .collect();
+    let mut sums = lp.sums_many(engine, &evals)?.into_iter();
+    let rhos: Vec<Option<(f64, f64)>> = params
+        .iter()
+        .map(|p| {
+            p.and_then(|_| sums.next())
+                .map(|s| (s.n, s.similarity()))
+        })
+        .collect();
+    let similarity = rhos[0].map_or(0.0, |(_, r)| r);
     // Shifted alignments overlap less; a quarter of the source is still a fair sample.
     let need = 0.25 * lp.src_pixels();
-    let null: Vec<f64> = null_alignments(src, h)
+    let null: Vec<f64> = rhos[1..]
         .iter()
-        .filter_map(|a| rho(a, need))
+        .flatten()
+        .filter(|(n, _)| *n >= need && *n > 0.0)
+        .map(|(_, r)| *r)
         .collect();
     if null.len() < 4 {
-        return Judged {
+        return Ok(Judged {
             confidence: 0.0,
             similarity,
             null_mean: 0.0,
             null_std: 0.0,
             null_max: 0.0,
-        };
+        });
     }
     let n = null.len() as f64;
     let mean = null.iter().sum::<f64>() / n;
     let std = (null.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
     let max = null.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
     let confidence = (similarity - mean) / std.max(STD_FLOOR);
-    Judged {
+    Ok(Judged {
         confidence: if confidence.is_finite() {
             confidence
         } else {
@@ -123,5 +148,5 @@ pub fn judge(src: &Gray8, dst: &Gray8, h: &Homography, side: usize, opts: &Dense
         null_mean: mean,
         null_std: std,
         null_max: max,
-    }
+    })
 }

@@ -159,6 +159,8 @@ pub enum FailureKind {
     LowConfidence,
     /// Starts around the prior reach different optima that score alike.
     Ambiguous,
+    /// The backend could not run a similarity pass (a device error).
+    Backend,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -179,6 +181,7 @@ impl From<DenseFailure> for crate::Error {
     fn from(e: DenseFailure) -> Self {
         match e.kind {
             FailureKind::InvalidInput => crate::Error::InvalidInput(e.reason),
+            FailureKind::Backend => crate::Error::Processing(e.reason),
             _ => crate::Error::RegistrationFailed(e.reason),
         }
     }
@@ -343,24 +346,25 @@ fn level_sides(src: &Gray8, opts: &DenseOptions) -> Vec<usize> {
     sides
 }
 
-/// [`register_dense`] with the per-pixel passes on `backend`.
-pub fn register_dense_on(
-    _backend: &dyn crate::backend::Backend,
+/// [`register_dense_on`] on the CPU reference.
+pub fn register_dense(
     src: &Gray8,
     dst: &Gray8,
     init: Option<&Homography>,
     opts: &DenseOptions,
 ) -> Result<DenseResult, DenseFailure> {
-    register_dense(src, dst, init, opts)
+    register_dense_on(&crate::backend::CpuBackend, src, dst, init, opts)
 }
 
-/// Registers `src` (thermal) onto `dst` (visible). See the module documentation.
+/// Registers `src` (thermal) onto `dst` (visible), the per-pixel passes (`terms.rs`) on
+/// `engine`. See the module documentation.
 ///
 /// `init`: a starting H (src px → dst px). Without it, `opts.search` picks a global search or
 /// the centred scaling by the scale hint. Errors: [`FailureKind::InvalidInput`] for bad
 /// arguments; [`FailureKind::NoAlignment`] or [`FailureKind::LowConfidence`] when no trustworthy
 /// H was found (the partial result says what was).
-pub fn register_dense(
+pub fn register_dense_on(
+    engine: &dyn crate::backend::Backend,
     src: &Gray8,
     dst: &Gray8,
     init: Option<&Homography>,
@@ -380,7 +384,7 @@ pub fn register_dense(
             "initial H".to_string(),
         ),
         None if opts.search => {
-            let peaks = search::global_search(src, dst, opts);
+            let peaks = search::global_search(engine, src, dst, opts)?;
             if peaks.is_empty() {
                 return Err(fail(
                     FailureKind::NoAlignment,
@@ -414,29 +418,30 @@ pub fn register_dense(
     // level, which is where most of the time would go.
     let (coarse, finest) = sides.split_at(sides.len() - 1);
     let finest = finest[0];
-    let mut coarse_done: Vec<(refine::Refined, Homography, usize)> = starts
-        .iter()
-        .map(|start| {
-            let mut h = *start;
-            let mut iters = 0;
-            let mut last = None;
-            for &side in coarse {
-                let r = refine::refine_level(src, dst, &h, side, opts);
-                iters += r.iterations;
-                h = r.homography;
-                last = Some(r);
-            }
-            let r = last.unwrap_or_else(|| refine::Refined {
+    let mut coarse_done: Vec<(refine::Refined, Homography, usize)> = Vec::new();
+    for start in &starts {
+        let mut h = *start;
+        let mut iters = 0;
+        let mut last = None;
+        for &side in coarse {
+            let r = refine::refine_level(engine, src, dst, &h, side, opts)?;
+            iters += r.iterations;
+            h = r.homography;
+            last = Some(r);
+        }
+        let r = match last {
+            Some(r) => r,
+            None => refine::Refined {
                 homography: h,
-                similarity: refine::similarity_at(src, dst, &h, finest, opts),
+                similarity: refine::similarity_at(engine, src, dst, &h, finest, opts)?,
                 initial_similarity: f64::NEG_INFINITY,
                 iterations: 0,
                 converged: false,
                 overlap: 0.0,
-            });
-            (r, *start, iters)
-        })
-        .collect();
+            },
+        };
+        coarse_done.push((r, *start, iters));
+    }
     // Stable: equal scores keep the order of the starts (the prior first).
     coarse_done.sort_by(|a, b| b.0.similarity.total_cmp(&a.0.similarity));
     let size = (src.width, src.height);
@@ -459,14 +464,12 @@ pub fn register_dense(
     if picked.is_empty() {
         return Err(fail(FailureKind::NoAlignment, "no start could be refined"));
     }
-    let mut fines: Vec<(refine::Refined, Homography, usize)> = picked
-        .iter()
-        .map(|(c, start, iters)| {
-            let f = refine::refine_level(src, dst, &c.homography, finest, opts);
-            let it = iters + f.iterations;
-            (f, *start, it)
-        })
-        .collect();
+    let mut fines: Vec<(refine::Refined, Homography, usize)> = Vec::new();
+    for (c, start, iters) in &picked {
+        let f = refine::refine_level(engine, src, dst, &c.homography, finest, opts)?;
+        let it = iters + f.iterations;
+        fines.push((f, *start, it));
+    }
     fines.sort_by(|a, b| b.0.similarity.total_cmp(&a.0.similarity));
     let (fine, start, iterations) = fines.remove(0);
     // A different optimum that scores nearly as well: the data cannot tell them apart.
@@ -479,8 +482,8 @@ pub fn register_dense(
         .iter()
         .filter(|c| apart(&c.0.homography, &fine.homography) <= opts.distinct_px)
         .count();
-    let initial_similarity = refine::similarity_at(src, dst, &start, finest, opts);
-    let judged = confidence::judge(src, dst, &fine.homography, finest, opts);
+    let initial_similarity = refine::similarity_at(engine, src, dst, &start, finest, opts)?;
+    let judged = confidence::judge(engine, src, dst, &fine.homography, finest, opts)?;
     let ambiguous = rival.is_finite() && rival >= fine.similarity - opts.ambiguity_margin;
 
     let result = DenseResult {

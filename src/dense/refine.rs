@@ -6,7 +6,9 @@
 //! (`terms.rs`) reduces straight into JᵀJ and Jᵀr, which is also the shape a GPU pass produces.
 //! The damping rule is the same (λ down on success, up on failure).
 use super::field::border_margin;
-use super::terms::{similarity_terms, Frame, Photometric, Sums, NP};
+use super::terms::{Eval, Frame, Photometric, Sums, NP};
+use super::{DenseFailure, FailureKind};
+use crate::backend::Backend;
 use super::{dst_level, local_scale, map_matrix, src_level, DenseOptions, DstLevel, SrcLevel};
 use crate::geometry::{normalize_homography, Homography};
 use crate::image::Gray8;
@@ -127,16 +129,33 @@ impl LevelPair {
         normalize_homography(&(self.dd * nd_inv * m * self.ns * ds_inv))
     }
 
-    pub fn sums(&self, p: &[f64; 9], photo: &Photometric, jacobian: bool) -> Sums {
+    pub fn sums(
+        &self,
+        engine: &dyn Backend,
+        p: &[f64; 9],
+        photo: &Photometric,
+        jacobian: bool,
+    ) -> Result<Sums, DenseFailure> {
         let m: [f32; 9] = std::array::from_fn(|i| p[i] as f32);
-        similarity_terms(
-            &self.src.field,
-            &self.dst.field,
-            &m,
-            &self.frame,
-            photo,
+        let evals = [Eval {
+            m,
+            photo: *photo,
             jacobian,
-        )
+        }];
+        self.sums_many(engine, &evals)?
+            .pop()
+            .ok_or_else(|| backend_failure("the backend returned no sums"))
+    }
+
+    /// Several evaluations in one backend call (one submission on the GPU).
+    pub fn sums_many(&self, engine: &dyn Backend, evals: &[Eval]) -> Result<Vec<Sums>, DenseFailure> {
+        let out = engine
+            .dense_terms(&self.src.field, &self.dst.field, &self.frame, evals)
+            .map_err(|e| backend_failure(&e.to_string()))?;
+        if out.len() != evals.len() {
+            return Err(backend_failure("the backend returned the wrong number of sums"));
+        }
+        Ok(out)
     }
 
     pub fn src_pixels(&self) -> f64 {
@@ -172,6 +191,14 @@ impl LevelPair {
     }
 }
 
+pub(crate) fn backend_failure(why: &str) -> DenseFailure {
+    DenseFailure {
+        kind: FailureKind::Backend,
+        reason: format!("dense similarity pass failed on the backend: {why}"),
+        partial: None,
+    }
+}
+
 const UNIT: Photometric = Photometric {
     gain: 1.0,
     bias: [0.0; 2],
@@ -179,15 +206,18 @@ const UNIT: Photometric = Photometric {
 
 /// ρ of `h` at source long side `side` (0 when `h` cannot be evaluated).
 pub fn similarity_at(
+    engine: &dyn Backend,
     src: &Gray8,
     dst: &Gray8,
     h: &Homography,
     side: usize,
     opts: &DenseOptions,
-) -> f64 {
+) -> Result<f64, DenseFailure> {
     let lp = LevelPair::new(src, dst, h, side, opts);
-    lp.to_params(h)
-        .map_or(0.0, |p| lp.sums(&p, &UNIT, false).similarity())
+    match lp.to_params(h) {
+        Some(p) => Ok(lp.sums(engine, &p, &UNIT, false)?.similarity()),
+        None => Ok(0.0),
+    }
 }
 
 /// Stop when no corner moves by more than this many level pixels.
@@ -196,28 +226,29 @@ const STEP_TOL_PX: f64 = 0.01;
 /// Refines `h` at one level. Never returns a worse ρ than the start's (steps are only kept when
 /// they raise it).
 pub fn refine_level(
+    engine: &dyn Backend,
     src: &Gray8,
     dst: &Gray8,
     h: &Homography,
     side: usize,
     opts: &DenseOptions,
-) -> Refined {
+) -> Result<Refined, DenseFailure> {
     let lp = LevelPair::new(src, dst, h, side, opts);
     let total = lp.src_pixels().max(1.0);
     let Some(mut p) = lp.to_params(h) else {
-        return Refined {
+        return Ok(Refined {
             homography: *h,
             similarity: 0.0,
             initial_similarity: 0.0,
             iterations: 0,
             converged: false,
             overlap: 0.0,
-        };
+        });
     };
-    let probe = lp.sums(&p, &UNIT, false);
+    let probe = lp.sums(engine, &p, &UNIT, false)?;
     let initial = probe.similarity();
     let mut photo = probe.best_photometric();
-    let mut cur = lp.sums(&p, &photo, true);
+    let mut cur = lp.sums(engine, &p, &photo, true)?;
     let mut rho = cur.similarity();
     let mut lambda = 1e-3;
     let (mut iterations, mut converged) = (0, false);
@@ -269,7 +300,7 @@ pub fn refine_level(
                 ],
             };
             let step = lp.corner_shift(&p, &trial);
-            let ts = lp.sums(&trial, &tphoto, true);
+            let ts = lp.sums(engine, &trial, &tphoto, true)?;
             let trho = ts.similarity();
             if step.is_finite() && trho > rho && ts.n >= opts.min_overlap * total {
                 p = trial;
@@ -295,12 +326,12 @@ pub fn refine_level(
             break;
         }
     }
-    Refined {
+    Ok(Refined {
         homography: lp.to_homography(&p).unwrap_or(*h),
         similarity: rho,
         initial_similarity: initial,
         iterations,
         converged,
         overlap: cur.n / total,
-    }
+    })
 }

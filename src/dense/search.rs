@@ -3,11 +3,10 @@
 //! at a 40-pixel source (tens of millions of pixel evaluations) and a local method from a bad
 //! start is exactly what fails across modalities.
 use super::refine::LevelPair;
-use super::terms::{similarity_terms_seq, Photometric};
+use super::terms::{Eval, Photometric};
 use super::{src_level, DenseOptions};
 use crate::geometry::Homography;
 use crate::image::Gray8;
-use rayon::prelude::*;
 
 /// A search peak (H in original pixels).
 #[derive(Clone, Debug, PartialEq)]
@@ -65,8 +64,14 @@ fn similarity_h(c: (f64, f64), s: f64, theta: f64, t: (f64, f64)) -> Homography 
     )
 }
 
-/// Up to `opts.search_candidates` distinct peaks, best first.
-pub fn global_search(src: &Gray8, dst: &Gray8, opts: &DenseOptions) -> Vec<Peak> {
+/// Up to `opts.search_candidates` distinct peaks, best first. Every translation of one scale and
+/// rotation goes to the backend as one batch of evaluations.
+pub fn global_search(
+    engine: &dyn crate::backend::Backend,
+    src: &Gray8,
+    dst: &Gray8,
+    opts: &DenseOptions,
+) -> Result<Vec<Peak>, super::DenseFailure> {
     let sl = src_level(src, opts.search_side, opts);
     let c = ((src.width - 1) as f64 / 2.0, (src.height - 1) as f64 / 2.0);
     let unit = Photometric {
@@ -87,33 +92,32 @@ pub fn global_search(src: &Gray8, dst: &Gray8, opts: &DenseOptions) -> Vec<Peak>
         let need = opts.min_overlap * lp.src_pixels();
         let (dw, dh) = (lp.dst.field.width, lp.dst.field.height);
         let dm = lp.dst.map;
+        let off = lp.dst_margin as f64;
         for &deg in &opts.search_rotations_deg {
             let theta = deg.to_radians();
-            let scored: Vec<Peak> = (0..dw * dh)
-                .into_par_iter()
+            let cands: Vec<(Homography, Eval)> = (0..dw * dh)
                 .filter_map(|i| {
-                    let dm_off = lp.dst_margin as f64;
-                    let t = dm.to_original((i % dw) as f64 + dm_off, (i / dw) as f64 + dm_off);
+                    let t = dm.to_original((i % dw) as f64 + off, (i / dw) as f64 + off);
                     let h = similarity_h(c, s, theta, t);
                     let p = lp.to_params(&h)?;
-                    let m: [f32; 9] = std::array::from_fn(|k| p[k] as f32);
-                    let sums = similarity_terms_seq(
-                        &lp.src.field,
-                        &lp.dst.field,
-                        &m,
-                        &lp.frame,
-                        &unit,
-                        false,
-                    );
-                    (sums.n >= need).then(|| Peak {
-                        homography: h,
-                        similarity: sums.similarity(),
-                        scale: s,
-                        rotation_deg: deg,
-                    })
+                    let eval = Eval {
+                        m: std::array::from_fn(|k| p[k] as f32),
+                        photo: unit,
+                        jacobian: false,
+                    };
+                    Some((h, eval))
                 })
                 .collect();
-            all.extend(scored);
+            let evals: Vec<Eval> = cands.iter().map(|(_, e)| *e).collect();
+            let sums = lp.sums_many(engine, &evals)?;
+            all.extend(cands.iter().zip(&sums).filter(|(_, s)| s.n >= need).map(
+                |((h, _), sums)| Peak {
+                    homography: *h,
+                    similarity: sums.similarity(),
+                    scale: s,
+                    rotation_deg: deg,
+                },
+            ));
         }
     }
     all.sort_by(|a, b| b.similarity.total_cmp(&a.similarity));
@@ -144,5 +148,5 @@ pub fn global_search(src: &Gray8, dst: &Gray8, opts: &DenseOptions) -> Vec<Peak>
             kept.push(p);
         }
     }
-    kept
+    Ok(kept)
 }
