@@ -1,5 +1,5 @@
 //! The per-pixel work of the dense registration: warp, similarity terms, Gauss–Newton terms and
-//! their reduction. This is the CPU reference a GPU shader must reproduce.
+//! their reduction. This is the CPU reference that `shaders/dense_terms.wgsl` reproduces.
 //!
 //! Inputs are plain buffers: the source field (2 f32 per pixel, see `field.rs`), the destination
 //! field with derivatives (6 f32 per pixel), a homography `m` in *normalised* coordinates and the
@@ -34,9 +34,16 @@
 //!
 //! Reduction order: per source row, every sum in f64, pixels left to right (each f32 product is
 //! converted to f64 before it is added); then the row partials are added in row order. The result
-//! therefore does not depend on how rows are spread over threads. A GPU that reduces in another
-//! order (workgroup trees in f32) should match the similarity within a relative 1e-4 and the
-//! Gauss–Newton step within 1e-3 of its norm; that is what a `*_close_to_cpu` test should assert.
+//! therefore does not depend on how rows are spread over threads.
+//!
+//! The GPU backend (`Backend::dense_terms`: `gpu::dense`, `shaders/dense_terms.wgsl`) evaluates
+//! the same per-pixel expressions but reduces in another order: f32 per thread and a fixed
+//! workgroup tree over each tile of 1024 source pixels, the tile partials added in f64 on the
+//! host in tile order (docs/GPU.md, Dense terms). It matches the valid-pixel count exactly, the
+//! similarity within a relative 1e-4 and the Gauss–Newton step within 1e-3 of its norm;
+//! `tests/gpu_vs_cpu.rs` (`dense_terms_close_to_cpu`) asserts that. Near ρ = 0 the bound is
+//! taken relative to 1e-3 instead: the deviation is about 1e-8 absolute whatever ρ is, which is
+//! a large fraction of a ρ of 1e-4 (and irrelevant to ranking alignments).
 use super::field::{DstField, Field};
 use rayon::prelude::*;
 
