@@ -117,10 +117,7 @@ fn main() {
             let (mut dev, mut abs, mut n_differ) = (0f64, 0f64, 0);
             for (g, c) in got.iter().zip(&want) {
                 let (a, b) = (g.similarity(), c.similarity());
-                if (a - b).abs() > abs {
-                    abs = (a - b).abs();
-                    eprintln!("  worst so far: ρ {a} vs {b}, n {} vs {}", g.n, c.n);
-                }
+                abs = abs.max((a - b).abs());
                 dev = dev.max((a - b).abs() / b.abs().max(1e-12));
                 n_differ += (g.n != c.n) as usize;
             }
