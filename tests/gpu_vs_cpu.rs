@@ -1450,3 +1450,40 @@ fn dense_terms_bad_input_is_an_error_not_a_panic() {
         );
     }
 }
+
+/// The whole dense registration on the GPU backend lands where the CPU reference does: the same
+/// decisions (starts, candidates, acceptance) and the same H within a hundredth of a pixel, since
+/// only the order of the float reductions differs.
+#[test]
+fn dense_registration_matches_cpu() {
+    let g = gpu_or_skip!();
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/ivf/tno");
+    let reg = irfuse::eval_crossmodal::load_registered(std::path::Path::new(dir)).unwrap();
+    let set = irfuse::eval_crossmodal::make_set(
+        &reg,
+        &irfuse::eval_crossmodal::CrossModalOptions::default(),
+    );
+    let p = set.iter().find(|p| p.name == "07").unwrap();
+    let opts = irfuse::dense::DenseOptions {
+        search: false,
+        scale_hint: Some(p.shrink),
+        ..Default::default()
+    };
+    let cpu = irfuse::dense::register_dense(&p.thermal, &p.visible, None, &opts).unwrap();
+    let gpu = irfuse::dense::register_dense_on(g, &p.thermal, &p.visible, None, &opts).unwrap();
+    let size = (p.thermal.width, p.thermal.height);
+    let e = irfuse::eval::corner_error(
+        &gpu.homography,
+        &cpu.homography,
+        size,
+        irfuse::eval::ErrorUnit::Src,
+    );
+    assert!(
+        e < 0.01,
+        "GPU and CPU optima {e} px apart:\n{}\n{}",
+        gpu.note,
+        cpu.note
+    );
+    assert!((gpu.similarity - cpu.similarity).abs() < 1e-4 * cpu.similarity.abs());
+    assert!((gpu.confidence - cpu.confidence).abs() < 1e-2 * cpu.confidence.abs());
+}

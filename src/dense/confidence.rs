@@ -110,10 +110,7 @@ pub fn judge(
     let mut sums = lp.sums_many(engine, &evals)?.into_iter();
     let rhos: Vec<Option<(f64, f64)>> = params
         .iter()
-        .map(|p| {
-            p.and_then(|_| sums.next())
-                .map(|s| (s.n, s.similarity()))
-        })
+        .map(|p| p.and_then(|_| sums.next()).map(|s| (s.n, s.similarity())))
         .collect();
     let similarity = rhos[0].map_or(0.0, |(_, r)| r);
     // Shifted alignments overlap less; a quarter of the source is still a fair sample.

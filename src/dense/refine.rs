@@ -7,9 +7,9 @@
 //! The damping rule is the same (λ down on success, up on failure).
 use super::field::border_margin;
 use super::terms::{Eval, Frame, Photometric, Sums, NP};
+use super::{dst_level, local_scale, map_matrix, src_level, DenseOptions, DstLevel, SrcLevel};
 use super::{DenseFailure, FailureKind};
 use crate::backend::Backend;
-use super::{dst_level, local_scale, map_matrix, src_level, DenseOptions, DstLevel, SrcLevel};
 use crate::geometry::{normalize_homography, Homography};
 use crate::image::Gray8;
 use nalgebra::{SMatrix, SVector};
@@ -148,12 +148,18 @@ impl LevelPair {
     }
 
     /// Several evaluations in one backend call (one submission on the GPU).
-    pub fn sums_many(&self, engine: &dyn Backend, evals: &[Eval]) -> Result<Vec<Sums>, DenseFailure> {
+    pub fn sums_many(
+        &self,
+        engine: &dyn Backend,
+        evals: &[Eval],
+    ) -> Result<Vec<Sums>, DenseFailure> {
         let out = engine
             .dense_terms(&self.src.field, &self.dst.field, &self.frame, evals)
             .map_err(|e| backend_failure(&e.to_string()))?;
         if out.len() != evals.len() {
-            return Err(backend_failure("the backend returned the wrong number of sums"));
+            return Err(backend_failure(
+                "the backend returned the wrong number of sums",
+            ));
         }
         Ok(out)
     }
