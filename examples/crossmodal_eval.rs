@@ -10,6 +10,19 @@ use irfuse::BackendChoice;
 use std::path::PathBuf;
 use std::time::Instant;
 
+/// `IRFUSE_DENSE_SIGMA`, `IRFUSE_DENSE_FINEST`, `IRFUSE_DENSE_LEVELS` override the defaults, to
+/// try variants without rebuilding.
+fn tuned() -> DenseOptions {
+    let get = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
+    let d = DenseOptions::default();
+    DenseOptions {
+        sigma: get("IRFUSE_DENSE_SIGMA").map_or(d.sigma, |v| v as f32),
+        finest_side: get("IRFUSE_DENSE_FINEST").map_or(d.finest_side, |v| v as usize),
+        levels: get("IRFUSE_DENSE_LEVELS").map_or(d.levels, |v| v as usize),
+        ..d
+    }
+}
+
 fn main() -> irfuse::Result<()> {
     let mut args = std::env::args().skip(1);
     let mut dir = PathBuf::from(concat!(
@@ -90,7 +103,7 @@ fn main() -> irfuse::Result<()> {
                             DenseOptions {
                                 search: false,
                                 scale_hint: Some(p.shrink),
-                                ..Default::default()
+                                ..tuned()
                             },
                         ),
                         "searchhint" => (
