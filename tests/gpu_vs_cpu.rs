@@ -680,7 +680,21 @@ fn report_close_to_cpu() {
             (c, g) => panic!("{pair}: cpu ok = {}, gpu ok = {}", c.is_ok(), g.is_ok()),
         };
         registered += 1;
-        assert_eq!(c.homography, gr.homography, "{pair}: H");
+        assert_eq!(c.path, gr.path, "{pair}: registration path");
+        if c.dense.is_some() {
+            // The cross-modal pairs go through the dense path (a global search here, no hint):
+            // float reductions in another order, so the optimum agrees to a tolerance.
+            let size = (thermal.width, thermal.height);
+            let e = irfuse::eval::corner_error(
+                &gr.homography,
+                &c.homography,
+                size,
+                irfuse::eval::ErrorUnit::Src,
+            );
+            assert!(e < 0.01, "{pair}: dense H {e} px apart");
+        } else {
+            assert_eq!(c.homography, gr.homography, "{pair}: H");
+        }
         assert_eq!(c.matches.len(), gr.matches.len(), "{pair}: matches");
         assert_eq!(c.inlier_count, gr.inlier_count, "{pair}: inliers");
         let (cc, crep) = cp
