@@ -78,16 +78,151 @@ pub fn fusion_metrics_masked(
         ));
     }
     let (ssim_fa, ssim_fb) = ssim_pair_masked(fused, thermal, visible, &valid)?;
+    let c = Counts::new(fused, thermal, visible, &valid);
+    let h_f = h_of(&c.hist_f, c.n);
+    let mi = |hist: &[u64; 256], joint: &[u64]| (h_f + h_of(hist, c.n) - h_of(joint, c.n)).max(0.0);
+    let (sd, scd) = centred_sums(fused, thermal, visible, &valid, &c);
     Ok(FusionMetrics {
-        en: entropy_masked(fused, &valid),
-        sd: std_dev_masked(fused, &valid),
-        sf: spatial_frequency_masked(fused, &valid),
-        mi: mutual_information_masked(fused, thermal, &valid)
-            + mutual_information_masked(fused, visible, &valid),
-        scd: scd_masked(fused, thermal, visible, &valid),
+        en: h_f,
+        sd,
+        sf: c.sf(),
+        mi: mi(&c.hist_a, &c.joint_fa) + mi(&c.hist_b, &c.joint_fb),
+        scd,
         qabf: qabf_masked(thermal, visible, fused, &valid),
         ssim: ssim_fa + ssim_fb,
     })
+}
+
+/// What EN, MI, SF and the means of SD and SCD need, in one pass over the valid pixels. Every
+/// tally is an integer (the f64 sums of the single-metric functions are exact integers too,
+/// below 2^53), so the metrics come out the same to the bit as from those functions.
+struct Counts {
+    n: u64,
+    hist_f: [u64; 256],
+    hist_a: [u64; 256],
+    hist_b: [u64; 256],
+    /// 256×256 joint histograms, F value major.
+    joint_fa: Vec<u64>,
+    joint_fb: Vec<u64>,
+    sum_f: u64,
+    sum_a: u64,
+    sum_b: u64,
+    /// Squared horizontal / vertical neighbour differences of F and how many pairs.
+    row_sq: u64,
+    row_pairs: u64,
+    col_sq: u64,
+    col_pairs: u64,
+}
+
+impl Counts {
+    fn new(f: &Gray8, a: &Gray8, b: &Gray8, valid: &[bool]) -> Self {
+        let w = f.width;
+        let mut c = Counts {
+            n: 0,
+            hist_f: [0; 256],
+            hist_a: [0; 256],
+            hist_b: [0; 256],
+            joint_fa: vec![0; 256 * 256],
+            joint_fb: vec![0; 256 * 256],
+            sum_f: 0,
+            sum_a: 0,
+            sum_b: 0,
+            row_sq: 0,
+            row_pairs: 0,
+            col_sq: 0,
+            col_pairs: 0,
+        };
+        let d2 = |p: u8, q: u8| {
+            let d = p.abs_diff(q) as u64;
+            d * d
+        };
+        for y in 0..f.height {
+            let r = y * w..(y + 1) * w;
+            let (fr, ar, br, vr) = (
+                &f.data[r.clone()],
+                &a.data[r.clone()],
+                &b.data[r],
+                &valid[y * w..(y + 1) * w],
+            );
+            // The row above (SF's vertical pairs), absent for the first row.
+            let up = (y > 0).then(|| (&f.data[(y - 1) * w..y * w], &valid[(y - 1) * w..y * w]));
+            for x in 0..w {
+                if !vr[x] {
+                    continue;
+                }
+                let (fv, av, bv) = (fr[x], ar[x], br[x]);
+                c.n += 1;
+                c.hist_f[fv as usize] += 1;
+                c.hist_a[av as usize] += 1;
+                c.hist_b[bv as usize] += 1;
+                c.joint_fa[fv as usize * 256 + av as usize] += 1;
+                c.joint_fb[fv as usize * 256 + bv as usize] += 1;
+                c.sum_f += fv as u64;
+                c.sum_a += av as u64;
+                c.sum_b += bv as u64;
+                if x > 0 && vr[x - 1] {
+                    c.row_sq += d2(fv, fr[x - 1]);
+                    c.row_pairs += 1;
+                }
+                if let Some((fu, vu)) = up {
+                    if vu[x] {
+                        c.col_sq += d2(fv, fu[x]);
+                        c.col_pairs += 1;
+                    }
+                }
+            }
+        }
+        c
+    }
+
+    /// As [`spatial_frequency_masked`].
+    fn sf(&self) -> f64 {
+        let mean = |s: u64, n: u64| if n > 0 { s as f64 / n as f64 } else { 0.0 };
+        (mean(self.row_sq, self.row_pairs) + mean(self.col_sq, self.col_pairs)).sqrt()
+    }
+}
+
+/// SD and SCD, whose second passes (sums of centred products, which are not integers) run
+/// over the valid pixels in order, as in [`std_dev_masked`] and [`scd_masked`].
+fn centred_sums(f: &Gray8, a: &Gray8, b: &Gray8, valid: &[bool], c: &Counts) -> (f64, f64) {
+    let n = c.n as f64;
+    let mf = c.sum_f as f64 / n;
+    let (sf, sa, sb) = (c.sum_f as f64, c.sum_a as f64, c.sum_b as f64);
+    let (mfb, mfa, ma, mb) = ((sf - sb) / n, (sf - sa) / n, sa / n, sb / n);
+    let mut var = 0.0;
+    let mut c1 = [0.0f64; 3];
+    let mut c2 = [0.0f64; 3];
+    for (((&fv, &av), &bv), _) in f
+        .data
+        .iter()
+        .zip(&a.data)
+        .zip(&b.data)
+        .zip(valid)
+        .filter(|p| *p.1)
+    {
+        let (fv, av, bv) = (fv as f64, av as f64, bv as f64);
+        var += (fv - mf) * (fv - mf);
+        let (x1, y1) = (fv - bv - mfb, av - ma);
+        let (x2, y2) = (fv - av - mfa, bv - mb);
+        c1[0] += x1 * y1;
+        c1[1] += x1 * x1;
+        c1[2] += y1 * y1;
+        c2[0] += x2 * y2;
+        c2[1] += x2 * x2;
+        c2[2] += y2 * y2;
+    }
+    ((var / n).sqrt(), correlation(c1) + correlation(c2))
+}
+
+/// Pearson correlation from (Σxy, Σx², Σy²) of centred values.
+fn correlation(c: [f64; 3]) -> f64 {
+    let d = (c[1] * c[2]).sqrt();
+    // A constant signal carries no correlation; 0 rather than NaN keeps the JSON numeric.
+    if d > 0.0 {
+        c[0] / d
+    } else {
+        0.0
+    }
 }
 
 fn all(img: &Gray8) -> Vec<bool> {
@@ -244,16 +379,7 @@ fn scd_masked(f: &Gray8, a: &Gray8, b: &Gray8, valid: &[bool]) -> f64 {
         c2[1] += x2 * x2;
         c2[2] += y2 * y2;
     }
-    let r = |c: [f64; 3]| {
-        let d = (c[1] * c[2]).sqrt();
-        // A constant signal carries no correlation; 0 rather than NaN keeps the JSON numeric.
-        if d > 0.0 {
-            c[0] / d
-        } else {
-            0.0
-        }
-    };
-    r(c1) + r(c2)
+    correlation(c1) + correlation(c2)
 }
 
 /// An image with one replicated pixel on every side, so 3×3 taps index without clamping.
@@ -278,29 +404,159 @@ impl Padded {
         Padded { w: pw, data }
     }
 
-    /// Sobel magnitude and orientation atan(gy/gx) of image row `y` into `g`, `a`.
-    fn sobel_row(&self, y: usize, g: &mut [f64], a: &mut [f64]) {
+    /// Sobel gx, gy of image row `y` into `gx`, `gy`: integers, so exact in f64.
+    fn sobel_row(&self, y: usize, gx: &mut [f64], gy: &mut [f64]) {
         let pw = self.w;
-        let (up, mid, dn) = (
+        sobel_row(
             &self.data[y * pw..(y + 1) * pw],
             &self.data[(y + 1) * pw..(y + 2) * pw],
             &self.data[(y + 2) * pw..(y + 3) * pw],
+            gx,
+            gy,
         );
-        for x in 0..pw - 2 {
-            // Padded column x + 1 is image column x.
-            let p = |r: &[u8], dx: usize| r[x + dx] as f64;
-            let gx =
-                (p(up, 2) + 2.0 * p(mid, 2) + p(dn, 2)) - (p(up, 0) + 2.0 * p(mid, 0) + p(dn, 0));
-            let gy =
-                (p(dn, 0) + 2.0 * p(dn, 1) + p(dn, 2)) - (p(up, 0) + 2.0 * p(up, 1) + p(up, 2));
-            g[x] = (gx * gx + gy * gy).sqrt();
-            a[x] = if gx == 0.0 {
-                // atan(±∞); a flat pixel has weight 0, its angle is irrelevant
-                std::f64::consts::FRAC_PI_2 * gy.signum()
-            } else {
-                (gy / gx).atan()
-            };
-        }
+    }
+}
+
+crate::dispatch!(fn sobel_row => sobel_row_body(up: &[u8], mid: &[u8], dn: &[u8], gx: &mut [f64], gy: &mut [f64]));
+
+#[inline(always)]
+fn sobel_row_body(up: &[u8], mid: &[u8], dn: &[u8], gx: &mut [f64], gy: &mut [f64]) {
+    let n = gx.len().min(gy.len()).min(up.len().saturating_sub(2));
+    let (up, mid, dn) = (&up[..n + 2], &mid[..n + 2], &dn[..n + 2]);
+    for x in 0..n {
+        // Padded column x + 1 is image column x.
+        let p = |r: &[u8], dx: usize| r[x + dx] as i32;
+        let sx = (p(up, 2) + 2 * p(mid, 2) + p(dn, 2)) - (p(up, 0) + 2 * p(mid, 0) + p(dn, 0));
+        let sy = (p(dn, 0) + 2 * p(dn, 1) + p(dn, 2)) - (p(up, 0) + 2 * p(up, 1) + p(up, 2));
+        gx[x] = sx as f64;
+        gy[x] = sy as f64;
+    }
+}
+
+const QABF_GG: f64 = 0.9994;
+const QABF_KG: f64 = -15.0;
+const QABF_SG: f64 = 0.5;
+const QABF_GA: f64 = 0.9879;
+const QABF_KA: f64 = -22.0;
+const QABF_SA: f64 = 0.8;
+
+/// `atan(a / b)` for `a, b ≥ 0`, not both 0 (then `π/2` when `b = 0`): Cephes' `atan` (range
+/// reduction at tan(3π/8) and 0.66, a 4/5 rational; within 2 ulp of a correctly rounded atan)
+/// written without branches, so a row of them runs in vector lanes. libm's `atan` is a call per
+/// pixel that LLVM cannot vectorise.
+#[inline(always)]
+fn atan_ratio(a: f64, b: f64) -> f64 {
+    const T3P8: f64 = 2.414_213_562_373_095; // tan(3π/8)
+    const MOREBITS: f64 = 6.123_233_995_736_766e-17; // π/2 − f64(π/2)
+    const P: [f64; 5] = [
+        -8.750_608_600_031_904e-1,
+        -1.615_753_718_733_365e1,
+        -7.500_855_792_314_705e1,
+        -1.228_866_684_490_136_2e2,
+        -6.485_021_904_942_025e1,
+    ];
+    const Q: [f64; 5] = [
+        2.485_846_490_142_306_3e1,
+        1.650_270_098_316_988_6e2,
+        4.328_810_604_912_902_7e2,
+        4.853_903_996_359_137e2,
+        1.945_506_571_482_614e2,
+    ];
+    let big = a > T3P8 * b;
+    let mid = !big && a > 0.66 * b;
+    let (num, den, base, more) = if big {
+        (-b, a, std::f64::consts::FRAC_PI_2, MOREBITS)
+    } else if mid {
+        (a - b, a + b, std::f64::consts::FRAC_PI_4, 0.5 * MOREBITS)
+    } else {
+        (a, b, 0.0, 0.0)
+    };
+    let x = num / den;
+    let z = x * x;
+    let p = (((P[0] * z + P[1]) * z + P[2]) * z + P[3]) * z + P[4];
+    let q = ((((z + Q[0]) * z + Q[1]) * z + Q[2]) * z + Q[3]) * z + Q[4];
+    base + ((x * (z * p / q) + x) + more)
+}
+
+/// `e^x` for |x| < 700 as a fraction `(a, b)`, `e^x = a / b`: Cephes' `exp` (a 2/3 Padé form
+/// of e^r on |r| ≤ ln2/2, e^r = (q + p) / (q − p), within 2 ulp) with the power of two built
+/// from the bits, branch-free for the same reason as [`atan_ratio`]. A fraction, so that the
+/// two sigmoids of Q share one division.
+#[inline(always)]
+fn exp_fraction(x: f64) -> (f64, f64) {
+    const LOG2E: f64 = std::f64::consts::LOG2_E;
+    const C1: f64 = 6.931_457_519_531_25e-1;
+    const C2: f64 = 1.428_606_820_309_417_2e-6;
+    const P: [f64; 3] = [1.261_771_930_748_105_9e-4, 3.029_944_077_074_419_6e-2, 1.0];
+    const Q: [f64; 4] = [
+        3.001_985_051_386_644_5e-6,
+        2.524_483_403_496_841e-3,
+        2.272_655_482_081_550_3e-1,
+        2.0,
+    ];
+    // Adding 1.5·2^52 rounds to an integer, which the low mantissa bits then hold.
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    let t = x * LOG2E + MAGIC;
+    let n = t - MAGIC;
+    let r = (x - n * C1) - n * C2;
+    let rr = r * r;
+    let p = r * ((P[0] * rr + P[1]) * rr + P[2]);
+    let q = ((Q[0] * rr + Q[1]) * rr + Q[2]) * rr + Q[3];
+    let scale = f64::from_bits(t.to_bits().wrapping_sub(MAGIC.to_bits()).wrapping_add(1023) << 52);
+    ((q + p) * scale, q - p)
+}
+
+/// Q_SF of one source pixel (Sobel `sx`, `sy`, strength `gs`) against the fused pixel:
+/// Γg/(1 + e^{κg(G−σg)}) · Γα/(1 + e^{κα(A−σα)}), as one fraction.
+///
+/// The orientation term A needs | |αS − αF| − π/2 |, αS and αF the atan(gy/gx) of the two
+/// pixels; that is π/2 − θ, θ ∈ [0, π/2] the angle between the two undirected edge lines,
+/// whose tangent is |cross| / |dot| of the two gradients. So one atan of exact integers
+/// replaces two atans and a difference. A flat pixel (gx = gy = 0) has atan(0/0) := π/2 in
+/// the definition, the vertical line; its gradient is taken as (0, 1) to match.
+#[inline(always)]
+fn q_edge(gs: f64, sx: f64, sy: f64, gf: f64, fx: f64, fy: f64) -> f64 {
+    let g = if gs == gf {
+        1.0
+    } else {
+        gs.min(gf) / gs.max(gf)
+    };
+    let cross = (sx * fy - sy * fx).abs();
+    let dot = (sx * fx + sy * fy).abs();
+    let o =
+        (atan_ratio(cross, dot) - std::f64::consts::FRAC_PI_2).abs() * std::f64::consts::FRAC_2_PI;
+    let (eg, dg) = exp_fraction(QABF_KG * (g - QABF_SG));
+    let (ea, da) = exp_fraction(QABF_KA * (o - QABF_SA));
+    // Γ/(1 + e/d) = Γ·d/(d + e), both sigmoids over one division.
+    (QABF_GG * QABF_GA) * (dg * da) / ((dg + eg) * (da + ea))
+}
+
+crate::dispatch!(fn qabf_row => qabf_row_body(g: &[f64], num: &mut [f64], den: &mut [f64]));
+
+/// Per pixel of a row: `num` = Q_AF·gA + Q_BF·gB, `den` = gA + gB, from `g` = the six Sobel
+/// rows gxA, gyA, gxB, gyB, gxF, gyF (each `num.len()` long).
+#[inline(always)]
+fn qabf_row_body(g: &[f64], num: &mut [f64], den: &mut [f64]) {
+    let w = num.len().min(den.len());
+    let (xa, rest) = g.split_at(w);
+    let (ya, rest) = rest.split_at(w);
+    let (xb, rest) = rest.split_at(w);
+    let (yb, rest) = rest.split_at(w);
+    let (xf, yf) = rest.split_at(w);
+    let yf = &yf[..w];
+    for x in 0..w {
+        let strength = |gx: f64, gy: f64| (gx * gx + gy * gy).sqrt();
+        let (ga, gb, gf) = (
+            strength(xa[x], ya[x]),
+            strength(xb[x], yb[x]),
+            strength(xf[x], yf[x]),
+        );
+        let flat = |gy: f64, g: f64| if g == 0.0 { 1.0 } else { gy };
+        let (ya, yb, yf) = (flat(ya[x], ga), flat(yb[x], gb), flat(yf[x], gf));
+        let qa = q_edge(ga, xa[x], ya, gf, xf[x], yf);
+        let qb = q_edge(gb, xb[x], yb, gf, xf[x], yf);
+        num[x] = qa * ga + qb * gb;
+        den[x] = ga + gb;
     }
 }
 
@@ -310,22 +566,6 @@ pub fn qabf(a: &Gray8, b: &Gray8, fused: &Gray8) -> f64 {
 }
 
 fn qabf_masked(a: &Gray8, b: &Gray8, f: &Gray8, valid: &[bool]) -> f64 {
-    const GG: f64 = 0.9994;
-    const KG: f64 = -15.0;
-    const SG: f64 = 0.5;
-    const GA: f64 = 0.9879;
-    const KA: f64 = -22.0;
-    const SA: f64 = 0.8;
-    let half_pi = std::f64::consts::FRAC_PI_2;
-    let q = |gs: f64, as_: f64, gf: f64, af: f64| {
-        let g = if gs == gf {
-            1.0
-        } else {
-            gs.min(gf) / gs.max(gf)
-        };
-        let o = ((as_ - af).abs() - half_pi).abs() / half_pi;
-        GG / (1.0 + (KG * (g - SG)).exp()) * GA / (1.0 + (KA * (o - SA)).exp())
-    };
     let w = f.width;
     let (pa, pb, pf) = (Padded::new(a), Padded::new(b), Padded::new(f));
     // Edge maps are made a row at a time and consumed at once (no frame-sized buffers); sums
@@ -333,24 +573,20 @@ fn qabf_masked(a: &Gray8, b: &Gray8, f: &Gray8, valid: &[bool]) -> f64 {
     let rows: Vec<(f64, f64)> = (0..f.height)
         .into_par_iter()
         .map_init(
-            || vec![0.0f64; 6 * w],
-            |buf, y| {
-                let (ga, rest) = buf.split_at_mut(w);
-                let (aa, rest) = rest.split_at_mut(w);
-                let (gb, rest) = rest.split_at_mut(w);
-                let (ab, rest) = rest.split_at_mut(w);
-                let (gf, af) = rest.split_at_mut(w);
-                pa.sobel_row(y, ga, aa);
-                pb.sobel_row(y, gb, ab);
-                pf.sobel_row(y, gf, af);
+            || (vec![0.0f64; 6 * w], vec![0.0f64; 2 * w]),
+            |(g, terms), y| {
+                for (k, p) in [&pa, &pb, &pf].into_iter().enumerate() {
+                    let (gx, gy) = g[2 * k * w..(2 * k + 2) * w].split_at_mut(w);
+                    p.sobel_row(y, gx, gy);
+                }
+                let (tn, td) = terms.split_at_mut(w);
+                qabf_row(g, tn, td);
                 let (mut num, mut den) = (0.0, 0.0);
-                for x in 0..w {
-                    if !valid[y * w + x] {
-                        continue;
+                for ((&n, &d), &ok) in tn.iter().zip(td.iter()).zip(&valid[y * w..(y + 1) * w]) {
+                    if ok {
+                        num += n;
+                        den += d;
                     }
-                    num += q(ga[x], aa[x], gf[x], af[x]) * ga[x]
-                        + q(gb[x], ab[x], gf[x], af[x]) * gb[x];
-                    den += ga[x] + gb[x];
                 }
                 (num, den)
             },
@@ -409,42 +645,148 @@ fn sq(v: u8) -> f64 {
 /// rows), so no frame-sized buffer is ever allocated.
 const BAND: usize = 32;
 
-/// Separable 'valid' Gaussian filtering of the moment `v(i)` for output rows y0..y0+n: each
-/// output adds its 11 horizontal taps in order, then its 11 vertical taps in order.
+/// A per-pixel moment of one or two images, the input of [`filt11_band`].
+#[derive(Clone, Copy)]
+enum Moment<'a> {
+    Value(&'a [u8]),
+    Square(&'a [u8]),
+    Product(&'a [u8], &'a [u8]),
+}
+
+impl Moment<'_> {
+    /// The moment of pixels `i0..i0 + out.len()` into `out`.
+    fn fill(self, i0: usize, out: &mut [f64]) {
+        let n = out.len();
+        match self {
+            Moment::Value(a) => {
+                for (o, &v) in out.iter_mut().zip(&a[i0..i0 + n]) {
+                    *o = v as f64;
+                }
+            }
+            Moment::Square(a) => {
+                for (o, &v) in out.iter_mut().zip(&a[i0..i0 + n]) {
+                    *o = sq(v);
+                }
+            }
+            Moment::Product(a, b) => {
+                for ((o, &u), &v) in out.iter_mut().zip(&a[i0..i0 + n]).zip(&b[i0..i0 + n]) {
+                    *o = u as f64 * v as f64;
+                }
+            }
+        }
+    }
+}
+
+/// Buffers of one band's filtering.
+#[derive(Default)]
+struct BandScratch {
+    src: Vec<f64>,
+    tmp: Vec<f64>,
+}
+
+/// Separable 'valid' Gaussian filtering of moment `v` of a `w`-wide image for output rows
+/// y0..y0+n: each output adds its 11 horizontal taps in order, then its 11 vertical taps in
+/// order.
 fn filt11_band(
     w: usize,
     y0: usize,
     n: usize,
     k: &[f64; 11],
-    v: impl Fn(usize) -> f64,
-    tmp: &mut Vec<f64>,
+    v: Moment,
+    s: &mut BandScratch,
     out: &mut Vec<f64>,
 ) {
     let ow = w - 10;
+    let BandScratch { src, tmp } = s;
     tmp.clear();
     tmp.resize(ow * (n + 10), 0.0);
-    let mut src = vec![0.0f64; w];
+    src.resize(w, 0.0);
     for (r, row) in tmp.chunks_exact_mut(ow).enumerate() {
-        let base = (y0 + r) * w;
-        for (x, sv) in src.iter_mut().enumerate() {
-            *sv = v(base + x);
-        }
-        // Tap-major: each output still adds its taps in order, the inner loop runs in lanes.
-        for (t, kv) in k.iter().enumerate() {
-            for (o, &sv) in row.iter_mut().zip(&src[t..]) {
-                *o += kv * sv;
-            }
-        }
+        v.fill((y0 + r) * w, src);
+        filt11_h(k, src, row);
     }
     out.clear();
     out.resize(ow * n, 0.0);
     for (y, row) in out.chunks_exact_mut(ow).enumerate() {
-        for (t, kv) in k.iter().enumerate() {
-            let r = &tmp[(y + t) * ow..(y + t + 1) * ow];
-            for (o, &tv) in row.iter_mut().zip(r) {
-                *o += kv * tv;
+        filt11_v(k, &tmp[y * ow..(y + 11) * ow], row);
+    }
+}
+
+/// Lanes of outputs whose 11 taps are summed in registers before one store.
+const LANES: usize = 16;
+
+crate::dispatch!(fn filt11_h => filt11_h_body(k: &[f64; 11], src: &[f64], row: &mut [f64]));
+
+/// `row[x] = Σ_t k[t]·src[x + t]`, the taps added in order from 0. Blocks of [`LANES`] outputs
+/// keep their sums in vector registers; the AVX2 build has the same operations (no FMA), so the
+/// same bits as the scalar remainder.
+#[inline(always)]
+fn filt11_h_body(k: &[f64; 11], src: &[f64], row: &mut [f64]) {
+    let n = row.len().min(src.len().saturating_sub(10));
+    let blocks = n / LANES * LANES;
+    for (x0, out) in (0..blocks).step_by(LANES).zip(row.chunks_exact_mut(LANES)) {
+        let mut acc = [0.0f64; LANES];
+        for (t, &kv) in k.iter().enumerate() {
+            let s = &src[x0 + t..x0 + t + LANES];
+            for (a, &v) in acc.iter_mut().zip(s) {
+                *a += kv * v;
             }
         }
+        out.copy_from_slice(&acc);
+    }
+    for (x, o) in row.iter_mut().enumerate().take(n).skip(blocks) {
+        let mut a = 0.0;
+        for (t, &kv) in k.iter().enumerate() {
+            a += kv * src[x + t];
+        }
+        *o = a;
+    }
+}
+
+crate::dispatch!(fn filt11_v => filt11_v_body(k: &[f64; 11], rows: &[f64], row: &mut [f64]));
+
+/// `row[x] = Σ_t k[t]·rows[t][x]` over the 11 rows of `rows` (each `row.len()` long), blocked
+/// as [`filt11_h_body`].
+#[inline(always)]
+fn filt11_v_body(k: &[f64; 11], rows: &[f64], row: &mut [f64]) {
+    let ow = row.len();
+    let rows = &rows[..11 * ow];
+    let blocks = ow / LANES * LANES;
+    for (x0, out) in (0..blocks).step_by(LANES).zip(row.chunks_exact_mut(LANES)) {
+        let mut acc = [0.0f64; LANES];
+        for (t, &kv) in k.iter().enumerate() {
+            let r = &rows[t * ow + x0..t * ow + x0 + LANES];
+            for (a, &v) in acc.iter_mut().zip(r) {
+                *a += kv * v;
+            }
+        }
+        out.copy_from_slice(&acc);
+    }
+    for (x, o) in row.iter_mut().enumerate().skip(blocks) {
+        let mut a = 0.0;
+        for (t, &kv) in k.iter().enumerate() {
+            a += kv * rows[t * ow + x];
+        }
+        *o = a;
+    }
+}
+
+crate::dispatch!(fn ssim_row => ssim_row_body(mx: &[f64], xx: &[f64], my: &[f64], yy: &[f64], xy: &[f64], out: &mut [f64]));
+
+/// SSIM of each window of a row from its filtered moments.
+#[inline(always)]
+fn ssim_row_body(mx: &[f64], xx: &[f64], my: &[f64], yy: &[f64], xy: &[f64], out: &mut [f64]) {
+    let c1 = (0.01f64 * 255.0).powi(2);
+    let c2 = (0.03f64 * 255.0).powi(2);
+    let n = out.len();
+    let (mx, xx, my, yy, xy) = (&mx[..n], &xx[..n], &my[..n], &yy[..n], &xy[..n]);
+    for i in 0..n {
+        let (ma, mb) = (mx[i], my[i]);
+        let va = xx[i] - ma * ma;
+        let vb = yy[i] - mb * mb;
+        let cov = xy[i] - ma * mb;
+        out[i] =
+            ((2.0 * ma * mb + c1) * (2.0 * cov + c2)) / ((ma * ma + mb * mb + c1) * (va + vb + c2));
     }
 }
 
@@ -480,38 +822,39 @@ fn ssim_against(x: &Gray8, ys: &[&Gray8], valid: &[bool]) -> Result<Vec<f64>> {
             bad[y1 * sw + x1] + bad[wy * sw + wx] - bad[wy * sw + x1] - bad[y1 * sw + wx] == 0
         }
     };
-    let c1 = (0.01f64 * 255.0).powi(2);
-    let c2 = (0.03f64 * 255.0).powi(2);
     let bands: Vec<Vec<(f64, usize)>> = (0..oh.div_ceil(BAND))
         .into_par_iter()
         .map(|bi| {
             let y0 = bi * BAND;
             let n = BAND.min(oh - y0);
-            let mut tmp = Vec::new();
+            let (mut scratch, mut vals) = (BandScratch::default(), vec![0.0; ow]);
             let (mut mu_x, mut xx, mut mu_y, mut yy, mut xy) =
                 (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-            filt11_band(w, y0, n, &k, |i| x.data[i] as f64, &mut tmp, &mut mu_x);
-            filt11_band(w, y0, n, &k, |i| sq(x.data[i]), &mut tmp, &mut xx);
+            let mut filt =
+                |v: Moment, out: &mut Vec<f64>| filt11_band(w, y0, n, &k, v, &mut scratch, out);
+            filt(Moment::Value(&x.data), &mut mu_x);
+            filt(Moment::Square(&x.data), &mut xx);
             ys.iter()
                 .map(|y| {
-                    filt11_band(w, y0, n, &k, |i| y.data[i] as f64, &mut tmp, &mut mu_y);
-                    filt11_band(w, y0, n, &k, |i| sq(y.data[i]), &mut tmp, &mut yy);
-                    let xyf = |i: usize| x.data[i] as f64 * y.data[i] as f64;
-                    filt11_band(w, y0, n, &k, xyf, &mut tmp, &mut xy);
+                    filt(Moment::Value(&y.data), &mut mu_y);
+                    filt(Moment::Square(&y.data), &mut yy);
+                    filt(Moment::Product(&x.data, &y.data), &mut xy);
                     let (mut s, mut cnt) = (0.0, 0usize);
                     for r in 0..n {
-                        for wx in 0..ow {
-                            if !window_ok(wx, y0 + r) {
-                                continue;
+                        let row = r * ow..(r + 1) * ow;
+                        ssim_row(
+                            &mu_x[row.clone()],
+                            &xx[row.clone()],
+                            &mu_y[row.clone()],
+                            &yy[row.clone()],
+                            &xy[row],
+                            &mut vals,
+                        );
+                        for (wx, &v) in vals.iter().enumerate() {
+                            if window_ok(wx, y0 + r) {
+                                s += v;
+                                cnt += 1;
                             }
-                            let i = r * ow + wx;
-                            let (ma, mb) = (mu_x[i], mu_y[i]);
-                            let va = xx[i] - ma * ma;
-                            let vb = yy[i] - mb * mb;
-                            let cov = xy[i] - ma * mb;
-                            s += ((2.0 * ma * mb + c1) * (2.0 * cov + c2))
-                                / ((ma * ma + mb * mb + c1) * (va + vb + c2));
-                            cnt += 1;
                         }
                     }
                     (s, cnt)
@@ -558,6 +901,136 @@ mod tests {
             s ^= s << 17;
             (s >> 24) as u8
         })
+    }
+
+    #[test]
+    fn branch_free_atan_and_exp_are_within_a_few_ulp_of_libm() {
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        let ulps = |got: f64, want: f64| ((got - want) / (want.abs() * f64::EPSILON)).abs();
+        let mut worst = (0.0f64, 0.0f64);
+        for i in 0..200_000 {
+            // Exact integers as Qabf gives them (|cross|, |dot| up to 2·1020²), then ratios
+            // spread over many magnitudes.
+            let (a, b) = if i % 2 == 0 {
+                ((next() % 2_100_000) as f64, (next() % 2_100_000) as f64)
+            } else {
+                let e = |v: u64| 2f64.powi((v % 60) as i32 - 30);
+                (
+                    (next() >> 11) as f64 * e(next()),
+                    (next() >> 11) as f64 * e(next()),
+                )
+            };
+            if a == 0.0 && b == 0.0 {
+                continue;
+            }
+            let want = (a / b).atan();
+            if want > 0.0 {
+                worst.0 = worst.0.max(ulps(atan_ratio(a, b), want));
+            } else {
+                assert_eq!(atan_ratio(a, b), 0.0);
+            }
+            let x = (next() % 60_000) as f64 / 1000.0 - 30.0;
+            let (e, d) = exp_fraction(x);
+            worst.1 = worst.1.max(ulps(e / d, x.exp()));
+        }
+        assert_eq!(atan_ratio(5.0, 0.0), std::f64::consts::FRAC_PI_2);
+        // The ratio a / b that libm sees is itself rounded: half an ulp of slack for that.
+        assert!(worst.0 <= 3.0, "atan: {} ulp", worst.0);
+        assert!(worst.1 <= 4.0, "exp: {} ulp", worst.1);
+    }
+
+    /// Qabf as defined (module documentation), pixel by pixel with libm's atan and exp: the
+    /// reference the vectorised form is held to.
+    fn qabf_reference(a: &Gray8, b: &Gray8, f: &Gray8) -> f64 {
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        let sobel = |img: &Gray8, x: usize, y: usize| {
+            let p = |dx: i64, dy: i64| {
+                let xx = (x as i64 + dx).clamp(0, img.width as i64 - 1) as usize;
+                let yy = (y as i64 + dy).clamp(0, img.height as i64 - 1) as usize;
+                img.get(xx, yy) as f64
+            };
+            let gx = (p(1, -1) + 2.0 * p(1, 0) + p(1, 1)) - (p(-1, -1) + 2.0 * p(-1, 0) + p(-1, 1));
+            let gy = (p(-1, 1) + 2.0 * p(0, 1) + p(1, 1)) - (p(-1, -1) + 2.0 * p(0, -1) + p(1, -1));
+            let alpha = if gx == 0.0 {
+                half_pi * gy.signum()
+            } else {
+                (gy / gx).atan()
+            };
+            ((gx * gx + gy * gy).sqrt(), alpha)
+        };
+        let q = |(gs, als): (f64, f64), (gf, alf): (f64, f64)| {
+            let g = if gs == gf {
+                1.0
+            } else {
+                gs.min(gf) / gs.max(gf)
+            };
+            let o = ((als - alf).abs() - half_pi).abs() / half_pi;
+            0.9994 / (1.0 + (-15.0 * (g - 0.5)).exp()) * 0.9879 / (1.0 + (-22.0 * (o - 0.8)).exp())
+        };
+        let (mut num, mut den) = (0.0, 0.0);
+        for y in 0..f.height {
+            for x in 0..f.width {
+                let (sa, sb, sf) = (sobel(a, x, y), sobel(b, x, y), sobel(f, x, y));
+                num += q(sa, sf) * sa.0 + q(sb, sf) * sb.0;
+                den += sa.0 + sb.0;
+            }
+        }
+        if den > 0.0 {
+            num / den
+        } else {
+            0.0
+        }
+    }
+
+    #[test]
+    fn qabf_matches_the_per_pixel_definition() {
+        let stripes = img(40, 30, |x, y| if (x + 2 * y) % 9 < 4 { 30 } else { 220 });
+        let flat_patch = img(
+            40,
+            30,
+            |x, y| if x < 20 && y < 15 { 90 } else { (x * y) as u8 },
+        );
+        let cases = [
+            (noise(40, 30, 1), noise(40, 30, 2), noise(40, 30, 3)),
+            (stripes.clone(), noise(40, 30, 4), flat_patch.clone()),
+            (flat_patch.clone(), stripes.clone(), Gray8::new(40, 30)),
+            (Gray8::new(40, 30), flat_patch, stripes),
+        ];
+        for (i, (a, b, f)) in cases.iter().enumerate() {
+            let (got, want) = (qabf(a, b, f), qabf_reference(a, b, f));
+            assert!((got - want).abs() < 1e-13, "case {i}: {got} vs {want}");
+        }
+    }
+
+    #[test]
+    fn one_pass_counts_equal_the_single_metric_functions() {
+        let (a, b) = (noise(37, 23, 11), noise(37, 23, 12));
+        let f = img(37, 23, |x, y| {
+            ((a.get(x, y) as u16 + b.get(x, y) as u16) / 2) as u8
+        });
+        let mask = img(37, 23, |x, y| {
+            (x * 3 + y * 5 > 30 && !(x > 28 && (x + y) % 5 == 0)) as u8
+        });
+        for m in [None, Some(&mask)] {
+            let valid: Vec<bool> = match m {
+                Some(m) => m.data.iter().map(|&v| v != 0).collect(),
+                None => all(&f),
+            };
+            let got = fusion_metrics_masked(&f, &a, &b, m).unwrap();
+            assert_eq!(got.en, entropy_masked(&f, &valid));
+            assert_eq!(got.sd, std_dev_masked(&f, &valid));
+            assert_eq!(got.sf, spatial_frequency_masked(&f, &valid));
+            let mi = mutual_information_masked(&f, &a, &valid)
+                + mutual_information_masked(&f, &b, &valid);
+            assert_eq!(got.mi, mi);
+            assert_eq!(got.scd, scd_masked(&f, &a, &b, &valid));
+        }
     }
 
     #[test]
