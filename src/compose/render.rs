@@ -10,15 +10,15 @@ use super::isotherm::{isotherm_mask, paint, IsothermReport};
 use super::legend::{draw_legend, LegendReport};
 use super::modes::{self, FusionMode};
 use super::span::{self, ResolvedSpan, ThermalValues, ValueUnit};
-use crate::cpu::gray::gray_of;
-use crate::cpu::resize::halve;
-use crate::cpu::warp::{warp_bilinear, warp_values};
+use crate::cpu::gray::gray_chunk;
+use crate::cpu::warp::{warp_bilinear, warp_values, RowWarper};
 use crate::geometry::Homography;
 use crate::image::{Gray8, Rgb8};
 use crate::metrics::FusionMetrics;
 use crate::pipeline::{inverse_f32, ComposeOptions, Pipeline};
 use crate::report::OverlayReport;
 use crate::{Error, Result};
+use rayon::prelude::*;
 use std::time::Instant;
 
 /// How the composite was made, beyond the overlay weights (the report's `fusion` block).
@@ -63,6 +63,16 @@ pub struct Rendered {
     pub metrics_ms: f64,
 }
 
+/// Where [`score_from`] takes the warped thermal frame from.
+#[derive(Clone, Copy)]
+pub enum WarpedThermal<'a> {
+    /// Already warped (the edges and saliency modes warp on the CPU): values and mask.
+    Frame(&'a Gray8, &'a [u8]),
+    /// Warped here a few rows at a time, exactly as `cpu::warp::warp_bilinear` would (`h_inv`:
+    /// RGB px -> thermal px), so no frame-sized copy is made for the metrics alone.
+    Warp(&'a Gray8, &'a [f32; 9]),
+}
+
 /// The fusion metrics of `fused` against the warped thermal frame and the RGB frame over the
 /// valid area, at a working resolution: while the longer side exceeds `max_side` (0 = never),
 /// all four are halved by exact 2×2 box means (`cpu::resize::halve`; a halved mask pixel is
@@ -74,14 +84,40 @@ pub fn score(
     rgb: &Rgb8,
     max_side: usize,
 ) -> Result<MetricsReport> {
-    let (mut f, mut a, mut b) = (gray_of(fused), warped.clone(), gray_of(rgb));
-    let mut m = Gray8::from_vec(warped.width, warped.height, valid.to_vec());
-    while max_side > 0 && f.width.max(f.height) > max_side && f.width.min(f.height) >= 22 {
-        f = halve(&f);
-        a = halve(&a);
-        b = halve(&b);
-        m = halve_mask(&m);
+    score_from(fused, WarpedThermal::Frame(warped, valid), rgb, max_side)
+}
+
+/// [`score`] with the warped frame from `warped`.
+pub fn score_from(
+    fused: &Rgb8,
+    warped: WarpedThermal,
+    rgb: &Rgb8,
+    max_side: usize,
+) -> Result<MetricsReport> {
+    let (w, h) = (rgb.width, rgb.height);
+    let sizes_ok = (fused.width, fused.height) == (w, h)
+        && fused.data.len() == 3 * w * h
+        && rgb.data.len() == 3 * w * h
+        && match warped {
+            WarpedThermal::Frame(g, m) => {
+                (g.width, g.height) == (w, h) && g.data.len() == w * h && m.len() == w * h
+            }
+            WarpedThermal::Warp(src, _) => src.data.len() == src.width * src.height,
+        };
+    if !sizes_ok {
+        return Err(Error::InvalidInput(format!(
+            "metrics: the composite ({}x{}), RGB frame ({w}x{h}) and warped thermal frame differ \
+             in size",
+            fused.width, fused.height
+        )));
     }
+    let mut levels = 0;
+    let (mut sw, mut sh) = (w, h);
+    while max_side > 0 && sw.max(sh) > max_side && sw.min(sh) >= 22 {
+        (sw, sh) = (sw / 2, sh / 2);
+        levels += 1;
+    }
+    let [f, a, b, m] = reduce_planes(fused, warped, rgb, levels);
     let values = crate::metrics::fusion_metrics_masked(&f, &a, &b, Some(&m))?;
     Ok(MetricsReport {
         values,
@@ -90,18 +126,112 @@ pub fn score(
     })
 }
 
-fn halve_mask(m: &Gray8) -> Gray8 {
-    let (w, h) = (m.width / 2, m.height / 2);
-    let mut out = Gray8::new(w, h);
-    for y in 0..h {
-        for x in 0..w {
-            let all = [(0, 0), (1, 0), (0, 1), (1, 1)]
-                .iter()
-                .all(|&(dx, dy)| m.get(2 * x + dx, 2 * y + dy) != 0);
-            out.set(x, y, all as u8);
+/// Output rows of [`reduce_planes`] per rayon task.
+const REDUCE_ROWS: usize = 2;
+
+/// The four planes the metrics score — gray composite, warped thermal, gray RGB, mask — each
+/// halved `levels` times, computed per block of 2^levels input rows: the same bytes as
+/// converting and warping whole frames and halving them (the halvings round per level, so
+/// they are applied level by level), without the frame-sized intermediates.
+fn reduce_planes(fused: &Rgb8, warped: WarpedThermal, rgb: &Rgb8, levels: usize) -> [Gray8; 4] {
+    let w = rgb.width;
+    let s = 1usize << levels;
+    let (ow, oh) = (w >> levels, rgb.height >> levels);
+    let (frame, warper) = match warped {
+        WarpedThermal::Frame(g, m) => (Some((g, m)), None),
+        WarpedThermal::Warp(src, h_inv) => (None, Some(RowWarper::new(src, h_inv, w))),
+    };
+    let mut out = [(); 4].map(|_| Gray8::new(ow, oh));
+    let [fo, ao, bo, mo] = &mut out;
+    let band = (ow * REDUCE_ROWS).max(1);
+    fo.data
+        .par_chunks_mut(band)
+        .zip(ao.data.par_chunks_mut(band))
+        .zip(bo.data.par_chunks_mut(band))
+        .zip(mo.data.par_chunks_mut(band))
+        .enumerate()
+        .for_each(|(bi, (((fr, ar), br), mr))| {
+            // Four blocks of s full-resolution rows and one to halve into.
+            let mut blocks = vec![0u8; 4 * s * w];
+            let mut half = vec![0u8; s.div_ceil(2) * w];
+            let outs = fr
+                .chunks_mut(ow)
+                .zip(ar.chunks_mut(ow))
+                .zip(br.chunks_mut(ow))
+                .zip(mr.chunks_mut(ow));
+            for (i, (((fo, ao), bo), mo)) in outs.enumerate() {
+                let y0 = (bi * REDUCE_ROWS + i) * s;
+                let (fb, rest) = blocks.split_at_mut(s * w);
+                let (ab, rest) = rest.split_at_mut(s * w);
+                let (bb, mb) = rest.split_at_mut(s * w);
+                for r in 0..s {
+                    let (y, row) = (y0 + r, r * w..(r + 1) * w);
+                    gray_chunk(
+                        &fused.data[3 * y * w..3 * (y + 1) * w],
+                        &mut fb[row.clone()],
+                    );
+                    gray_chunk(&rgb.data[3 * y * w..3 * (y + 1) * w], &mut bb[row.clone()]);
+                    let (a, m) = (&mut ab[row.clone()], &mut mb[row]);
+                    if let Some((g, valid)) = frame {
+                        a.copy_from_slice(&g.data[y * w..(y + 1) * w]);
+                        m.copy_from_slice(&valid[y * w..(y + 1) * w]);
+                    } else if let Some(wp) = &warper {
+                        a.fill(0);
+                        m.fill(0);
+                        wp.row(y, a, m, None);
+                    }
+                }
+                for (blk, o, mask) in [
+                    (fb, fo, false),
+                    (ab, ao, false),
+                    (bb, bo, false),
+                    (mb, mo, true),
+                ] {
+                    halve_block(blk, &mut half, w, levels, mask);
+                    o.copy_from_slice(&blk[..ow]);
+                }
+            }
+        });
+    out
+}
+
+/// Halves the `2^levels` rows of `w` bytes in `block` `levels` times, level by level, leaving
+/// the result at the start of `block`. Values round as `cpu::resize::halve`; a mask pixel is
+/// 1 only when its four pixels are non-zero (as `halve_mask`).
+fn halve_block(block: &mut [u8], half: &mut [u8], w: usize, levels: usize, mask: bool) {
+    let (mut rows, mut width) = (1usize << levels, w);
+    for _ in 0..levels {
+        let hw = width / 2;
+        for i in 0..rows / 2 {
+            let r0 = &block[2 * i * w..2 * i * w + width];
+            let r1 = &block[(2 * i + 1) * w..(2 * i + 1) * w + width];
+            halve_rows(r0, r1, &mut half[i * w..i * w + hw], mask);
+        }
+        for i in 0..rows / 2 {
+            block[i * w..i * w + hw].copy_from_slice(&half[i * w..i * w + hw]);
+        }
+        (rows, width) = (rows / 2, hw);
+    }
+}
+
+crate::dispatch!(fn halve_rows => halve_rows_body(r0: &[u8], r1: &[u8], out: &mut [u8], mask: bool));
+
+#[inline(always)]
+fn halve_rows_body(r0: &[u8], r1: &[u8], out: &mut [u8], mask: bool) {
+    let pairs = out
+        .iter_mut()
+        .zip(r0.chunks_exact(2))
+        .zip(r1.chunks_exact(2));
+    if mask {
+        for ((o, a), b) in pairs {
+            *o = (a[0] != 0 && a[1] != 0 && b[0] != 0 && b[1] != 0) as u8;
+        }
+    } else {
+        for ((o, a), b) in pairs {
+            let s = a[0] as u16 + a[1] as u16 + b[0] as u16 + b[1] as u16;
+            *o = ((s + 2) >> 2) as u8;
         }
     }
-    out
 }
 
 /// Checks what the command line cannot: option combinations and ranges.
@@ -217,8 +347,11 @@ pub fn render(
     };
     let t = Instant::now();
     let metrics = if opts.metrics {
-        let (wd, valid) = warped.get_or_insert_with(|| warp_bilinear(&display, &h_inv, w, hh));
-        match score(&image, wd, valid, rgb, opts.metrics_max_side) {
+        let thermal = match &warped {
+            Some((wd, valid)) => WarpedThermal::Frame(wd, valid),
+            None => WarpedThermal::Warp(&display, &h_inv),
+        };
+        match score_from(&image, thermal, rgb, opts.metrics_max_side) {
             Ok(m) => Some(m),
             Err(e) => {
                 let why = match e {
@@ -281,4 +414,77 @@ pub fn render(
         metrics,
         metrics_ms,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cpu::gray::gray_of;
+    use crate::cpu::resize::halve;
+    use crate::rng::SplitMix64;
+
+    /// The whole-frame form of `reduce_planes`: convert, halve each frame, halve the mask.
+    fn reduce_reference(
+        fused: &Rgb8,
+        warped: &Gray8,
+        valid: &[u8],
+        rgb: &Rgb8,
+        levels: usize,
+    ) -> [Gray8; 4] {
+        let (mut f, mut a, mut b) = (gray_of(fused), warped.clone(), gray_of(rgb));
+        let mut m = Gray8::from_vec(warped.width, warped.height, valid.to_vec());
+        for _ in 0..levels {
+            f = halve(&f);
+            a = halve(&a);
+            b = halve(&b);
+            let mut h = Gray8::new(m.width / 2, m.height / 2);
+            for y in 0..h.height {
+                for x in 0..h.width {
+                    let all = [(0, 0), (1, 0), (0, 1), (1, 1)]
+                        .iter()
+                        .all(|&(dx, dy)| m.get(2 * x + dx, 2 * y + dy) != 0);
+                    h.set(x, y, all as u8);
+                }
+            }
+            m = h;
+        }
+        [f, a, b, m]
+    }
+
+    #[test]
+    fn reduced_planes_equal_whole_frame_conversion_and_halving() {
+        let mut r = SplitMix64::new(8);
+        let mut bytes = |n: usize| (0..n).map(|_| r.next_u64() as u8).collect::<Vec<u8>>();
+        for &(w, h, sw, sh) in &[(101, 67, 40, 31), (64, 48, 64, 48), (250, 37, 90, 70)] {
+            let src = Gray8::from_vec(sw, sh, bytes(sw * sh));
+            let fused = Rgb8::from_vec(w, h, bytes(3 * w * h));
+            let rgb = Rgb8::from_vec(w, h, bytes(3 * w * h));
+            // Partial overlap, rotated and scaled, so masks have ragged edges.
+            let h_inv = [0.35f32, 0.08, -6.0, -0.05, 0.4, 3.5, 0.0002, -0.0001, 1.0];
+            let (wd, valid) = warp_bilinear(&src, &h_inv, w, h);
+            assert!(valid.iter().any(|&v| v != 0) && valid.contains(&0));
+            for levels in 0..4 {
+                let want = reduce_reference(&fused, &wd, &valid, &rgb, levels);
+                let frame = reduce_planes(&fused, WarpedThermal::Frame(&wd, &valid), &rgb, levels);
+                let warp = reduce_planes(&fused, WarpedThermal::Warp(&src, &h_inv), &rgb, levels);
+                assert_eq!(frame, want, "{w}x{h}, {levels} levels, frame given");
+                assert_eq!(warp, want, "{w}x{h}, {levels} levels, warped by rows");
+            }
+            for max_side in [0, 64, 100] {
+                let a = score(&fused, &wd, &valid, &rgb, max_side);
+                let b = score_from(&fused, WarpedThermal::Warp(&src, &h_inv), &rgb, max_side);
+                assert_eq!(a.ok(), b.ok(), "{w}x{h}, max side {max_side}");
+            }
+        }
+    }
+
+    #[test]
+    fn mismatched_sizes_are_an_error() {
+        let (g, v) = (Gray8::new(30, 20), vec![1u8; 600]);
+        let rgb = Rgb8::new(30, 20);
+        assert!(score(&Rgb8::new(31, 20), &g, &v, &rgb, 0).is_err());
+        assert!(score(&rgb, &Gray8::new(30, 21), &v, &rgb, 0).is_err());
+        assert!(score(&rgb, &g, &v[1..], &rgb, 0).is_err());
+        assert!(score(&rgb, &g, &v, &rgb, 0).is_ok());
+    }
 }

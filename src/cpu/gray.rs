@@ -16,7 +16,9 @@ pub fn rgb_to_gray(rgb: &[u8], out: &mut [u8]) {
         .for_each(|(o, p)| gray_chunk(p, o));
 }
 
-fn gray_chunk(rgb: &[u8], out: &mut [u8]) {
+/// [`rgb_to_gray`] on the calling thread, for callers that convert a row at a time.
+pub(crate) fn gray_chunk(rgb: &[u8], out: &mut [u8]) {
+    assert_eq!(rgb.len(), out.len() * 3);
     #[cfg(target_arch = "x86_64")]
     if crate::cpu::simd::has_avx2() {
         // SAFETY: AVX2 is present; `rgb` holds 3 bytes per output byte (checked by the caller).
