@@ -22,6 +22,7 @@ pub mod io;
 pub mod marks;
 pub mod matching;
 pub mod metrics;
+pub mod mi_register;
 pub mod pipeline;
 pub mod radiometry;
 pub mod radiometry_cli;
