@@ -9,8 +9,15 @@
       gradient-magnitude images, started from the centred scaling by the true shrink factor:
       the same prior the Rust "hint" mode gets).
 
+  python3 benches/compare_crossmodal_opencv.py --truth-check TNO_DIR
+      A third opinion on the stored truth (`TNO_TRUTH` in src/eval_crossmodal.rs, found by NMI in
+      examples/tno_truth.rs): findTransformECC (affine, gradient magnitudes sigma 2, a linear
+      correlation rather than an information measure) started from the stored correction and
+      from the published registration; prints the mean corner distance of each result from the
+      stored correction (visible px, over the pair's frame). Comparison only: nothing uses it.
+
   python3 benches/compare_crossmodal_opencv.py --truth TNO_DIR
-      Re-estimates the registration of each TNO ir/vi pair (which is off by several pixels on
+      (Superseded by examples/tno_truth.rs.) Re-estimates the registration of each TNO ir/vi pair (which is off by several pixels on
       most pairs) and prints the table pasted into src/eval_crossmodal.rs: an affine ir px -> vi
       px from findTransformECC on gradient magnitudes (sigma 2, started from the best integer
       shift by mutual information), kept as "verified" only when it converged and raises the
@@ -82,6 +89,37 @@ def truth_table(tno):
     for n, a, ok in rows:
         v = ", ".join("%.5f" % x for x in a.ravel())
         print(f'    ("{n}", [{v}], {"true" if ok else "false"}),')
+
+
+def stored_truth():
+    import os
+    import re
+    src = open(os.path.join(os.path.dirname(__file__), "..", "src", "eval_crossmodal.rs")).read()
+    rows = re.findall(r'\("(\d\d)", \[([^\]]+)\], (true|false)\)', src)
+    return {n: (np.array([float(x) for x in v.split(",")]).reshape(3, 3), ok == "true") for n, v, ok in rows}
+
+
+def corner_distance(a, b, w, h):
+    c = np.array([[0, 0, 1], [w - 1, 0, 1], [w - 1, h - 1, 1], [0, h - 1, 1]], float).T
+    pa, pb = a @ c, b @ c
+    return float(np.linalg.norm(pa[:2] / pa[2] - pb[:2] / pb[2], axis=0).mean())
+
+
+def truth_check(tno):
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 500, 1e-7)
+    for n, (h, ok) in sorted(stored_truth().items()):
+        ir = cv2.imread(f"{tno}/ir/{n}.png", 0)
+        vi = cv2.imread(f"{tno}/vi/{n}.png", 0)
+        hh, ww = ir.shape
+        out = []
+        for label, start in (("from stored", h[:2].astype(np.float32)), ("from published", np.eye(2, 3, dtype=np.float32))):
+            try:
+                # template = ir, input = vi: the warp maps ir px -> vi px, like the table.
+                _, w = cv2.findTransformECC(grad_mag(ir), grad_mag(vi), start.copy(), cv2.MOTION_AFFINE, crit, None, 5)
+                out.append(f"{label} {corner_distance(np.vstack([w, [0, 0, 1]]), h, ww, hh):6.2f}")
+            except cv2.error:
+                out.append(f"{label}  fails")
+        print(f"{n} {'verified  ' if ok else 'unverified'} ECC vs stored (vi px): " + ", ".join(out), flush=True)
 
 
 def corner_error_src(est, truth, w, h):
@@ -156,7 +194,9 @@ def compare(d):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) == 3 and sys.argv[1] == "--truth":
+    if len(sys.argv) == 3 and sys.argv[1] == "--truth-check":
+        truth_check(sys.argv[2])
+    elif len(sys.argv) == 3 and sys.argv[1] == "--truth":
         truth_table(sys.argv[2])
     elif len(sys.argv) == 2:
         compare(sys.argv[1])

@@ -4,66 +4,91 @@
 //!
 //! The thermal pixel p shows infrared pixel `H·p`, with H = A · C · G: G the random homography
 //! (thermal frame → itself), C the centring offset of the crop, A the scaling from the shrunk to
-//! the full frame (`x_full = f·(x + 0.5) − 0.5`, pixel centres at integers). Since the infrared
-//! and visible images are registered, H is also the truth thermal px → visible px. Each thermal
-//! pixel is sampled from the infrared image blurred by σ = 0.5·f (so shrinking does not alias),
-//! bilinearly, clamped to the edge where the moved frame leaves the image.
+//! the full frame (`x_full = f·(x + 0.5) − 0.5`, pixel centres at integers). The truth thermal
+//! px → visible px is R · H, R the pair's correction infrared px → visible px ([`TNO_TRUTH`]:
+//! the published pairs are not exactly registered). Each thermal pixel is sampled from the
+//! infrared image blurred by σ = 0.5·f (so shrinking does not alias), bilinearly, clamped to
+//! the edge where the moved frame leaves the image.
 use crate::eval::{random_homography, PairScore, SynthOptions, TruthPair, TruthSet};
 use crate::geometry::Homography;
 use crate::image::Gray8;
+use crate::mi_register::{detrend, to_f32, NmiOptions, PlaneF};
 use crate::rng::SplitMix64;
 use crate::{Error, Result};
 use std::path::Path;
 
-/// The TNO pairs are registered only to a few pixels: at full resolution the best integer shift
-/// of the visible image against the infrared one is (2, 7) px on pair 01, (0, −8) on 22, and so
-/// on — as much as 5 thermal pixels after shrinking, more than the 3 px target. Two independent
-/// criteria were searched over ±15 px at full resolution (`docs/CROSSMODAL.md`, "Truth"):
-/// normalised mutual information of the intensities (32 bins, σ = 1 blur) and the correlation of
-/// the orientation fields (σ = 2). Where they agree within 2 px in x and y the MI shift (listed
-/// here) corrects the truth: infrared pixel x shows what visible pixel x + (dx, dy) shows; the
-/// pair is `verified`. Elsewhere the published registration is kept (shift 0) and the pair is not
-/// verified: its truth may be off by several pixels, so its errors are reported but the accuracy
-/// target is asserted on verified pairs only.
-pub const TNO_SHIFTS: [(&str, f64, f64, bool); 25] = [
-    ("01", 2.0, 7.0, true),
-    ("02", 11.0, 1.0, false),
-    ("03", -1.0, -8.0, false),
-    ("04", 0.0, -4.0, false),
-    ("05", -1.0, 0.0, true),
-    ("06", 9.0, -11.0, false),
-    ("07", 0.0, 0.0, true),
-    ("08", -3.0, 1.0, true),
-    ("09", 1.0, 15.0, false),
-    ("10", 0.0, 2.0, true),
-    ("11", -3.0, -2.0, true),
-    ("12", -2.0, -4.0, true),
-    ("13", -2.0, -9.0, false),
-    ("14", -1.0, 0.0, true),
-    ("15", -3.0, -3.0, true),
-    ("16", 0.0, 1.0, false),
-    ("17", -3.0, 2.0, true),
-    ("18", -4.0, 1.0, true),
-    ("19", 5.0, 3.0, true),
-    ("20", -11.0, -15.0, false),
-    ("21", -1.0, 0.0, true),
-    ("22", 0.0, -8.0, true),
-    ("23", 2.0, 4.0, true),
-    ("24", 6.0, -4.0, true),
-    ("25", 1.0, -1.0, true),
+/// The TNO pairs are registered only to several pixels (up to ~15 visible px at the corners:
+/// shifts, scale differences of up to ~5% and small rotations), as much as 6 thermal pixels
+/// after shrinking, more than the 3 px target. Each pair was re-registered at full resolution by
+/// `examples/tno_truth.rs` (`docs/CROSSMODAL.md`, "Truth"): NMI of the intensities
+/// ([`truth_planes`], [`TRUTH_NMI`]) maximised over an affine map, checked against an
+/// independent second criterion (NMI of gradient magnitudes). Each row: the pair, its
+/// correction `visible px ← infrared px` (row-major, h33 = 1), and whether the two criteria
+/// agreed within 1.5 visible px mean corner distance. Only verified corrections are applied
+/// ([`tno_correction`]); unverified pairs keep the published registration, their errors are
+/// reported but the accuracy target is asserted on verified pairs only.
+#[rustfmt::skip]
+pub const TNO_TRUTH: [(&str, [f64; 9], bool); 25] = [
+    ("01", [0.99139370, -0.01043188, 5.29968169, 0.01616941, 0.98591696, 7.53540324, 0.0, 0.0, 1.00000000], false),
+    ("02", [0.99791362, 0.04016274, -1.87166156, -0.00156478, 1.01330065, 2.58865801, 0.0, 0.0, 1.00000000], false),
+    ("03", [0.99817442, -0.01290945, 3.78657668, 0.00638953, 0.95383893, -2.24157649, 0.0, 0.0, 1.00000000], true),
+    ("04", [0.99726163, -0.00704152, 3.76210091, -0.01199666, 0.93806071, 10.22076417, 0.0, 0.0, 1.00000000], false),
+    ("05", [1.00117542, 0.00789212, -4.83277726, 0.00688461, 0.97867450, 4.07826078, 0.0, 0.0, 1.00000000], false),
+    ("06", [0.97076785, -0.04774009, 14.47890735, -0.02179439, 0.95001129, 15.46558214, 0.0, 0.0, 1.00000000], false),
+    ("07", [1.00173310, -0.00034662, -0.61427670, -0.00034662, 1.00242635, -0.20266504, 0.0, 0.0, 1.00000000], true),
+    ("08", [0.99188862, -0.00313394, -1.51602066, -0.00055305, 1.08406339, -2.58010890, 0.0, 0.0, 1.00000000], false),
+    ("09", [1.03392782, -0.05277660, 3.88706259, -0.03338928, 1.04792977, -0.19309683, 0.0, 0.0, 1.00000000], false),
+    ("10", [0.99624343, 0.00203481, 0.46288816, 0.00046957, 1.00000000, 1.53747183, 0.0, 0.0, 1.00000000], true),
+    ("11", [1.00833663, -0.00130771, -5.47410732, 0.00359619, 1.02827916, -5.71169407, 0.0, 0.0, 1.00000000], false),
+    ("12", [1.01798097, 0.00277888, -8.25146829, -0.00114424, 1.02615414, -6.26746078, 0.0, 0.0, 1.00000000], true),
+    ("13", [1.02255794, -0.00065385, -9.02239379, -0.00326927, 1.08271246, -14.49460992, 0.0, 0.0, 1.00000000], false),
+    ("14", [0.99543605, 0.00704152, -1.71166284, 0.00260797, 1.00665032, -2.91212439, 0.0, 0.0, 1.00000000], true),
+    ("15", [1.01961560, 0.00000000, -8.07102947, 0.00130771, 1.02615414, -7.40133946, 0.0, 0.0, 1.00000000], false),
+    ("16", [0.98872103, -0.00555775, 6.61355783, 0.00850010, 0.99427878, -2.15886603, 0.0, 0.0, 1.00000000], true),
+    ("17", [0.99269768, 0.00847590, -4.19888380, 0.00352076, 1.00286877, 0.51251830, 0.0, 0.0, 1.00000000], true),
+    ("18", [1.01127897, 0.00245195, -6.97880484, -0.00506736, 1.01912521, -3.85026126, 0.0, 0.0, 1.00000000], true),
+    ("19", [1.01978377, 0.11786668, -21.52925576, -0.01030985, 1.05099197, -7.57030155, 0.0, 0.0, 1.00000000], false),
+    ("20", [0.97325011, -0.02034106, 10.16247696, -0.02591395, 1.00613018, 7.13954487, 0.0, 0.0, 1.00000000], false),
+    ("21", [0.99413207, 0.00430315, -1.48680369, -0.00221677, 0.99856562, 0.63751823, 0.0, 0.0, 1.00000000], true),
+    ("22", [1.00586793, -0.00821511, -1.26350929, 0.00143438, 1.03194763, -10.79753004, 0.0, 0.0, 1.00000000], false),
+    ("23", [0.99295848, 0.00286877, 2.75065195, 0.00104319, 0.95540371, 9.29636944, 0.0, 0.0, 1.00000000], false),
+    ("24", [0.99039987, -0.03714835, 9.69577620, -0.02796561, 1.06553136, -3.91239957, 0.0, 0.0, 1.00000000], false),
+    ("25", [0.99610344, -0.00140276, 1.38904949, 0.00015586, 1.01044279, -1.69626503, 0.0, 0.0, 1.00000000], false),
 ];
 
-/// The truth correction of a TNO pair: (dx, dy, verified); (0, 0, false) for unknown names.
-pub fn tno_correction(name: &str) -> (f64, f64, bool) {
-    TNO_SHIFTS
+/// The criterion the truth maximises: 32 bins, σ = 1 level px, 8% border left out.
+pub const TRUTH_NMI: NmiOptions = NmiOptions {
+    bins: 32,
+    sigma: 1.0,
+    margin: 0.08,
+};
+
+/// Both images lose their Gaussian blur of this σ (full px) before the truth's NMI: the
+/// cameras' vignetting and the sky's gradient otherwise pull the optimum towards aligning
+/// them (without it the two criteria agreed on 2 pairs instead of 9, and NMI ran to the search
+/// bound on 9; docs "Truth").
+pub const TRUTH_DETREND_SIGMA: f32 = 16.0;
+
+/// The planes the truth's criterion compares: intensities as f32, detrended by `sigma`
+/// (0: not detrended).
+pub fn truth_planes(ir: &Gray8, vi: &Gray8, sigma: f32) -> (PlaneF, PlaneF) {
+    let (a, b) = (to_f32(ir), to_f32(vi));
+    if sigma > 0.0 {
+        (detrend(&a, sigma), detrend(&b, sigma))
+    } else {
+        (a, b)
+    }
+}
+
+/// The truth correction of a TNO pair (visible px ← infrared px) and whether it is verified;
+/// the identity and false for unverified or unknown names.
+pub fn tno_correction(name: &str) -> (Homography, bool) {
+    TNO_TRUTH
         .iter()
         .find(|(n, ..)| *n == name)
-        .map_or((0.0, 0.0, false), |&(_, dx, dy, ok)| {
-            if ok {
-                (dx, dy, true)
-            } else {
-                (0.0, 0.0, false)
-            }
+        .filter(|(.., ok)| *ok)
+        .map_or((Homography::identity(), false), |(_, h, _)| {
+            (Homography::from_row_slice(h), true)
         })
 }
 
@@ -101,7 +126,7 @@ pub struct CrossModalPair {
     pub visible: Gray8,
     pub truth: Homography,
     pub shrink: f64,
-    /// Whether the truth was verified (see [`TNO_SHIFTS`]).
+    /// Whether the truth was verified (see [`TNO_TRUTH`]).
     pub verified: bool,
 }
 
@@ -170,9 +195,9 @@ pub fn make_pair(
     let a = Homography::new(f, 0.0, 0.5 * f - 0.5, 0.0, f, 0.5 * f - 0.5, 0.0, 0.0, 1.0);
     let ir_truth = a * c * g;
     let ir_truth = ir_truth / ir_truth[(2, 2)];
-    let (dx, dy, verified) = tno_correction(name.split('#').next().unwrap_or(name));
-    let shift = Homography::new(1.0, 0.0, dx, 0.0, 1.0, dy, 0.0, 0.0, 1.0);
-    let truth = shift * ir_truth;
+    let (correction, verified) = tno_correction(name.split('#').next().unwrap_or(name));
+    let truth = correction * ir_truth;
+    let truth = truth / truth[(2, 2)];
     let blurred = crate::dense::field::blur(ir, (0.5 * f) as f32);
     let mut thermal = Gray8::new(tw, th);
     for y in 0..th {
@@ -271,6 +296,38 @@ pub fn score(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The stored table must stay the optimum of its criterion: each applied (verified)
+    /// correction scores a higher NMI than the published registration. At half resolution so
+    /// that all pairs take about 2 s.
+    #[test]
+    fn verified_corrections_raise_nmi_over_the_published_registration() {
+        let dir = Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../shared/data/ivf/tno"
+        ));
+        let reg = load_registered(dir).expect("TNO pairs missing");
+        let mut checked = 0;
+        for (name, ir, vi) in &reg {
+            let (h, verified) = tno_correction(name);
+            if !verified {
+                continue;
+            }
+            let (a, b) = truth_planes(ir, vi, TRUTH_DETREND_SIGMA);
+            let level = crate::mi_register::Level::new(&a, &b, 2, &TRUTH_NMI);
+            let (stored, published) = (level.nmi(&h), level.nmi(&Homography::identity()));
+            assert!(
+                stored > published,
+                "{name}: NMI {stored:.5} with the stored correction, {published:.5} published"
+            );
+            checked += 1;
+        }
+        let listed = TNO_TRUTH.iter().filter(|(.., ok)| *ok).count();
+        assert_eq!(
+            checked, listed,
+            "a verified pair of the table is missing from the data"
+        );
+    }
 
     #[test]
     fn truth_maps_thermal_pixels_onto_the_infrared_content() {

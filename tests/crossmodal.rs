@@ -27,11 +27,12 @@ fn hint_opts(p: &CrossModalPair) -> DenseOptions {
 /// The issue's targets, asserted as stated: mean corner error <= 3 thermal px on >= 90% of the
 /// verified pairs, and false successes (reported success, error > 6 thermal px) on <= 2%.
 #[test]
-#[ignore = "issue 7 open: the target is not met yet (0.41 within 3 px, 2/17 false successes on the verified TNO pairs); see docs/CROSSMODAL.md"]
+#[ignore = "issue 7 open: the target is not met yet (0.78 within 3 px, 1/9 false successes on the verified TNO pairs); see docs/CROSSMODAL.md"]
 fn dense_from_prior_meets_the_crossmodal_targets() {
     let all = pairs();
     let set: Vec<&CrossModalPair> = all.iter().filter(|p| p.verified).collect();
-    assert!(set.len() >= 15, "too few verified pairs: {}", set.len());
+    // 9 pairs have a verified truth (docs/CROSSMODAL.md, "Truth"); fewer means the table lost some.
+    assert!(set.len() >= 9, "too few verified pairs: {}", set.len());
     let (mut good, mut false_success) = (0usize, 0usize);
     let mut lines = Vec::new();
     for p in &set {
