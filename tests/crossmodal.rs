@@ -30,7 +30,7 @@ fn hint_opts(p: &CrossModalPair) -> DenseOptions {
 /// The issue's targets, asserted as stated: mean corner error <= 3 thermal px on >= 90% of the
 /// verified pairs, and false successes (reported success, error > 6 thermal px) on <= 2%.
 #[test]
-#[ignore = "issue 7 open: the target is not met yet (MEASURE); see docs/CROSSMODAL.md"]
+#[ignore = "issue 7 open: the target is not met yet (7/9 = 0.78 within 3 px, 1/9 false successes (pair 12, 7.1 px) on the verified TNO pairs); see docs/CROSSMODAL.md"]
 fn dense_from_prior_meets_the_crossmodal_targets() {
     let all = pairs();
     let set: Vec<&CrossModalPair> = all.iter().filter(|p| p.verified).collect();
