@@ -92,11 +92,12 @@ fn main() {
     let m = time("metrics (score, warped frame given)", reps, || {
         score(&c.image, &wd, &valid, &rgb, max_side).expect("score")
     });
-    let m2 = time("metrics (score, warping its rows)", reps, || {
+    let m2 = time("metrics (score, warping, gray given)", reps, || {
         score_from(
             &c.image,
             WarpedThermal::Warp(&display, &h_inv),
             &rgb,
+            Some(&g),
             max_side,
         )
         .expect("score")

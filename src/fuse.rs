@@ -141,10 +141,11 @@ pub fn fuse_frames(
     let mut composite = None;
     if failed.is_none() {
         let t = Instant::now();
-        let r = crate::compose::render::render(
+        let r = crate::compose::render::render_with_gray(
             pipeline,
             &thermal.values,
             rgb,
+            Some(&rgb_gray),
             &reg.homography,
             &job.compose,
         )?;

@@ -84,14 +84,22 @@ pub fn score(
     rgb: &Rgb8,
     max_side: usize,
 ) -> Result<MetricsReport> {
-    score_from(fused, WarpedThermal::Frame(warped, valid), rgb, max_side)
+    score_from(
+        fused,
+        WarpedThermal::Frame(warped, valid),
+        rgb,
+        None,
+        max_side,
+    )
 }
 
-/// [`score`] with the warped frame from `warped`.
+/// [`score`] with the warped frame from `warped`, and the RGB frame's luma (`cpu::gray`, as
+/// registration made it) when the caller has it.
 pub fn score_from(
     fused: &Rgb8,
     warped: WarpedThermal,
     rgb: &Rgb8,
+    rgb_gray: Option<&Gray8>,
     max_side: usize,
 ) -> Result<MetricsReport> {
     let (w, h) = (rgb.width, rgb.height);
@@ -103,7 +111,10 @@ pub fn score_from(
                 (g.width, g.height) == (w, h) && g.data.len() == w * h && m.len() == w * h
             }
             WarpedThermal::Warp(src, _) => src.data.len() == src.width * src.height,
-        };
+        }
+        && rgb_gray.map_or(true, |g| {
+            (g.width, g.height) == (w, h) && g.data.len() == w * h
+        });
     if !sizes_ok {
         return Err(Error::InvalidInput(format!(
             "metrics: the composite ({}x{}), RGB frame ({w}x{h}) and warped thermal frame differ \
@@ -117,7 +128,7 @@ pub fn score_from(
         (sw, sh) = (sw / 2, sh / 2);
         levels += 1;
     }
-    let [f, a, b, m] = reduce_planes(fused, warped, rgb, levels);
+    let [f, a, b, m] = reduce_planes(fused, warped, rgb, rgb_gray, levels);
     let values = crate::metrics::fusion_metrics_masked(&f, &a, &b, Some(&m))?;
     Ok(MetricsReport {
         values,
@@ -133,7 +144,13 @@ const REDUCE_ROWS: usize = 2;
 /// halved `levels` times, computed per block of 2^levels input rows: the same bytes as
 /// converting and warping whole frames and halving them (the halvings round per level, so
 /// they are applied level by level), without the frame-sized intermediates.
-fn reduce_planes(fused: &Rgb8, warped: WarpedThermal, rgb: &Rgb8, levels: usize) -> [Gray8; 4] {
+fn reduce_planes(
+    fused: &Rgb8,
+    warped: WarpedThermal,
+    rgb: &Rgb8,
+    rgb_gray: Option<&Gray8>,
+    levels: usize,
+) -> [Gray8; 4] {
     let w = rgb.width;
     let s = 1usize << levels;
     let (ow, oh) = (w >> levels, rgb.height >> levels);
@@ -170,7 +187,12 @@ fn reduce_planes(fused: &Rgb8, warped: WarpedThermal, rgb: &Rgb8, levels: usize)
                         &fused.data[3 * y * w..3 * (y + 1) * w],
                         &mut fb[row.clone()],
                     );
-                    gray_chunk(&rgb.data[3 * y * w..3 * (y + 1) * w], &mut bb[row.clone()]);
+                    match rgb_gray {
+                        Some(g) => bb[row.clone()].copy_from_slice(&g.data[y * w..(y + 1) * w]),
+                        None => {
+                            gray_chunk(&rgb.data[3 * y * w..3 * (y + 1) * w], &mut bb[row.clone()])
+                        }
+                    }
                     let (a, m) = (&mut ab[row.clone()], &mut mb[row]);
                     if let Some((g, valid)) = frame {
                         a.copy_from_slice(&g.data[y * w..(y + 1) * w]);
@@ -266,6 +288,19 @@ pub fn render(
     h: &Homography,
     opts: &ComposeOptions,
 ) -> Result<Rendered> {
+    render_with_gray(pipeline, values, rgb, None, h, opts)
+}
+
+/// [`render`], given the RGB frame's luma (the backend's `gray`, which registration already
+/// made) so the metrics do not convert the frame again.
+pub fn render_with_gray(
+    pipeline: &Pipeline,
+    values: &ThermalValues,
+    rgb: &Rgb8,
+    rgb_gray: Option<&Gray8>,
+    h: &Homography,
+    opts: &ComposeOptions,
+) -> Result<Rendered> {
     validate(opts)?;
     let span = span::resolve(&opts.span, values)?;
     let display = span::render(values, &span);
@@ -351,7 +386,7 @@ pub fn render(
             Some((wd, valid)) => WarpedThermal::Frame(wd, valid),
             None => WarpedThermal::Warp(&display, &h_inv),
         };
-        match score_from(&image, thermal, rgb, opts.metrics_max_side) {
+        match score_from(&image, thermal, rgb, rgb_gray, opts.metrics_max_side) {
             Ok(m) => Some(m),
             Err(e) => {
                 let why = match e {
@@ -465,14 +500,33 @@ mod tests {
             assert!(valid.iter().any(|&v| v != 0) && valid.contains(&0));
             for levels in 0..4 {
                 let want = reduce_reference(&fused, &wd, &valid, &rgb, levels);
-                let frame = reduce_planes(&fused, WarpedThermal::Frame(&wd, &valid), &rgb, levels);
-                let warp = reduce_planes(&fused, WarpedThermal::Warp(&src, &h_inv), &rgb, levels);
+                let frame = reduce_planes(
+                    &fused,
+                    WarpedThermal::Frame(&wd, &valid),
+                    &rgb,
+                    None,
+                    levels,
+                );
+                let gray = gray_of(&rgb);
+                let warp = reduce_planes(
+                    &fused,
+                    WarpedThermal::Warp(&src, &h_inv),
+                    &rgb,
+                    Some(&gray),
+                    levels,
+                );
                 assert_eq!(frame, want, "{w}x{h}, {levels} levels, frame given");
                 assert_eq!(warp, want, "{w}x{h}, {levels} levels, warped by rows");
             }
             for max_side in [0, 64, 100] {
                 let a = score(&fused, &wd, &valid, &rgb, max_side);
-                let b = score_from(&fused, WarpedThermal::Warp(&src, &h_inv), &rgb, max_side);
+                let b = score_from(
+                    &fused,
+                    WarpedThermal::Warp(&src, &h_inv),
+                    &rgb,
+                    None,
+                    max_side,
+                );
                 assert_eq!(a.ok(), b.ok(), "{w}x{h}, max side {max_side}");
             }
         }
