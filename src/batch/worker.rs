@@ -228,38 +228,93 @@ fn write_outputs(out: &Outputs, id: &str, img: &Rgb8) -> Result<()> {
     Ok(())
 }
 
-/// A box-filtered reduction to `width` (aspect kept): thumbnails need no better.
+/// A box-filtered reduction to `width` (aspect kept): thumbnails need no better. Output pixel
+/// (x, y) is the rounded mean of source columns x·W/w .. (x+1)·W/w and rows y·H/h ..
+/// (y+1)·H/h (at least one of each); per output row the source rows are first summed per
+/// column, so each source byte is read once.
 pub fn thumbnail(img: &Rgb8, width: usize) -> Rgb8 {
-    if img.width <= width || img.width == 0 {
+    if img.width <= width || img.width == 0 || img.data.len() != 3 * img.width * img.height {
         return img.clone();
     }
-    let height = (img.height * width / img.width).max(1);
+    let (sw, sh) = (img.width, img.height);
+    let height = (sh * width / sw).max(1);
+    let span = |i: usize, n: usize, src: usize| {
+        let lo = i * src / n;
+        (lo, ((i + 1) * src / n).max(lo + 1))
+    };
+    let cols: Vec<(usize, usize)> = (0..width).map(|x| span(x, width, sw)).collect();
     let mut out = Rgb8::new(width, height);
-    for y in 0..height {
-        let (y0, y1) = (
-            y * img.height / height,
-            ((y + 1) * img.height / height).max(y * img.height / height + 1),
-        );
-        for x in 0..width {
-            let (x0, x1) = (
-                x * img.width / width,
-                ((x + 1) * img.width / width).max(x * img.width / width + 1),
-            );
-            let mut acc = [0u32; 3];
-            for yy in y0..y1 {
-                let row = &img.data[(yy * img.width + x0) * 3..(yy * img.width + x1) * 3];
-                for px in row.chunks_exact(3) {
-                    acc[0] += px[0] as u32;
-                    acc[1] += px[1] as u32;
-                    acc[2] += px[2] as u32;
-                }
+    let mut sums = vec![0u32; 3 * sw];
+    for (y, orow) in out.data.chunks_exact_mut(3 * width).enumerate() {
+        let (y0, y1) = span(y, height, sh);
+        sums.fill(0);
+        for row in img.data.chunks_exact(3 * sw).take(y1).skip(y0) {
+            for (s, &v) in sums.iter_mut().zip(row) {
+                *s += v as u32;
             }
+        }
+        for (o, &(x0, x1)) in orow.chunks_exact_mut(3).zip(&cols) {
             let n = ((y1 - y0) * (x1 - x0)) as u32;
-            let o = (y * width + x) * 3;
-            for (dst, a) in out.data[o..o + 3].iter_mut().zip(acc) {
+            let mut acc = [0u32; 3];
+            for px in sums[3 * x0..3 * x1].chunks_exact(3) {
+                acc[0] += px[0];
+                acc[1] += px[1];
+                acc[2] += px[2];
+            }
+            for (dst, a) in o.iter_mut().zip(acc) {
                 *dst = ((a + n / 2) / n) as u8;
             }
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The thumbnail's definition, pixel by pixel.
+    fn thumbnail_reference(img: &Rgb8, width: usize) -> Rgb8 {
+        let height = (img.height * width / img.width).max(1);
+        let mut out = Rgb8::new(width, height);
+        for y in 0..height {
+            let y0 = y * img.height / height;
+            let y1 = ((y + 1) * img.height / height).max(y0 + 1);
+            for x in 0..width {
+                let x0 = x * img.width / width;
+                let x1 = ((x + 1) * img.width / width).max(x0 + 1);
+                let mut acc = [0u32; 3];
+                for yy in y0..y1 {
+                    for xx in x0..x1 {
+                        for (a, v) in acc.iter_mut().zip(img.get(xx, yy)) {
+                            *a += v as u32;
+                        }
+                    }
+                }
+                let n = ((y1 - y0) * (x1 - x0)) as u32;
+                out.set(x, y, acc.map(|a| ((a + n / 2) / n) as u8));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn thumbnail_is_the_box_mean() {
+        let mut r = crate::rng::SplitMix64::new(4);
+        for &(w, h, tw) in &[
+            (1920, 1080, 320),
+            (641, 513, 320),
+            (333, 7, 100),
+            (50, 900, 49),
+        ] {
+            let img = Rgb8::from_vec(w, h, (0..3 * w * h).map(|_| r.next_u64() as u8).collect());
+            assert_eq!(
+                thumbnail(&img, tw),
+                thumbnail_reference(&img, tw),
+                "{w}x{h} -> {tw}"
+            );
+        }
+        let small = Rgb8::new(10, 4);
+        assert_eq!(thumbnail(&small, 20), small);
+    }
 }
