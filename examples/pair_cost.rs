@@ -73,8 +73,12 @@ fn main() {
         "  (detect {:.2}, describe {:.2}, match {:.2}, homography {:.2})",
         t.detect, t.describe, t.matching, t.homography
     );
-    let span = irfuse::compose::span::resolve(&Default::default(), &thermal.values).expect("span");
-    let display = irfuse::compose::span::render(&thermal.values, &span);
+    let span = time("span: resolve (percentiles)", reps, || {
+        irfuse::compose::span::resolve(&Default::default(), &thermal.values).expect("span")
+    });
+    let display = time("span: render (palette indices)", reps, || {
+        irfuse::compose::span::render(&thermal.values, &span)
+    });
     let copts = ComposeOptions {
         metrics: false,
         ..Default::default()

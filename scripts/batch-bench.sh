@@ -33,15 +33,33 @@ for r in $(seq "$rounds"); do
     for spec in "${runs[@]}"; do
       name=${spec%%|*}
       read -r -a args <<<"${spec#*|}"
-      "$work/$b" batch "${common[@]}" --out "$work/out-$b-$name" --json "$work/$b-$name-$r.json" \
+      "$work/$b" batch "${common[@]}" --out "$work/out" --json "$work/$b-$name-$r.json" \
         "${args[@]}" >/dev/null 2>&1 || true
+      if [[ "$name" == "jobs 1" ]]; then
+        # Per-pair stage times from the run's fuse reports (medians over the pairs).
+        python3 - "$work/out/run.sqlite" >"$work/$b-stages-$r.json" <<'PY' || true
+import json, sqlite3, statistics as st, sys
+rows = sqlite3.connect(sys.argv[1]).execute(
+    "SELECT decode_ms, encode_ms, report FROM pairs WHERE status = 'done'").fetchall()
+t = [(r[0], r[1], json.loads(r[2])["timings_ms"]) for r in rows]
+m = lambda f: st.median(f(*x) for x in t) if t else 0
+print(json.dumps({
+    "decode": m(lambda d, e, x: d),
+    "features": m(lambda d, e, x: x["detect"] + x["describe"]),
+    "matching + RANSAC": m(lambda d, e, x: x["match"] + x["homography"]),
+    "warp + blend": m(lambda d, e, x: x["warp_blend"]),
+    "metrics": m(lambda d, e, x: x["metrics"]),
+    "encode + write": m(lambda d, e, x: e),
+}))
+PY
+      fi
     done
   done
 done
 echo "flight: $captures captures, $sizes, backend $backend, composites .$format, $(nproc) cores," \
      "$rounds round(s), load average $(cut -d' ' -f1-3 /proc/loadavg)"
 python3 - "$work" "$rounds" "${bins[@]}" <<'PY'
-import json, os, sqlite3, statistics as st, sys
+import json, os, statistics as st, sys
 work, rounds, bins = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
 names = ["jobs 1", "jobs 2", "jobs 2, no fusion metrics", "jobs 2, decode + encode only"]
 def runs(b, name):
@@ -62,17 +80,9 @@ for b in bins:
               f"{share('decode_ms'):.0f}% / {share('compute_ms'):.0f}% / {share('encode_ms'):.0f}% | "
               f"{med('peak_rss_kb') / 1024:.0f} |")
     io = wall["jobs 2, decode + encode only"]
-    # Per-pair stage times of the last --jobs 1 run (its fuse reports), medians over the pairs.
-    db = sqlite3.connect(os.path.join(work, f"out-{b}-jobs 1", "run.sqlite"))
-    rows = db.execute("SELECT decode_ms, encode_ms, report FROM pairs WHERE status = 'done'").fetchall()
-    if rows:
-        t = [json.loads(r[2])["timings_ms"] for r in rows]
-        m = lambda f: st.median(f(x) for x in t)
-        print(f"\nper pair (jobs 1, ms): decode {st.median(r[0] for r in rows):.1f}, "
-              f"features {m(lambda x: x['detect'] + x['describe']):.1f}, "
-              f"matching + RANSAC {m(lambda x: x['match'] + x['homography']):.1f}, "
-              f"warp + blend {m(lambda x: x['warp_blend']):.1f}, metrics {m(lambda x: x['metrics']):.1f}, "
-              f"encode + write {st.median(r[1] for r in rows):.1f}")
+    stages = [json.load(open(os.path.join(work, f"{b}-stages-{r}.json"))) for r in range(1, rounds + 1)]
+    print("\nper pair (jobs 1, ms; medians over the pairs" + (", then over the rounds" if rounds > 1 else "")
+          + "): " + ", ".join(f"{k} {st.median(x[k] for x in stages):.1f}" for k in stages[0]))
     print()
     print(f"fusion adds {100 * (wall['jobs 2'] / io - 1):.0f}% to the decode + encode time "
           f"({100 * (wall['jobs 2, no fusion metrics'] / io - 1):.0f}% without the fusion metrics; "
