@@ -15,6 +15,8 @@
 //!   Γg=0.9994, κg=−15, σg=0.5, Γα=0.9879, κα=−22, σα=0.8; Qabf = Σ(Q_AF·gA + Q_BF·gB) /
 //!   Σ(gA + gB) (L = 1). Sobel at the border uses replicated edge pixels. F = A = B gives the
 //!   unnormalised maximum ≈ 0.9748, not 1.
+//!   Evaluated in vector lanes with branch-free atan and exp (`q_edge`): within ~1e-15
+//!   (relative) of the same formula with libm, which a test checks.
 //! - SSIM (Wang et al. 2004): Gaussian 11×11 window, σ = 1.5 (normalised), K1 = 0.01,
 //!   K2 = 0.03, L = 255, population (co)variances, mean over windows that lie wholly inside
 //!   the image; reported as SSIM(F, A) + SSIM(F, B). Needs images of at least 11×11.
