@@ -219,7 +219,7 @@ fn reduce_planes(
 
 /// Halves the `2^levels` rows of `w` bytes in `block` `levels` times, level by level, leaving
 /// the result at the start of `block`. Values round as `cpu::resize::halve`; a mask pixel is
-/// 1 only when its four pixels are non-zero (as `halve_mask`).
+/// 1 only when its four pixels are non-zero (a halved pixel is valid only if its four were).
 fn halve_block(block: &mut [u8], half: &mut [u8], w: usize, levels: usize, mask: bool) {
     let (mut rows, mut width) = (1usize << levels, w);
     for _ in 0..levels {
