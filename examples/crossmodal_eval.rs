@@ -1,8 +1,9 @@
 //! Runs every registration mode on the cross-modal TNO set and prints per-pair diagnostics and
 //! the summary table of `docs/CROSSMODAL.md`.
 //!
-//! `cargo run --release --example crossmodal_eval -- [TNO_DIR] [--draws N] [--seed S] [--dump DIR]`
-use irfuse::dense::{register_dense, structure_image, DenseOptions};
+//! `cargo run --release --example crossmodal_eval -- [TNO_DIR] [--draws N] [--seed S] [--dump DIR]
+//! [--modes LIST] [--verified] [--backend cpu|gpu]`
+use irfuse::dense::{register_dense, register_dense_on, structure_image, DenseOptions};
 use irfuse::eval::{summarise, ErrorUnit, PairScore};
 use irfuse::eval_crossmodal::{load_registered, make_set, score, write_set, CrossModalOptions};
 use irfuse::pipeline::{Pipeline, RegisterOptions};
@@ -19,6 +20,9 @@ fn tuned() -> DenseOptions {
         sigma: get("IRFUSE_DENSE_SIGMA").map_or(d.sigma, |v| v as f32),
         finest_side: get("IRFUSE_DENSE_FINEST").map_or(d.finest_side, |v| v as usize),
         levels: get("IRFUSE_DENSE_LEVELS").map_or(d.levels, |v| v as usize),
+        hop_px: get("IRFUSE_DENSE_HOP").unwrap_or(d.hop_px),
+        min_confidence: get("IRFUSE_DENSE_MINCONF").unwrap_or(d.min_confidence),
+        min_margin: get("IRFUSE_DENSE_MINMARGIN").unwrap_or(d.min_margin),
         ..d
     }
 }
@@ -31,6 +35,8 @@ fn main() -> irfuse::Result<()> {
     ));
     let mut opts = CrossModalOptions::default();
     let mut dump = None;
+    let mut verified_only = false;
+    let mut backend = BackendChoice::Cpu;
     let mut modes = "features,structure,hint,search,searchhint,impostor".to_string();
     while let Some(a) = args.next() {
         match a.as_str() {
@@ -38,12 +44,23 @@ fn main() -> irfuse::Result<()> {
             "--seed" => opts.seed = args.next().and_then(|v| v.parse().ok()).unwrap_or(7),
             "--dump" => dump = args.next().map(PathBuf::from),
             "--modes" => modes = args.next().unwrap_or_default(),
+            "--verified" => verified_only = true,
+            "--backend" => {
+                backend = args
+                    .next()
+                    .unwrap_or_default()
+                    .parse()
+                    .map_err(irfuse::Error::InvalidInput)?
+            }
             _ => dir = PathBuf::from(a),
         }
     }
     let reg = load_registered(&dir)?;
-    let pairs = make_set(&reg, &opts);
+    let mut pairs = make_set(&reg, &opts);
     if let Some(d) = dump {
+        if verified_only {
+            pairs.retain(|p| p.verified);
+        }
         write_set(&pairs, &d)?;
         println!("wrote {} pairs to {}", pairs.len(), d.display());
         return Ok(());
@@ -74,10 +91,13 @@ fn main() -> irfuse::Result<()> {
         }
         return Ok(());
     }
-    let pipeline = Pipeline::new(BackendChoice::Cpu)?;
+    let pipeline = Pipeline::new(backend)?;
     for mode in modes.split(',') {
         let mut scores: Vec<PairScore> = Vec::new();
         for (i, p) in pairs.iter().enumerate() {
+            if verified_only && !p.verified {
+                continue;
+            }
             let t = Instant::now();
             let (est, ok, inl, note) = match mode {
                 "features" | "structure" => {
@@ -110,7 +130,7 @@ fn main() -> irfuse::Result<()> {
                             &p.visible,
                             DenseOptions {
                                 scale_hint: Some(p.shrink),
-                                ..Default::default()
+                                ..tuned()
                             },
                         ),
                         "self" => (
@@ -118,7 +138,7 @@ fn main() -> irfuse::Result<()> {
                             DenseOptions {
                                 search: false,
                                 scale_hint: Some(p.shrink),
-                                ..Default::default()
+                                ..tuned()
                             },
                         ),
                         "impostor" => (
@@ -126,16 +146,13 @@ fn main() -> irfuse::Result<()> {
                             DenseOptions {
                                 search: false,
                                 scale_hint: Some(p.shrink),
-                                ..Default::default()
+                                ..tuned()
                             },
                         ),
-                        "impostorsearch" => (
-                            &pairs[(i + 12) % pairs.len()].visible,
-                            DenseOptions::default(),
-                        ),
-                        _ => (&p.visible, DenseOptions::default()),
+                        "impostorsearch" => (&pairs[(i + 12) % pairs.len()].visible, tuned()),
+                        _ => (&p.visible, tuned()),
                     };
-                    match register_dense(&p.thermal, dst, None, &o) {
+                    match register_dense_on(pipeline.backend(), &p.thermal, dst, None, &o) {
                         Ok(r) => {
                             let cpu = irfuse::backend::CpuBackend;
                             let rt = irfuse::dense::refine::similarity_at(
@@ -174,6 +191,30 @@ fn main() -> irfuse::Result<()> {
                 }
             };
             let ms = t.elapsed().as_secs_f64() * 1e3;
+            let note = match (&est, mode) {
+                (Some(h), "hint" | "impostor" | "search" | "searchhint") => {
+                    let dst = if mode == "impostor" {
+                        &pairs[(i + 12) % pairs.len()].visible
+                    } else {
+                        &p.visible
+                    };
+                    let o = tuned();
+                    let side = o.finest_side.min(p.thermal.width.max(p.thermal.height));
+                    let j = irfuse::dense::confidence::judge(
+                        &irfuse::backend::CpuBackend,
+                        &p.thermal,
+                        dst,
+                        h,
+                        side,
+                        &o,
+                    )?;
+                    let mut n = j.null.clone();
+                    n.sort_by(f64::total_cmp);
+                    let n: Vec<String> = n.iter().map(|v| format!("{v:.3}")).collect();
+                    format!("{note} | null [{}]", n.join(" "))
+                }
+                _ => note,
+            };
             let mut sc = score(p, mode, est.as_ref(), ok, inl, ms);
             if mode == "impostor" {
                 // No truth exists: any reported success is a false one.

@@ -49,6 +49,29 @@ pub struct Prior {
     pub source: String,
 }
 
+/// What the feature path detects and describes on (`--features-on`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FeatureInput {
+    /// The gray images (the paper's pipeline).
+    Gray,
+    /// Their percentile-scaled gradient magnitudes ([`crate::dense::structure_image`]): the edge's
+    /// sign is gone, so a contrast flip (hot as dark in one modality, bright in the other) no
+    /// longer changes the descriptor bits.
+    Structure,
+}
+
+impl std::str::FromStr for FeatureInput {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "gray" => Ok(FeatureInput::Gray),
+            "structure" => Ok(FeatureInput::Structure),
+            _ => Err(format!("unknown feature input {s:?} (gray, structure)")),
+        }
+    }
+}
+
 /// Which registration paths run (`--register`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -78,6 +101,8 @@ impl std::str::FromStr for RegisterMethod {
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct RegisterOptions {
     pub method: RegisterMethod,
+    /// What the feature path works on.
+    pub features_on: FeatureInput,
     /// The dense registration's options (its scale hint, its confidence threshold...).
     pub dense: DenseOptions,
     /// After a feature success, refine densely; the refinement is kept only when it is confident.
@@ -107,6 +132,7 @@ impl Default for RegisterOptions {
     fn default() -> Self {
         RegisterOptions {
             method: RegisterMethod::Auto,
+            features_on: FeatureInput::Gray,
             dense: DenseOptions::default(),
             dense_refine: false,
             detector: DetectorOptions::default(),
@@ -249,7 +275,18 @@ impl Pipeline {
             return self.register_dense_path(src, dst, opts, *partial, String::new());
         }
         // Both images at once: side by side on the CPU, both frames in flight on the GPU.
-        let mut both = self.backend.features_many(&[src, dst], &opts.detector);
+        let structure;
+        let (fsrc, fdst) = match opts.features_on {
+            FeatureInput::Gray => (src, dst),
+            FeatureInput::Structure => {
+                structure = (
+                    crate::dense::structure_image(src),
+                    crate::dense::structure_image(dst),
+                );
+                (&structure.0, &structure.1)
+            }
+        };
+        let mut both = self.backend.features_many(&[fsrc, fdst], &opts.detector);
         let (b, a) = (both.pop(), both.pop());
         let (fs, fd) = match (a, b) {
             (Some(Ok(a)), Some(Ok(b))) => (a, b),
@@ -575,6 +612,8 @@ fn dense_report(
         initial_similarity: r.initial_similarity,
         confidence: r.confidence,
         threshold: o.min_confidence,
+        margin: r.margin,
+        margin_threshold: o.min_margin,
         ms: r.ms,
         note: r.note.clone(),
     }

@@ -57,6 +57,11 @@ pub struct DenseReport {
     /// z-score of ρ against moved alignments; compared with `threshold`.
     pub confidence: f64,
     pub threshold: f64,
+    /// ρ minus the best moved alignment's ρ; compared with `margin_threshold`.
+    #[serde(default)]
+    pub margin: f64,
+    #[serde(default)]
+    pub margin_threshold: f64,
     pub ms: f64,
     pub note: String,
 }

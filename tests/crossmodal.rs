@@ -28,14 +28,22 @@ fn hint_opts(p: &CrossModalPair) -> DenseOptions {
 }
 
 /// The issue's targets, asserted as stated: mean corner error <= 3 thermal px on >= 90% of the
-/// verified pairs, and false successes (reported success, error > 6 thermal px) on <= 2%.
+/// verified pairs, and false successes (reported success, error > 6 thermal px) on <= 2%. Two
+/// draws of the shrink and homography per pair (18 registrations), so that one lucky draw per
+/// pair cannot carry it.
 #[test]
-#[ignore = "issue 7 open: the target is not met yet (7/9 = 0.78 within 3 px, 1/9 false successes (pair 12, 7.1 px) on the verified TNO pairs); see docs/CROSSMODAL.md"]
 fn dense_from_prior_meets_the_crossmodal_targets() {
-    let all = pairs();
+    let reg = load_registered(Path::new(TNO)).expect("TNO pairs missing");
+    let all = make_set(
+        &reg,
+        &CrossModalOptions {
+            draws: 2,
+            ..CrossModalOptions::default()
+        },
+    );
     let set: Vec<&CrossModalPair> = all.iter().filter(|p| p.verified).collect();
     // 9 pairs have a verified truth (docs/CROSSMODAL.md, "Truth"); fewer means the table lost some.
-    assert!(set.len() >= 9, "too few verified pairs: {}", set.len());
+    assert!(set.len() >= 18, "too few verified pairs: {}", set.len());
     let (mut good, mut false_success) = (0usize, 0usize);
     let mut lines = Vec::new();
     for p in &set {
@@ -46,8 +54,8 @@ fn dense_from_prior_meets_the_crossmodal_targets() {
                 good += usize::from(e <= 3.0);
                 false_success += usize::from(e > 6.0);
                 lines.push(format!(
-                    "{}: ok, {e:.2} px, conf {:.1}",
-                    p.name, r.confidence
+                    "{}: ok, {e:.2} px, conf {:.1}, margin {:.3}",
+                    p.name, r.confidence, r.margin
                 ));
             }
             Err(f) => lines.push(format!("{}: failed ({})", p.name, f.reason)),

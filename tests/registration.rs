@@ -104,3 +104,53 @@ fn uniform_image_has_no_keypoints_and_fails() {
         .unwrap_err();
     assert!(err.reason.contains("matches"), "{}", err.reason);
 }
+
+/// A contrast flip (the destination's intensities inverted, as when a hot object is dark in one
+/// modality and bright in the other): the gray descriptors flip with it and find no consensus,
+/// while features on structure images (gradient magnitudes) register as before.
+#[test]
+fn structure_features_survive_a_contrast_flip() {
+    let photos = common::photos();
+    assert!(photos.len() >= 10, "test photos missing");
+    let opts = SynthOptions::default();
+    let mut rng = SplitMix64::new(opts.seed ^ 0x5EED);
+    let pipeline = Pipeline::new(BackendChoice::Cpu).unwrap();
+    let structure = RegisterOptions {
+        features_on: irfuse::pipeline::FeatureInput::Structure,
+        method: irfuse::pipeline::RegisterMethod::Features,
+        ..RegisterOptions::default()
+    };
+    let gray = RegisterOptions {
+        method: irfuse::pipeline::RegisterMethod::Features,
+        ..RegisterOptions::default()
+    };
+    let (mut total, mut good_structure, mut good_gray) = (0, 0, 0);
+    let mut lines = Vec::new();
+    for path in &photos {
+        let img = irfuse::io::read::load_rgb(path).unwrap();
+        let h = random_homography((img.width, img.height), &opts, &mut rng);
+        let warped = synth_pair(&img, &h, &opts, &mut rng).unwrap();
+        let s = irfuse::cpu::gray::gray_of(&img);
+        let mut d = irfuse::cpu::gray::gray_of(&warped);
+        d.data.iter_mut().for_each(|v| *v = 255 - *v);
+        total += 1;
+        let within = |o: &RegisterOptions| match pipeline.register(&s, &d, o) {
+            Ok(r) => corner_error(&r.homography, &h, (s.width, s.height), ErrorUnit::Dst) <= 3.0,
+            Err(_) => false,
+        };
+        let (a, b) = (within(&structure), within(&gray));
+        good_structure += usize::from(a);
+        good_gray += usize::from(b);
+        lines.push(format!("{}: structure {a}, gray {b}", path.display()));
+    }
+    let report = lines.join("\n");
+    eprintln!("{report}\nstructure {good_structure}/{total}, gray {good_gray}/{total}");
+    assert!(
+        good_structure * 10 >= total * 8,
+        "structure features: only {good_structure}/{total} within 3 px:\n{report}"
+    );
+    assert!(
+        good_gray * 2 < total,
+        "gray features registered {good_gray}/{total} inverted pairs: the test does not flip:\n{report}"
+    );
+}

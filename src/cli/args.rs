@@ -102,6 +102,10 @@ pub struct MethodArgs {
     /// only) or `dense` (the dense registration only). See docs/CROSSMODAL.md.
     #[arg(long, default_value = "auto")]
     pub register: irfuse::pipeline::RegisterMethod,
+    /// What the feature path works on: `gray` (the paper's pipeline) or `structure` (gradient
+    /// magnitudes: contrast-sign invariant, for pairs whose edges flip between the modalities).
+    #[arg(long, default_value = "gray")]
+    pub features_on: irfuse::pipeline::FeatureInput,
     /// Known scale ratio, RGB px per thermal px (from the focal lengths and pixel pitches): the
     /// dense registration starts from the centred scaling by it instead of a global search.
     #[arg(long)]
@@ -109,6 +113,9 @@ pub struct MethodArgs {
     /// Confidence below which a dense registration is a failure (docs/CROSSMODAL.md).
     #[arg(long, default_value_t = irfuse::dense::confidence::DEFAULT_MIN_CONFIDENCE)]
     pub min_confidence: f64,
+    /// Margin over the best moved alignment below which it is a failure too (docs/CROSSMODAL.md).
+    #[arg(long, default_value_t = irfuse::dense::confidence::DEFAULT_MIN_MARGIN)]
+    pub min_margin: f64,
     /// Motion model of the dense registration: `homography` (8 parameters) or `affine` (6; for a
     /// scene with one object and little around it, where perspective is not pinned down).
     #[arg(long, default_value = "homography")]

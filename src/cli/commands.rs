@@ -63,9 +63,14 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
             "--min-confidence must be a number".into(),
         ));
     }
+    if !m.min_margin.is_finite() {
+        return Err(Error::InvalidInput("--min-margin must be a number".into()));
+    }
     o.method = m.register;
+    o.features_on = m.features_on;
     o.dense.scale_hint = m.scale_hint;
     o.dense.min_confidence = m.min_confidence;
+    o.dense.min_margin = m.min_margin;
     o.dense.search = m.scale_hint.is_none();
     o.dense_refine = m.dense_refine;
     o.dense.model = m.dense_model;

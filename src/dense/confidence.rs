@@ -15,13 +15,24 @@
 //! ```
 //!
 //! a z-score with a floor on the spread (a handful of samples can have an accidentally tiny one).
+//!
+//! A z-score alone is fooled both ways by the null's shape. On a scene with repetitive structure
+//! in one direction (windows, fence posts) a third of the null lands one period over and scores
+//! high: the spread inflates and a true optimum reads 5.3 (TNO pair 21). On a wrong scene the
+//! optimum can sit on a small patch of chance agreement while the null is uniformly flat, and
+//! read 6.3. The second test is the **margin** `ρ* − max(null)`: by how much the optimum beats
+//! every far alignment. On the cross-modal set true optima beat it by 0.16 or more and wrong
+//! scenes by at most 0.14 (docs/CROSSMODAL.md), whatever the spread. Both must pass.
 use super::refine::LevelPair;
 use super::{local_scale, DenseOptions};
 use crate::geometry::Homography;
 use crate::image::Gray8;
 
 /// The documented threshold (see `docs/CROSSMODAL.md` for how it was chosen).
-pub const DEFAULT_MIN_CONFIDENCE: f64 = 6.0;
+pub const DEFAULT_MIN_CONFIDENCE: f64 = 5.0;
+
+/// The documented minimum margin `ρ* − max(null)`.
+pub const DEFAULT_MIN_MARGIN: f64 = 0.15;
 
 const STD_FLOOR: f64 = 0.02;
 
@@ -32,6 +43,10 @@ pub struct Judged {
     pub null_mean: f64,
     pub null_std: f64,
     pub null_max: f64,
+    /// ρ* − `null_max` (0 without enough null alignments).
+    pub margin: f64,
+    /// ρ at each null alignment that was evaluated, in [`null_alignments`]' order.
+    pub null: Vec<f64>,
 }
 
 /// The null alignments around `h` (see the module doc).
@@ -128,6 +143,8 @@ pub fn judge(
             null_mean: 0.0,
             null_std: 0.0,
             null_max: 0.0,
+            margin: 0.0,
+            null,
         });
     }
     let n = null.len() as f64;
@@ -145,5 +162,11 @@ pub fn judge(
         null_mean: mean,
         null_std: std,
         null_max: max,
+        margin: if (similarity - max).is_finite() {
+            similarity - max
+        } else {
+            0.0
+        },
+        null,
     })
 }

@@ -12,11 +12,13 @@
 //! 2. **Refine**, coarse to fine (`refine.rs`): at each pyramid level, Levenberg–Marquardt on the
 //!    residual `a·d(Hp) + b − s(p)` (gain a, bias b: the correlation's free parameters), a step
 //!    being kept only when it raises ρ. The destination image is resampled to the source's pixel
-//!    density at the current scale so both fields see edges at the same scale.
+//!    density at the current scale so both fields see edges at the same scale. Starts around
+//!    the initial H and hops around the winner (`starts.rs`) find the best of nearby optima.
 //! 3. **Judge** (`confidence.rs`): ρ at the optimum against ρ at alignments moved away from it by
 //!    a fraction of the footprint. A true alignment stands out of that null; a wrong local
-//!    optimum of generic structure does not. Below [`DenseOptions::min_confidence`] the result is
-//!    a failure, returned as [`DenseFailure`] with the partial result.
+//!    optimum of generic structure does not. Below [`DenseOptions::min_confidence`], or with a
+//!    margin over the best null alignment below [`DenseOptions::min_margin`], the result is a
+//!    failure, returned as [`DenseFailure`] with the partial result.
 //!
 //! Conventions: `src` is the thermal image, `dst` the visible one; H maps src pixels to dst
 //! pixels, pixel centres at integer coordinates, top-left centre (0, 0).
@@ -88,6 +90,8 @@ pub struct DenseOptions {
     pub min_overlap: f64,
     /// Below this confidence the registration is a failure (see `confidence.rs`).
     pub min_confidence: f64,
+    /// Below this margin over the best null alignment, too (see `confidence.rs`).
+    pub min_margin: f64,
     /// Starts around an initial H or hint: moved by this share of the footprint, scaled by 1 ± it
     /// (`starts.rs`); 0 = the initial H alone.
     pub start_spread: f64,
@@ -99,6 +103,8 @@ pub struct DenseOptions {
     pub fine_candidates: usize,
     /// A distinct optimum within this ρ of the best makes the registration ambiguous.
     pub ambiguity_margin: f64,
+    /// Hops around the finest optimum, source px (0 = none): see [`starts::hops`].
+    pub hop_px: f64,
 }
 
 impl Default for DenseOptions {
@@ -119,11 +125,13 @@ impl Default for DenseOptions {
             eps_factor: 1.0,
             min_overlap: 0.5,
             min_confidence: confidence::DEFAULT_MIN_CONFIDENCE,
+            min_margin: confidence::DEFAULT_MIN_MARGIN,
             start_spread: 0.03,
             start_rotation_deg: 2.0,
             distinct_px: 3.0,
             fine_candidates: 3,
             ambiguity_margin: 0.01,
+            hop_px: 5.0,
         }
     }
 }
@@ -139,6 +147,8 @@ pub struct DenseResult {
     pub initial_similarity: f64,
     /// See `confidence.rs`; compared with [`DenseOptions::min_confidence`].
     pub confidence: f64,
+    /// ρ* minus the best null alignment's ρ; compared with [`DenseOptions::min_margin`].
+    pub margin: f64,
     /// Iterations summed over levels (of the winning candidate).
     pub iterations: usize,
     /// The finest level stopped on a small step rather than the iteration cap.
@@ -471,6 +481,30 @@ pub fn register_dense_on(
         fines.push((f, *start, it));
     }
     fines.sort_by(|a, b| b.0.similarity.total_cmp(&a.0.similarity));
+    if opts.hop_px > 0.0 {
+        let best = fines[0].0.homography;
+        let middle = coarse.last().copied();
+        for h in starts::hops((src.width, src.height), &best, opts.hop_px) {
+            let mut h = h;
+            let mut it = 0;
+            if let Some(side) = middle {
+                let r = refine::refine_level(engine, src, dst, &h, side, opts)?;
+                it += r.iterations;
+                h = r.homography;
+                // Back in a basin already refined at the finest level: nothing new to find.
+                if fines
+                    .iter()
+                    .any(|f| apart(&f.0.homography, &h) <= opts.distinct_px)
+                {
+                    continue;
+                }
+            }
+            let f = refine::refine_level(engine, src, dst, &h, finest, opts)?;
+            it += f.iterations;
+            fines.push((f, fines[0].1, fines[0].2 + it));
+        }
+        fines.sort_by(|a, b| b.0.similarity.total_cmp(&a.0.similarity));
+    }
     let (fine, start, iterations) = fines.remove(0);
     // A different optimum that scores nearly as well: the data cannot tell them apart.
     let rival = fines
@@ -491,11 +525,13 @@ pub fn register_dense_on(
         similarity: fine.similarity,
         initial_similarity,
         confidence: judged.confidence,
+        margin: judged.margin,
         iterations,
         converged: fine.converged,
         note: format!(
             "dense: from {how}; {agree} of {} starts agree; ρ {:.3} → {:.3}; overlap {:.0}%; \
-             null ρ mean {:.3} max {:.3}; confidence {:.2} (threshold {:.2}){}",
+             null ρ mean {:.3} max {:.3}; confidence {:.2} (threshold {:.2}); \
+             margin {:.3} (threshold {:.3}){}",
             coarse_done.len(),
             initial_similarity,
             fine.similarity,
@@ -504,6 +540,8 @@ pub fn register_dense_on(
             judged.null_max,
             judged.confidence,
             opts.min_confidence,
+            judged.margin,
+            opts.min_margin,
             if rival.is_finite() {
                 format!("; best distinct rival ρ {rival:.3}")
             } else {
@@ -528,6 +566,16 @@ pub fn register_dense_on(
             reason: format!(
                 "two dense optima more than {:.1} px apart score alike (ρ {:.3} and {rival:.3})",
                 opts.distinct_px, fine.similarity
+            ),
+            partial: Some(Box::new(result)),
+        });
+    }
+    if judged.margin.is_nan() || judged.margin < opts.min_margin {
+        return Err(DenseFailure {
+            kind: FailureKind::LowConfidence,
+            reason: format!(
+                "dense optimum beats the best far alignment by too little (margin {:.3} < {:.3})",
+                judged.margin, opts.min_margin
             ),
             partial: Some(Box::new(result)),
         });
@@ -627,6 +675,7 @@ mod tests {
         // Accuracy only: the confidence gate is exercised by the cross-modal tests.
         let opts = DenseOptions {
             min_confidence: 0.0,
+            min_margin: 0.0,
             ..DenseOptions::default()
         };
         let r = register_dense(&src, &big, Some(&init), &opts).unwrap();
@@ -651,6 +700,7 @@ mod tests {
         let opts = DenseOptions {
             model: Motion::Affine,
             min_confidence: 0.0,
+            min_margin: 0.0,
             ..DenseOptions::default()
         };
         let r = register_dense(&src, &big, Some(&init), &opts).unwrap();

@@ -52,6 +52,20 @@ pub fn around(src: (usize, usize), h: &Homography, spread: f64, rot_deg: f64) ->
     out
 }
 
+/// `h` moved by `px` source px (at the footprint's centre scale) in 8 directions. The optimum the
+/// starts reach can sit next to a better one that the coarse levels cannot tell from it: an
+/// edge of the thermal frame one edge off in the visible one. Refining from these moves finds it.
+pub fn hops(src: (usize, usize), h: &Homography, px: f64) -> Vec<Homography> {
+    let c = ((src.0 as f64 - 1.0) / 2.0, (src.1 as f64 - 1.0) / 2.0);
+    let d = px * local_scale(h, c).unwrap_or(1.0);
+    (0..8)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::FRAC_PI_4;
+            Homography::new(1.0, 0.0, d * a.cos(), 0.0, 1.0, d * a.sin(), 0.0, 0.0, 1.0) * h
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
