@@ -3,9 +3,13 @@
 outputs are committed). Needs numpy and opencv-python-headless (tooling only, never a runtime
 dependency of irfuse).
 
-A TNO pair is registered (same pixel, same point). To make a realistic thermal-camera frame the
-infrared image is shrunk by 2/3 and moved by a small rigid motion; truth.json keeps the exact
-thermal px -> RGB px homography so anyone can check a registration against it."""
+A TNO pair is published as registered (same pixel, same point). To make a realistic thermal-camera
+frame the infrared image is shrunk by 2/3 and moved by a small rigid motion; truth.json keeps the
+thermal px -> RGB px homography so anyone can check a registration against it. The published
+registration is itself off by several px; truth.json composes the construction with the pair's
+verified correction (infrared px -> visible px, `TNO_TRUTH` in src/eval_crossmodal.rs, found by
+examples/tno_truth.rs; docs/CROSSMODAL.md, "Truth"), so it is good to about 1 thermal px, not
+exact."""
 import json, os, sys
 import cv2
 import numpy as np
@@ -13,6 +17,12 @@ import numpy as np
 here = os.path.dirname(os.path.abspath(__file__))
 root = os.path.dirname(here)
 shared = os.path.join(root, "..", "shared", "data")
+
+# `TNO_TRUTH` rows of the two pairs (verified), infrared px -> visible px.
+CORRECTION = {
+    "12": [1.01798097, 0.00277888, -8.25146829, -0.00114424, 1.02615414, -6.26746078, 0.0, 0.0, 1.0],
+    "18": [1.01127897, 0.00245195, -6.97880484, -0.00506736, 1.01912521, -3.85026126, 0.0, 0.0, 1.0],
+}
 
 def tno_pair(num, name, angle_deg, shift):
     ir = cv2.imread(os.path.join(shared, "ivf/tno/ir", f"{num}.png"), cv2.IMREAD_GRAYSCALE)
@@ -32,10 +42,10 @@ def tno_pair(num, name, angle_deg, shift):
     os.makedirs(out, exist_ok=True)
     cv2.imwrite(os.path.join(out, "thermal.png"), thermal)
     cv2.imwrite(os.path.join(out, "rgb.png"), vi)
-    th_to_rgb = np.linalg.inv(rgb_to_th)
+    th_to_rgb = np.array(CORRECTION[num]).reshape(3, 3) @ np.linalg.inv(rgb_to_th)
     th_to_rgb /= th_to_rgb[2, 2]
     with open(os.path.join(out, "truth.json"), "w") as f:
-        json.dump({"homography": th_to_rgb.tolist(), "source": f"construction of {name} (scripts/make-assets.py)"}, f, indent=2)
+        json.dump({"homography": th_to_rgb.tolist(), "source": f"construction of {name} with TNO pair {num}'s verified correction (scripts/make-assets.py)"}, f, indent=2)
 
 tno_pair("18", "tno_house", 1.5, (6.0, -4.0))
 tno_pair("12", "tno_street", -2.0, (-5.0, 3.0))

@@ -314,3 +314,42 @@ fn eval_register_scores_a_truth_set() {
     assert!(o.status.success());
     assert!(String::from_utf8_lossy(&o.stdout).contains("Src"));
 }
+
+/// The README's first command: every bundled pair fuses, and the two cross-modal ones are
+/// registered by the dense path near their truth (under the false-success bound of 6 thermal px:
+/// tno_street, built from TNO pair 12 at a 1.5× shrink, sits 3.9 thermal px = 5.8 visible px from
+/// it, which is where the dense optimum of pair 12 sits from its NMI truth on every draw of the
+/// test set too, 3.8–5.3 visible px; docs/CROSSMODAL.md).
+#[test]
+fn demo_fuses_every_bundled_pair() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = run(&[
+        "demo",
+        "--out",
+        dir.path().to_str().unwrap(),
+        "--backend",
+        "cpu",
+    ]);
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(o.status.success(), "{out}\n{}", stderr(&o));
+    assert!(out.contains("demo: 4 of 4 pairs fused"), "{out}");
+    for name in ["tno_house", "tno_street"] {
+        let line = out
+            .lines()
+            .find(|l| l.starts_with(&format!("{name}: wrote")))
+            .unwrap_or_else(|| panic!("no line for {name}:\n{out}"));
+        let px: f64 = line
+            .split('(')
+            .nth(1)
+            .and_then(|r| r.split_whitespace().next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("no distance in {line:?}"));
+        assert!(px < 6.0, "{line}");
+        let report: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(dir.path().join(name).join("report.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(report["registration"], "dense", "{name}: {report}");
+        assert!(dir.path().join(name).join("composite.png").exists());
+    }
+}

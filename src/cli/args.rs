@@ -230,6 +230,13 @@ pub struct DemoArgs {
     /// Folder of sample pairs (one sub-folder per pair with thermal.*, rgb.*, optional prior.json).
     #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/pairs"))]
     pub assets: PathBuf,
+    /// Folder of cross-modal pairs (thermal.*, rgb.*, pair.json with the cameras' scale ratio,
+    /// truth.json with the true homography, which is only compared with, never used).
+    #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/crossmodal"))]
+    pub crossmodal: PathBuf,
+    /// Skip the cross-modal pairs.
+    #[arg(long)]
+    pub no_crossmodal: bool,
     #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     pub backend: BackendChoice,
 }

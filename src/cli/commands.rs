@@ -321,13 +321,45 @@ fn find_with_stem(dir: &Path, stem: &str) -> Option<PathBuf> {
     found.into_iter().next()
 }
 
-fn demo(a: &DemoArgs) -> Result<i32> {
-    let mut dirs: Vec<PathBuf> = std::fs::read_dir(&a.assets)
-        .map_err(|e| Error::io(&a.assets, e))?
+fn pair_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.is_dir())
         .collect();
     dirs.sort();
+    Ok(dirs)
+}
+
+/// `pair.json` of a demo pair: what the cameras' data sheets give (the scale ratio).
+#[derive(serde::Deserialize)]
+struct DemoPair {
+    scale_hint: Option<f64>,
+}
+
+/// The thermal-px distance of the report's homography from `truth.json`, when both exist.
+fn demo_truth_error(dir: &Path, report: &Path, thermal: (usize, usize)) -> Option<f64> {
+    let read = |p: &Path| -> Option<serde_json::Value> {
+        serde_json::from_slice(&std::fs::read(p).ok()?).ok()
+    };
+    let rows = |v: &serde_json::Value| -> Option<[[f64; 3]; 3]> {
+        serde_json::from_value(v.get("homography")?.clone()).ok()
+    };
+    let truth = rows(&read(&dir.join("truth.json"))?)?;
+    let got = rows(&read(report)?)?;
+    Some(eval::corner_error(
+        &eval::to_matrix(&got),
+        &eval::to_matrix(&truth),
+        thermal,
+        eval::ErrorUnit::Src,
+    ))
+}
+
+fn demo(a: &DemoArgs) -> Result<i32> {
+    let mut dirs = pair_dirs(&a.assets)?;
+    if !a.no_crossmodal && a.crossmodal.is_dir() {
+        dirs.extend(pair_dirs(&a.crossmodal)?);
+    }
     if dirs.is_empty() {
         return Err(Error::InvalidInput(format!(
             "{}: no sample pairs",
@@ -354,18 +386,37 @@ fn demo(a: &DemoArgs) -> Result<i32> {
             method.prior = Some(prior);
             method.fallback = Some(Fallback::Prior);
         }
+        let pair_file = d.join("pair.json");
+        if pair_file.exists() {
+            let bytes = std::fs::read(&pair_file).map_err(|e| Error::io(&pair_file, e))?;
+            let p: DemoPair = serde_json::from_slice(&bytes)
+                .map_err(|e| Error::InvalidInput(format!("{}: {e}", pair_file.display())))?;
+            method.scale_hint = p.scale_hint;
+        }
+        let report = out_dir.join("report.json");
         let args = FuseArgs {
             rgb,
-            thermal,
+            thermal: thermal.clone(),
             output: out_dir.join("composite.png"),
-            report: Some(out_dir.join("report.json")),
+            report: Some(report.clone()),
             matches: Some(out_dir.join("matches.png")),
             backend: a.backend,
             method,
             compose: default_compose(),
         };
         match fuse(&args) {
-            Ok(_) => println!("{name}: wrote {}", out_dir.display()),
+            Ok(_) => {
+                let size = image::image_dimensions(&thermal)
+                    .map(|(w, h)| (w as usize, h as usize))
+                    .unwrap_or((0, 0));
+                match demo_truth_error(d, &report, size) {
+                    Some(e) => println!(
+                        "{name}: wrote {} ({e:.2} thermal px from the true homography)",
+                        out_dir.display()
+                    ),
+                    None => println!("{name}: wrote {}", out_dir.display()),
+                }
+            }
             Err(e) => {
                 failures += 1;
                 println!("{name}: {e} (report in {})", out_dir.display());
