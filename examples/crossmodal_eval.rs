@@ -99,6 +99,7 @@ fn main() -> irfuse::Result<()> {
                 continue;
             }
             let t = Instant::now();
+            let mut dense_ms = None;
             let (est, ok, inl, note) = match mode {
                 "features" | "structure" => {
                     let (s, d) = if mode == "structure" {
@@ -154,6 +155,7 @@ fn main() -> irfuse::Result<()> {
                     };
                     match register_dense_on(pipeline.backend(), &p.thermal, dst, None, &o) {
                         Ok(r) => {
+                            dense_ms = Some(r.ms);
                             let cpu = irfuse::backend::CpuBackend;
                             let rt = irfuse::dense::refine::similarity_at(
                                 &cpu, &p.thermal, dst, &p.truth, 256, &o,
@@ -178,7 +180,10 @@ fn main() -> irfuse::Result<()> {
                             )
                         }
                         Err(f) => (
-                            f.partial.as_ref().map(|r| r.homography),
+                            {
+                                dense_ms = f.partial.as_ref().map(|r| r.ms);
+                                f.partial.as_ref().map(|r| r.homography)
+                            },
                             false,
                             0,
                             format!(
@@ -190,7 +195,8 @@ fn main() -> irfuse::Result<()> {
                     }
                 }
             };
-            let ms = t.elapsed().as_secs_f64() * 1e3;
+            // The dense modes' own time (without the diagnostics above); the others' wall time.
+            let ms = dense_ms.unwrap_or_else(|| t.elapsed().as_secs_f64() * 1e3);
             let note = match (&est, mode) {
                 (Some(h), "hint" | "impostor" | "search" | "searchhint") => {
                     let dst = if mode == "impostor" {

@@ -254,11 +254,15 @@ pub fn refine_level(
     let probe = lp.sums(engine, &p, &UNIT, false)?;
     let initial = probe.similarity();
     let mut photo = probe.best_photometric();
-    let mut cur = lp.sums(engine, &p, &photo, true)?;
-    let mut rho = cur.similarity();
+    // ρ does not depend on the photometric parameters, and the per-pixel pass accumulates it the
+    // same way with or without the Jacobian: trial steps are judged by the cheap pass, and JᵀJ is
+    // formed only where a step was accepted (near an optimum most trials are rejected).
+    let mut rho = initial;
+    let mut n = probe.n;
     let mut lambda = 1e-3;
     let (mut iterations, mut converged) = (0, false);
-    while iterations < opts.max_iterations && cur.n >= 16.0 {
+    while iterations < opts.max_iterations && n >= 16.0 {
+        let cur = lp.sums(engine, &p, &photo, true)?;
         iterations += 1;
         let mut a = SMatrix::<f64, NP, NP>::zeros();
         let mut g = SVector::<f64, NP>::zeros();
@@ -306,12 +310,12 @@ pub fn refine_level(
                 ],
             };
             let step = lp.corner_shift(&p, &trial);
-            let ts = lp.sums(engine, &trial, &tphoto, true)?;
+            let ts = lp.sums(engine, &trial, &tphoto, false)?;
             let trho = ts.similarity();
             if step.is_finite() && trho > rho && ts.n >= opts.min_overlap * total {
                 p = trial;
                 photo = tphoto;
-                cur = ts;
+                n = ts.n;
                 rho = trho;
                 lambda = (lambda / 4.0).max(1e-7);
                 accepted = true;
@@ -338,6 +342,6 @@ pub fn refine_level(
         initial_similarity: initial,
         iterations,
         converged,
-        overlap: cur.n / total,
+        overlap: n / total,
     })
 }
