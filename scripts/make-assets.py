@@ -10,7 +10,7 @@ registration is itself off by several px; truth.json composes the construction w
 verified correction (infrared px -> visible px, `TNO_TRUTH` in src/eval_crossmodal.rs, found by
 examples/tno_truth.rs; docs/CROSSMODAL.md, "Truth"), so it is good to about 1 thermal px, not
 exact."""
-import json, os, sys
+import json, os, re, sys
 import cv2
 import numpy as np
 
@@ -18,11 +18,14 @@ here = os.path.dirname(os.path.abspath(__file__))
 root = os.path.dirname(here)
 shared = os.path.join(root, "..", "shared", "data")
 
-# `TNO_TRUTH` rows of the two pairs (verified), infrared px -> visible px.
-CORRECTION = {
-    "12": [1.01798097, 0.00277888, -8.25146829, -0.00114424, 1.02615414, -6.26746078, 0.0, 0.0, 1.0],
-    "18": [1.01127897, 0.00245195, -6.97880484, -0.00506736, 1.01912521, -3.85026126, 0.0, 0.0, 1.0],
-}
+def tno_correction(num):
+    """The pair's verified row of `TNO_TRUTH` (src/eval_crossmodal.rs), infrared px -> visible px."""
+    with open(os.path.join(root, "src", "eval_crossmodal.rs")) as f:
+        text = f.read()
+    m = re.search(r'\("%s", \[([^\]]*)\], true\)' % num, text)
+    if m is None:
+        sys.exit(f"TNO pair {num} has no verified row in TNO_TRUTH")
+    return np.array([float(v) for v in m.group(1).split(",")]).reshape(3, 3)
 
 def tno_pair(num, name, angle_deg, shift):
     ir = cv2.imread(os.path.join(shared, "ivf/tno/ir", f"{num}.png"), cv2.IMREAD_GRAYSCALE)
@@ -42,7 +45,7 @@ def tno_pair(num, name, angle_deg, shift):
     os.makedirs(out, exist_ok=True)
     cv2.imwrite(os.path.join(out, "thermal.png"), thermal)
     cv2.imwrite(os.path.join(out, "rgb.png"), vi)
-    th_to_rgb = np.array(CORRECTION[num]).reshape(3, 3) @ np.linalg.inv(rgb_to_th)
+    th_to_rgb = tno_correction(num) @ np.linalg.inv(rgb_to_th)
     th_to_rgb /= th_to_rgb[2, 2]
     with open(os.path.join(out, "truth.json"), "w") as f:
         json.dump({"homography": th_to_rgb.tolist(), "source": f"construction of {name} with TNO pair {num}'s verified correction (scripts/make-assets.py)"}, f, indent=2)

@@ -96,6 +96,13 @@ fn bilinear(l: Loc, k: u32) -> vec2<f32> {
     return top + l.fy * (bot - top);
 }
 
+// What one counted pixel adds to the 8 similarity sums (source value s, destination value d),
+// in the order of the partials.
+fn similarity_terms(s: vec2<f32>, d: vec2<f32>) -> array<f32, 8> {
+    return array<f32, 8>(1.0, s.x, s.y, d.x, d.y, s.x * s.x + s.y * s.y, d.x * d.x + d.y * d.y,
+                         s.x * d.x + s.y * d.y);
+}
+
 // Tree-adds red[v][0..WG] into red[v][0] for the 8 rows. Call with every thread, after each has
 // written its column.
 fn reduce(li: u32) {
@@ -127,14 +134,10 @@ fn similarity(
             if (l.ok) {
                 let s = src[p];
                 let d = bilinear(l, 0u);
-                acc[0] += 1.0;
-                acc[1] += s.x;
-                acc[2] += s.y;
-                acc[3] += d.x;
-                acc[4] += d.y;
-                acc[5] += s.x * s.x + s.y * s.y;
-                acc[6] += d.x * d.x + d.y * d.y;
-                acc[7] += s.x * d.x + s.y * d.y;
+                var t = similarity_terms(s, d);
+                for (var v = 0u; v < 8u; v++) {
+                    acc[v] += t[v];
+                }
             }
         }
     }
@@ -167,14 +170,10 @@ fn gauss_newton(
                 let d = bilinear(l, 0u);
                 let gx = bilinear(l, 1u);
                 let gy = bilinear(l, 2u);
-                acc[0] += 1.0;
-                acc[1] += s.x;
-                acc[2] += s.y;
-                acc[3] += d.x;
-                acc[4] += d.y;
-                acc[5] += s.x * s.x + s.y * s.y;
-                acc[6] += d.x * d.x + d.y * d.y;
-                acc[7] += s.x * d.x + s.y * d.y;
+                var t = similarity_terms(s, d);
+                for (var v = 0u; v < 8u; v++) {
+                    acc[v] += t[v];
+                }
                 let iw = 1.0 / l.w;
                 let r = P.dst_r * iw;
                 var ju = array<f32, 8>(l.px * r, l.py * r, r, 0.0, 0.0, 0.0,

@@ -192,8 +192,7 @@ fn centred_sums(f: &Gray8, a: &Gray8, b: &Gray8, valid: &[bool], c: &Counts) -> 
     let (sf, sa, sb) = (c.sum_f as f64, c.sum_a as f64, c.sum_b as f64);
     let (mfb, mfa, ma, mb) = ((sf - sb) / n, (sf - sa) / n, sa / n, sb / n);
     let mut var = 0.0;
-    let mut c1 = [0.0f64; 3];
-    let mut c2 = [0.0f64; 3];
+    let mut c = [[0.0f64; 3]; 2];
     for (((&fv, &av), &bv), _) in f
         .data
         .iter()
@@ -204,16 +203,24 @@ fn centred_sums(f: &Gray8, a: &Gray8, b: &Gray8, valid: &[bool], c: &Counts) -> 
     {
         let (fv, av, bv) = (fv as f64, av as f64, bv as f64);
         var += (fv - mf) * (fv - mf);
-        let (x1, y1) = (fv - bv - mfb, av - ma);
-        let (x2, y2) = (fv - av - mfa, bv - mb);
-        c1[0] += x1 * y1;
-        c1[1] += x1 * x1;
-        c1[2] += y1 * y1;
-        c2[0] += x2 * y2;
-        c2[1] += x2 * x2;
-        c2[2] += y2 * y2;
+        scd_add(&mut c, (fv, av, bv), (mfb, mfa, ma, mb));
     }
-    ((var / n).sqrt(), correlation(c1) + correlation(c2))
+    ((var / n).sqrt(), correlation(c[0]) + correlation(c[1]))
+}
+
+/// One pixel's centred products for SCD: (Σxy, Σx², Σy²) of x = F − B − mean, y = A − mean into
+/// `c[0]`, and of F − A against B into `c[1]`; `m` = the means of F − B, F − A, A, B.
+#[inline(always)]
+fn scd_add(c: &mut [[f64; 3]; 2], (f, a, b): (f64, f64, f64), m: (f64, f64, f64, f64)) {
+    let (mfb, mfa, ma, mb) = m;
+    for (ci, (x, y)) in c
+        .iter_mut()
+        .zip([(f - b - mfb, a - ma), (f - a - mfa, b - mb)])
+    {
+        ci[0] += x * y;
+        ci[1] += x * x;
+        ci[2] += y * y;
+    }
 }
 
 /// Pearson correlation from (Σxy, Σx², Σy²) of centred values.
@@ -368,20 +375,12 @@ fn scd_masked(f: &Gray8, a: &Gray8, b: &Gray8, valid: &[bool]) -> f64 {
         sa += a;
         sb += b;
     }
-    let (mfb, mfa, ma, mb) = (sfb / n, sfa / n, sa / n, sb / n);
-    let mut c1 = [0.0f64; 3];
-    let mut c2 = [0.0f64; 3];
-    for (f, a, b) in px() {
-        let (x1, y1) = (f - b - mfb, a - ma);
-        let (x2, y2) = (f - a - mfa, b - mb);
-        c1[0] += x1 * y1;
-        c1[1] += x1 * x1;
-        c1[2] += y1 * y1;
-        c2[0] += x2 * y2;
-        c2[1] += x2 * x2;
-        c2[2] += y2 * y2;
+    let means = (sfb / n, sfa / n, sa / n, sb / n);
+    let mut c = [[0.0f64; 3]; 2];
+    for p in px() {
+        scd_add(&mut c, p, means);
     }
-    correlation(c1) + correlation(c2)
+    correlation(c[0]) + correlation(c[1])
 }
 
 /// An image with one replicated pixel on every side, so 3×3 taps index without clamping.

@@ -337,20 +337,23 @@ struct DemoPair {
     scale_hint: Option<f64>,
 }
 
-/// The thermal-px distance of the report's homography from `truth.json`, when both exist.
-fn demo_truth_error(dir: &Path, report: &Path, thermal: (usize, usize)) -> Option<f64> {
+/// The thermal-px distance of the written report's homography from `truth.json`, when the
+/// pair has one.
+fn demo_truth_error(dir: &Path, report: &Path) -> Option<f64> {
     let read = |p: &Path| -> Option<serde_json::Value> {
         serde_json::from_slice(&std::fs::read(p).ok()?).ok()
     };
-    let rows = |v: &serde_json::Value| -> Option<[[f64; 3]; 3]> {
-        serde_json::from_value(v.get("homography")?.clone()).ok()
-    };
-    let truth = rows(&read(&dir.join("truth.json"))?)?;
-    let got = rows(&read(report)?)?;
+    let get = |v: &serde_json::Value, key: &str| v.get(key).cloned();
+    let truth: [[f64; 3]; 3] =
+        serde_json::from_value(get(&read(&dir.join("truth.json"))?, "homography")?).ok()?;
+    let r = read(report)?;
+    let got: [[f64; 3]; 3] = serde_json::from_value(get(&r, "homography")?).ok()?;
+    let size: (usize, usize) =
+        serde_json::from_value(r.get("inputs")?.get("src_size")?.clone()).ok()?;
     Some(eval::corner_error(
         &eval::to_matrix(&got),
         &eval::to_matrix(&truth),
-        thermal,
+        size,
         eval::ErrorUnit::Src,
     ))
 }
@@ -396,7 +399,7 @@ fn demo(a: &DemoArgs) -> Result<i32> {
         let report = out_dir.join("report.json");
         let args = FuseArgs {
             rgb,
-            thermal: thermal.clone(),
+            thermal,
             output: out_dir.join("composite.png"),
             report: Some(report.clone()),
             matches: Some(out_dir.join("matches.png")),
@@ -405,18 +408,13 @@ fn demo(a: &DemoArgs) -> Result<i32> {
             compose: default_compose(),
         };
         match fuse(&args) {
-            Ok(_) => {
-                let size = image::image_dimensions(&thermal)
-                    .map(|(w, h)| (w as usize, h as usize))
-                    .unwrap_or((0, 0));
-                match demo_truth_error(d, &report, size) {
-                    Some(e) => println!(
-                        "{name}: wrote {} ({e:.2} thermal px from the true homography)",
-                        out_dir.display()
-                    ),
-                    None => println!("{name}: wrote {}", out_dir.display()),
-                }
-            }
+            Ok(_) => match demo_truth_error(d, &report) {
+                Some(e) => println!(
+                    "{name}: wrote {} ({e:.2} thermal px from the true homography)",
+                    out_dir.display()
+                ),
+                None => println!("{name}: wrote {}", out_dir.display()),
+            },
             Err(e) => {
                 failures += 1;
                 println!("{name}: {e} (report in {})", out_dir.display());

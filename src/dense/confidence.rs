@@ -24,7 +24,8 @@
 //! every far alignment. On the cross-modal set true optima beat it by 0.16 or more and wrong
 //! scenes by at most 0.14 (docs/CROSSMODAL.md), whatever the spread. Both must pass.
 use super::refine::LevelPair;
-use super::{local_scale, DenseOptions};
+use super::starts::{footprint, ring};
+use super::DenseOptions;
 use crate::geometry::Homography;
 use crate::image::Gray8;
 
@@ -51,31 +52,11 @@ pub struct Judged {
 
 /// The null alignments around `h` (see the module doc).
 pub fn null_alignments(src: &Gray8, h: &Homography) -> Vec<Homography> {
-    let c = ((src.width - 1) as f64 / 2.0, (src.height - 1) as f64 / 2.0);
-    let s = local_scale(h, c).unwrap_or(1.0);
-    let foot = s * src.width.max(src.height) as f64;
-    let w = h[(2, 0)] * c.0 + h[(2, 1)] * c.1 + h[(2, 2)];
-    let hc = (
-        (h[(0, 0)] * c.0 + h[(0, 1)] * c.1 + h[(0, 2)]) / w,
-        (h[(1, 0)] * c.0 + h[(1, 1)] * c.1 + h[(1, 2)]) / w,
-    );
+    let fp = footprint((src.width, src.height), h);
+    let hc = fp.centre;
     let mut out = Vec::with_capacity(18);
     for frac in [0.1, 0.2] {
-        for k in 0..8 {
-            let a = k as f64 * std::f64::consts::FRAC_PI_4;
-            let t = Homography::new(
-                1.0,
-                0.0,
-                frac * foot * a.cos(),
-                0.0,
-                1.0,
-                frac * foot * a.sin(),
-                0.0,
-                0.0,
-                1.0,
-            );
-            out.push(t * h);
-        }
+        out.extend(ring(h, frac * fp.long_side));
     }
     for k in [0.85, 1.15] {
         let sc = Homography::new(

@@ -10,6 +10,33 @@
 use super::local_scale;
 use crate::geometry::Homography;
 
+/// Where `h` puts the source frame: its centre in dst px and its long side's length there.
+pub(crate) struct Footprint {
+    pub centre: (f64, f64),
+    pub long_side: f64,
+}
+
+pub(crate) fn footprint(src: (usize, usize), h: &Homography) -> Footprint {
+    let c = ((src.0 as f64 - 1.0) / 2.0, (src.1 as f64 - 1.0) / 2.0);
+    let s = local_scale(h, c).unwrap_or(1.0);
+    let w = h[(2, 0)] * c.0 + h[(2, 1)] * c.1 + h[(2, 2)];
+    Footprint {
+        centre: (
+            (h[(0, 0)] * c.0 + h[(0, 1)] * c.1 + h[(0, 2)]) / w,
+            (h[(1, 0)] * c.0 + h[(1, 1)] * c.1 + h[(1, 2)]) / w,
+        ),
+        long_side: s * src.0.max(src.1) as f64,
+    }
+}
+
+/// `h` followed by a move of `d` dst px in each of 8 directions, k·45° from +x.
+pub(crate) fn ring(h: &Homography, d: f64) -> impl Iterator<Item = Homography> + '_ {
+    (0..8).map(move |k| {
+        let a = k as f64 * std::f64::consts::FRAC_PI_4;
+        Homography::new(1.0, 0.0, d * a.cos(), 0.0, 1.0, d * a.sin(), 0.0, 0.0, 1.0) * h
+    })
+}
+
 /// `h` and, for `spread` > 0, `h` moved by ±`spread` of the footprint's long side in x and in y,
 /// scaled by 1 ± `spread` and rotated by ±`rot_deg` about the footprint's centre: 9 starts.
 pub fn around(src: (usize, usize), h: &Homography, spread: f64, rot_deg: f64) -> Vec<Homography> {
@@ -17,15 +44,9 @@ pub fn around(src: (usize, usize), h: &Homography, spread: f64, rot_deg: f64) ->
     if spread.is_nan() || spread <= 0.0 {
         return out;
     }
-    let c = ((src.0 as f64 - 1.0) / 2.0, (src.1 as f64 - 1.0) / 2.0);
-    let s = local_scale(h, c).unwrap_or(1.0);
-    let foot = s * src.0.max(src.1) as f64;
-    let w = h[(2, 0)] * c.0 + h[(2, 1)] * c.1 + h[(2, 2)];
-    let hc = (
-        (h[(0, 0)] * c.0 + h[(0, 1)] * c.1 + h[(0, 2)]) / w,
-        (h[(1, 0)] * c.0 + h[(1, 1)] * c.1 + h[(1, 2)]) / w,
-    );
-    let d = spread * foot;
+    let fp = footprint(src, h);
+    let hc = fp.centre;
+    let d = spread * fp.long_side;
     for (tx, ty) in [(d, 0.0), (-d, 0.0), (0.0, d), (0.0, -d)] {
         out.push(Homography::new(1.0, 0.0, tx, 0.0, 1.0, ty, 0.0, 0.0, 1.0) * h);
     }
@@ -57,13 +78,7 @@ pub fn around(src: (usize, usize), h: &Homography, spread: f64, rot_deg: f64) ->
 /// edge of the thermal frame one edge off in the visible one. Refining from these moves finds it.
 pub fn hops(src: (usize, usize), h: &Homography, px: f64) -> Vec<Homography> {
     let c = ((src.0 as f64 - 1.0) / 2.0, (src.1 as f64 - 1.0) / 2.0);
-    let d = px * local_scale(h, c).unwrap_or(1.0);
-    (0..8)
-        .map(|k| {
-            let a = k as f64 * std::f64::consts::FRAC_PI_4;
-            Homography::new(1.0, 0.0, d * a.cos(), 0.0, 1.0, d * a.sin(), 0.0, 0.0, 1.0) * h
-        })
-        .collect()
+    ring(h, px * local_scale(h, c).unwrap_or(1.0)).collect()
 }
 
 #[cfg(test)]

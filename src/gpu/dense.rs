@@ -89,7 +89,7 @@ pub fn plan(
     gauss_newton: &[usize],
     lim: DenseLimits,
 ) -> Result<Vec<Vec<Chunk>>> {
-    // Indices in the shader are u32 floats; keep every buffer well inside that.
+    // Indices in the shader are u32; keep every buffer well inside that.
     let max_bytes = lim.max_bytes.min(1 << 31) as usize;
     let max_groups = lim.max_groups.max(1) as usize;
     let mut chunks = Vec::new();
