@@ -5,13 +5,15 @@ cd "$(dirname "$0")/.."
 
 # What the tests need from Debian: software Vulkan (Mesa lavapipe) for the GPU-backend tests,
 # FFmpeg for the video inputs and outputs of flights, Chromium to render the flight report,
-# sqlite3 to query run databases, exiftool to read back the metadata outputs keep.
+# sqlite3 to query run databases, exiftool and GDAL (gdalinfo) to read back the metadata outputs
+# keep.
 need=()
 ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1 || need+=(mesa-vulkan-drivers libvulkan1)
 command -v ffmpeg >/dev/null 2>&1 || need+=(ffmpeg)
 command -v chromium >/dev/null 2>&1 || need+=(chromium)
 command -v sqlite3 >/dev/null 2>&1 || need+=(sqlite3)
 command -v exiftool >/dev/null 2>&1 || need+=(libimage-exiftool-perl)
+command -v gdalinfo >/dev/null 2>&1 || need+=(gdal-bin)
 if [ ${#need[@]} -gt 0 ]; then
   if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
     echo "test.sh: installing ${need[*]}"

@@ -75,21 +75,33 @@ pub struct Fused {
 
 /// Reads both frames of `job` (and the camera prior of a FLIR file fused alone).
 pub fn load_pair(job: &FuseJob) -> Result<LoadedPair> {
+    use crate::io::metadata::metadata_from_bytes;
     let t = Instant::now();
-    let metadata = PairMetadata::read(Some(&job.thermal), job.rgb.as_deref());
-    let opts = thermal_options_for(job, metadata.thermal.as_ref());
-    let thermal = crate::io::stagelog::timed("decode thermal", || {
-        crate::io::thermal::load_thermal_input_with(&job.thermal, &opts)
+    // Each file is read once: its metadata is parsed from the bytes its decoder gets.
+    let (thermal, thermal_meta) = crate::io::stagelog::timed("decode thermal", || {
+        let path = &job.thermal;
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        let meta = metadata_from_bytes(&bytes);
+        let opts = thermal_options_for(job, Some(&meta));
+        crate::io::thermal::load_thermal_bytes_with(path, &bytes, &opts).map(|t| (t, meta))
     })?;
-    let rgb = match &job.rgb {
-        Some(p) => Some((
-            crate::io::stagelog::timed("decode rgb", || read::load_rgb(p))?,
-            p.display().to_string(),
-        )),
-        None => None,
+    let (rgb, rgb_meta) = match &job.rgb {
+        Some(p) => {
+            let (img, meta) = crate::io::stagelog::timed("decode rgb", || {
+                let bytes = read::read_image_file(p)?;
+                let meta = metadata_from_bytes(&bytes);
+                read::load_rgb_bytes(p, &bytes).map(|img| (img, meta))
+            })?;
+            (Some((img, p.display().to_string())), Some(meta))
+        }
+        None => (None, None),
     };
     let mut pair = prepare(thermal, rgb, job)?;
-    pair.metadata = metadata;
+    pair.metadata = PairMetadata {
+        thermal: Some(thermal_meta),
+        rgb: rgb_meta,
+        rgb_path: job.rgb.clone(),
+    };
     apply_rangefinder_prior(&mut pair, job)?;
     pair.decode_ms = t.elapsed().as_secs_f64() * 1e3;
     Ok(pair)

@@ -632,3 +632,180 @@ fn a_jump_is_re_registered_with_the_previous_pair_and_flagged() {
         );
     }
 }
+
+/// A `frame_metadata` row for `pair`, told apart by `model` (the columns `db merge` must carry).
+fn put_metadata(db: &Path, pair: &str, model: &str) {
+    let conn = Connection::open(db).unwrap();
+    conn.execute_batch(irfuse::rundb::metadata::CREATE).unwrap();
+    conn.execute(
+        "INSERT OR REPLACE INTO frame_metadata (pair_id, stream, latitude, rangefinder_m, model,
+            json) VALUES (?1, 'thermal', 53.5, 21.375, ?2, '{}')",
+        rusqlite::params![pair, model],
+    )
+    .unwrap();
+}
+
+fn metadata_models(db: &Path) -> BTreeMap<String, String> {
+    let conn = Connection::open(db).unwrap();
+    let mut st = conn
+        .prepare("SELECT pair_id, model FROM frame_metadata ORDER BY pair_id")
+        .unwrap();
+    let rows = st.query_map([], |r| Ok((r.get(0)?, r.get(1)?))).unwrap();
+    rows.map(|r| r.unwrap()).collect()
+}
+
+#[test]
+fn db_merge_copies_frame_metadata_with_the_pairs_it_takes() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = flight(
+        dir.path(),
+        &FlightSpec {
+            captures: 4,
+            ..FlightSpec::default()
+        },
+    );
+    let out = dir.path().join("out");
+    assert!(run(batch_cmd(&t, &out, &["--no-html"])).status.success());
+    let (a, b, old) = (
+        dir.path().join("a.sqlite"),
+        dir.path().join("b.sqlite"),
+        dir.path().join("old.sqlite"),
+    );
+    for p in [&a, &b, &old] {
+        std::fs::copy(out.join("run.sqlite"), p).unwrap();
+    }
+    let ids: Vec<String> = pair_rows(&a).into_keys().collect();
+    assert!(ids.len() >= 4, "{ids:?}");
+    let set_status = |db: &Path, id: &str, status: &str| {
+        Connection::open(db)
+            .unwrap()
+            .execute(
+                "UPDATE pairs SET status = ?2 WHERE id = ?1",
+                rusqlite::params![id, status],
+            )
+            .unwrap();
+    };
+    // Pair 0: failed in a, done in b: b's copy and its metadata win.
+    set_status(&a, &ids[0], "failed");
+    put_metadata(&a, &ids[0], "from-a");
+    put_metadata(&b, &ids[0], "from-b");
+    // Pair 1: done in both: the earlier input's (a) wins.
+    put_metadata(&a, &ids[1], "from-a");
+    put_metadata(&b, &ids[1], "from-b");
+    // Pair 2: pending in a with metadata, failed in b without: b's copy wins, with no rows.
+    set_status(&a, &ids[2], "pending");
+    put_metadata(&a, &ids[2], "from-a");
+    set_status(&b, &ids[2], "failed");
+    // Pair 3: only b has metadata; equal states keep a's copy (none).
+    put_metadata(&b, &ids[3], "from-b");
+    // An input made before the table existed.
+    Connection::open(&old)
+        .unwrap()
+        .execute_batch("DROP TABLE IF EXISTS frame_metadata")
+        .unwrap();
+    let merged = dir.path().join("m.sqlite");
+    let mut c = Command::new(common::bin());
+    c.args(["db", "merge"]).arg(&merged).args([&a, &b, &old]);
+    assert!(run(c).status.success());
+    let m = metadata_models(&merged);
+    let want: BTreeMap<String, String> = [
+        (ids[0].clone(), "from-b".to_string()),
+        (ids[1].clone(), "from-a".to_string()),
+    ]
+    .into_iter()
+    .collect();
+    assert_eq!(m, want);
+    // The other columns come along.
+    let (lat, lrf): (f64, f64) = Connection::open(&merged)
+        .unwrap()
+        .query_row(
+            "SELECT latitude, rangefinder_m FROM frame_metadata WHERE pair_id = ?1",
+            [&ids[0]],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )
+        .unwrap();
+    assert_eq!((lat, lrf), (53.5, 21.375));
+    // The order of the inputs decides only between equal states.
+    let merged2 = dir.path().join("m2.sqlite");
+    let mut c = Command::new(common::bin());
+    c.args(["db", "merge"]).arg(&merged2).args([&old, &b, &a]);
+    assert!(run(c).status.success());
+    let m2 = metadata_models(&merged2);
+    assert_eq!(m2.get(&ids[0]).map(String::as_str), Some("from-b"));
+    assert_eq!(
+        m2.get(&ids[1]),
+        None,
+        "old's done copy of pair 1 wins, with no rows"
+    );
+    assert_eq!(m2.get(&ids[3]), None);
+}
+
+/// A database made before this version's options existed (its recorded options lack them, so
+/// its fingerprint differs) is refused with a message that says so, and left as it was.
+#[test]
+fn a_database_from_an_earlier_version_is_refused_with_a_clear_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = flight(
+        dir.path(),
+        &FlightSpec {
+            captures: 4,
+            ..FlightSpec::default()
+        },
+    );
+    let out = dir.path().join("out");
+    assert!(run(batch_cmd(&t, &out, &["--no-html"])).status.success());
+    let db = out.join("run.sqlite");
+    // Make it what the version before the DJI options wrote: options without `fuse.thermal`,
+    // `distance` and `prior`, and the fingerprint of those.
+    {
+        let conn = Connection::open(&db).unwrap();
+        let opts: String = conn
+            .query_row("SELECT value FROM meta WHERE key = 'options'", [], |r| {
+                r.get(0)
+            })
+            .unwrap();
+        let mut v: serde_json::Value = serde_json::from_str(&opts).unwrap();
+        v["fuse"].as_object_mut().unwrap().remove("thermal");
+        v.as_object_mut().unwrap().remove("distance");
+        v.as_object_mut().unwrap().remove("prior");
+        conn.execute(
+            "UPDATE meta SET value = ?1 WHERE key = 'options'",
+            [v.to_string()],
+        )
+        .unwrap();
+        conn.execute(
+            "UPDATE meta SET value = ?1 WHERE key = 'flight'",
+            [irfuse::rundb::fingerprint(&format!("options {v}"))],
+        )
+        .unwrap();
+    }
+    let before = pair_rows(&db);
+    let stamp = |db: &Path| {
+        count(
+            db,
+            "SELECT CAST(COALESCE(SUM(updated_at), 0) * 1000 AS INTEGER) FROM pairs",
+        )
+    };
+    let updated = stamp(&db);
+    let o = run(batch_cmd(&t, &out, &["--no-html"]));
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("earlier irfuse"), "{err}");
+    assert!(err.contains("`fuse.thermal`"), "{err}");
+    assert!(
+        err.contains("cannot be resumed") && err.contains("--force"),
+        "{err}"
+    );
+    // Nothing was re-run.
+    assert_eq!(pair_rows(&db), before);
+    assert_eq!(stamp(&db), updated);
+    // Other options name what differs.
+    let o = run(batch_cmd(&t, &out, &["--no-html", "--thumb-width", "77"]));
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("`thumb_width`"), "{err}");
+    // --force starts it over.
+    assert!(run(batch_cmd(&t, &out, &["--no-html", "--force"]))
+        .status
+        .success());
+}

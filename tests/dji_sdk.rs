@@ -435,3 +435,262 @@ fn out_of_range_parameters_are_errors_not_clamps() {
     };
     assert!(load_thermal_input_with(&sample("M30T"), &opts(edges)).is_ok());
 }
+
+// ---------------------------------------------------------------------------------------------
+// `--calib RIG --distance auto`: each frame's laser rangefinder distance (XMP LRFTargetDistance)
+// gives the calibration prior H(d) and, unless --object-distance is given, the temperatures'
+// object distance. The M3T sample had its XMP stripped: the tests put one back with a known
+// distance.
+
+/// A rig known by construction, written as `irfuse calibrate` writes rig.json: both cameras
+/// f = 1000 px at the frame centre, no distortion, the RGB camera 0.1 m to the thermal camera's
+/// left (X_thermal = X_rgb + (-0.1, 0, 0)). H(d) is then a shift of 1000 · 0.1 / d px in x.
+fn known_rig(dir: &Path, w: usize, h: usize) -> PathBuf {
+    use irfuse::calib::{Camera, CameraCalibration, Rig};
+    let cam = Camera {
+        fx: 1000.0,
+        fy: 1000.0,
+        cx: (w as f64 - 1.0) / 2.0,
+        cy: (h as f64 - 1.0) / 2.0,
+        k1: 0.0,
+        k2: 0.0,
+        k3: 0.0,
+        p1: 0.0,
+        p2: 0.0,
+    };
+    let rig = Rig::from_parts(
+        CameraCalibration::from_camera("rgb", cam, (w, h)),
+        CameraCalibration::from_camera("thermal", cam, (w, h)),
+        &nalgebra::Matrix3::identity(),
+        &nalgebra::Vector3::new(-0.1, 0.0, 0.0),
+    );
+    let path = dir.join("rig.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&rig).unwrap()).unwrap();
+    // The file reads back as a rig, as `fuse --calib` reads it.
+    let back = irfuse::calib::read_rig(&path).unwrap();
+    assert_eq!(back.schema, "irfuse.rig/1");
+    path
+}
+
+/// `src` with an XMP packet (DJI's drone-dji namespace) after its EXIF segment.
+fn with_xmp(src: &Path, dst: &Path, lrf: Option<&str>) {
+    let b = std::fs::read(src).unwrap();
+    let lrf = lrf.map_or(String::new(), |d| {
+        format!(" drone-dji:LRFStatus=\"Normal\" drone-dji:LRFTargetDistance=\"{d}\"")
+    });
+    let xmp = format!(
+        "<x:xmpmeta xmlns:x=\"adobe:ns:meta/\"><rdf:RDF \
+         xmlns:rdf=\"http://www.w3.org/1999/02/22-rdf-syntax-ns#\"><rdf:Description \
+         xmlns:drone-dji=\"http://www.dji.com/drone-dji/1.0/\" \
+         drone-dji:GimbalPitchDegree=\"-10.5\"{lrf}/></rdf:RDF></x:xmpmeta>"
+    );
+    // After SOI and the APP1 EXIF segment that follows it in DJI files.
+    assert_eq!(&b[..4], &[0xFF, 0xD8, 0xFF, 0xE1]);
+    let exif_end = 4 + u16::from_be_bytes([b[4], b[5]]) as usize;
+    let prefix = b"http://ns.adobe.com/xap/1.0/\0";
+    let mut out = b[..exif_end].to_vec();
+    out.extend_from_slice(&[0xFF, 0xE1]);
+    out.extend_from_slice(&((2 + prefix.len() + xmp.len()) as u16).to_be_bytes());
+    out.extend_from_slice(prefix);
+    out.extend_from_slice(xmp.as_bytes());
+    out.extend_from_slice(&b[exif_end..]);
+    std::fs::write(dst, out).unwrap();
+}
+
+/// A flat RGB frame: no features, so `--register features` fails and the prior is what the
+/// report's homography shows.
+fn flat_rgb(path: &Path, w: u32, h: u32) {
+    image::RgbImage::from_pixel(w, h, image::Rgb([120, 120, 120]))
+        .save(path)
+        .unwrap();
+}
+
+fn fuse_auto(thermal: &Path, rgb: &Path, rig: &Path, dir: &Path, extra: &[&str]) -> (i32, Value) {
+    let rep = dir.join("r.json");
+    let _ = std::fs::remove_file(&rep);
+    let sdk = sdk_dir();
+    let mut args = vec![
+        "fuse",
+        "--thermal",
+        thermal.to_str().unwrap(),
+        "--rgb",
+        rgb.to_str().unwrap(),
+        "--calib",
+        rig.to_str().unwrap(),
+        "--distance",
+        "auto",
+        "--register",
+        "features",
+        "--backend",
+        "cpu",
+        "--dji-sdk",
+        sdk.to_str().unwrap(),
+        "--report",
+        rep.to_str().unwrap(),
+        "-o",
+    ];
+    let out = dir.join("c.png");
+    args.push(out.to_str().unwrap());
+    args.extend_from_slice(extra);
+    let o = irfuse(&args, None);
+    let code = o.status.code().unwrap();
+    let v = serde_json::from_slice(
+        &std::fs::read(&rep)
+            .unwrap_or_else(|_| panic!("no report: {}", String::from_utf8_lossy(&o.stderr))),
+    )
+    .unwrap();
+    (code, v)
+}
+
+use serde_json::Value;
+
+fn notes(v: &Value) -> String {
+    v["inputs"]["notes"].to_string()
+}
+
+fn temp_mean(o: Overrides, file: &Path) -> f64 {
+    let t = load_thermal_input_with(file, &with_sdk(o)).unwrap();
+    irfuse::io::thermal::summarise_temperatures(t.celsius.as_ref().unwrap(), 16)
+        .unwrap()
+        .mean_c
+}
+
+#[test]
+fn distance_auto_takes_each_frames_rangefinder_for_prior_and_temperatures() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (w, h) = (640, 512);
+    let rig = known_rig(d, w, h);
+    let rgb = d.join("rgb.png");
+    flat_rgb(&rgb, w as u32, h as u32);
+    let rig_value = irfuse::calib::read_rig(&rig).unwrap();
+    for lrf in [12.5, 4.0] {
+        let th = d.join(format!("m3t_{lrf}.jpg"));
+        with_xmp(&sample("M3T"), &th, Some(&format!("{lrf:.3}")));
+        let (code, v) = fuse_auto(&th, &rgb, &rig, d, &[]);
+        assert_eq!(code, 0, "{v}");
+        // The prior at this frame's distance: a shift of 100 / d px.
+        assert_eq!(v["registration"], "prior", "{v}");
+        let note = v["registration_note"].as_str().unwrap();
+        assert!(
+            note.contains(&format!("at the rangefinder's {lrf} m")),
+            "{note}"
+        );
+        let want = irfuse::calib::prior_homography(&rig_value, lrf);
+        let got = &v["homography"];
+        for i in 0..3 {
+            for j in 0..3 {
+                let g = got[i][j].as_f64().unwrap();
+                assert!((g - want[(i, j)]).abs() < 1e-9, "{got} vs {want}");
+            }
+        }
+        assert!((want[(0, 2)] - 100.0 / lrf).abs() < 1e-9);
+        // The temperatures at the rangefinder's distance, and the report says so.
+        let n = notes(&v);
+        assert!(n.contains(&format!("with distance {lrf} m")), "{n}");
+        assert!(n.contains("the laser rangefinder's"), "{n}");
+        let at_lrf = temp_mean(
+            Overrides {
+                distance_m: Some(lrf),
+                ..Default::default()
+            },
+            &th,
+        );
+        let own = temp_mean(Overrides::default(), &th);
+        let mean = v["temperature"]["mean_c"].as_f64().unwrap();
+        println!("LRF {lrf} m: mean {mean} °C; the file's own distance gives {own} °C");
+        assert_eq!(mean, at_lrf);
+        assert_ne!(
+            mean, own,
+            "the distance must matter for this test to mean anything"
+        );
+        // The ground sample distance at that distance with the rig's focal length.
+        let g = &v["ground_sample_distance_mm"];
+        assert_eq!(g["distance_source"], "rangefinder");
+        assert_eq!(g["thermal_focal_source"], "rig calibration fx");
+        assert!((g["thermal"].as_f64().unwrap() - lrf).abs() < 1e-9, "{g}");
+    }
+
+    // A given --object-distance wins for the temperatures; the prior still follows the LRF.
+    let th = d.join("m3t_12.5.jpg");
+    let (code, v) = fuse_auto(&th, &rgb, &rig, d, &["--object-distance", "7"]);
+    assert_eq!(code, 0, "{v}");
+    let n = notes(&v);
+    assert!(
+        n.contains("with distance 7 m") && !n.contains("rangefinder's"),
+        "{n}"
+    );
+    assert!(v["registration_note"].as_str().unwrap().contains("12.5 m"));
+}
+
+#[test]
+fn distance_auto_without_a_rangefinder_or_out_of_the_sdks_range() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let rig = known_rig(d, 640, 512);
+    let rgb = d.join("rgb.png");
+    flat_rgb(&rgb, 640, 512);
+    // No LRFTargetDistance (XMP without it; and the stripped sample itself): no calibration
+    // prior, a note says why, and the flat RGB frame cannot be registered: exit 1.
+    let none = d.join("m3t_none.jpg");
+    with_xmp(&sample("M3T"), &none, None);
+    let stripped = sample("M3T");
+    for th in [none.as_path(), stripped.as_path()] {
+        let (code, v) = fuse_auto(th, &rgb, &rig, d, &[]);
+        assert_eq!(code, 1, "{v}");
+        assert_eq!(v["registration"], "failed");
+        let n = notes(&v);
+        assert!(n.contains("no laser rangefinder distance"), "{n}");
+        // The temperatures keep the file's own distance.
+        assert!(n.contains("(the file's own)"), "{n}");
+    }
+    // DJI's "no target" (0) is no distance either.
+    let zero = d.join("m3t_zero.jpg");
+    with_xmp(&sample("M3T"), &zero, Some("0.000"));
+    let (code, v) = fuse_auto(&zero, &rgb, &rig, d, &[]);
+    assert_eq!(code, 1, "{v}");
+    assert!(notes(&v).contains("no laser rangefinder distance"));
+    // 40 m is beyond the SDK's 25 m: the prior is at 40 m, the temperatures at the file's own
+    // distance, with a note (a frame is not failed for its rangefinder reading).
+    let far = d.join("m3t_far.jpg");
+    with_xmp(&sample("M3T"), &far, Some("40.000"));
+    let (code, v) = fuse_auto(&far, &rgb, &rig, d, &[]);
+    assert_eq!(code, 0, "{v}");
+    assert!(v["registration_note"]
+        .as_str()
+        .unwrap()
+        .contains("rangefinder's 40 m"));
+    let n = notes(&v);
+    assert!(
+        n.contains("the rangefinder's 40 m is outside the DJI SDK's"),
+        "{n}"
+    );
+    assert_eq!(
+        v["temperature"]["mean_c"].as_f64().unwrap(),
+        temp_mean(Overrides::default(), &far)
+    );
+    // A user's out-of-range --object-distance is still an error (exit 2), not a note.
+    let sdk = sdk_dir();
+    let o = irfuse(
+        &[
+            "fuse",
+            "--thermal",
+            far.to_str().unwrap(),
+            "--rgb",
+            rgb.to_str().unwrap(),
+            "--calib",
+            rig.to_str().unwrap(),
+            "--distance",
+            "auto",
+            "--object-distance",
+            "40",
+            "--dji-sdk",
+            sdk.to_str().unwrap(),
+            "-o",
+            d.join("x.png").to_str().unwrap(),
+        ],
+        None,
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("refuses the measurement parameters"));
+}

@@ -422,3 +422,129 @@ fn flight_times_use_utc_at_exposure_when_every_frame_has_it() {
     let s = irfuse::flight::open_stream(dir.path(), None).unwrap();
     assert_eq!(s.time_source.as_str(), "exif");
 }
+
+/// EXIF with only a wall-clock DateTimeOriginal and SubSecTimeOriginal (no zone tag), as DJI
+/// cameras write it.
+fn wall_exif(seconds_of_day: f64) -> Vec<u8> {
+    let s = seconds_of_day.floor() as u64;
+    let ms = ((seconds_of_day - s as f64) * 1000.0).round() as u64;
+    let dto = format!(
+        "2022:07:23 {:02}:{:02}:{:02}",
+        s / 3600,
+        s / 60 % 60,
+        s % 60
+    );
+    let mut w = exif::experimental::Writer::new();
+    let f = [
+        ascii(Tag::Make, "DJI"),
+        ascii(Tag::DateTimeOriginal, &dto),
+        ascii(Tag::SubSecTimeOriginal, &format!("{ms:03}")),
+    ];
+    for x in &f {
+        w.push_field(x);
+    }
+    let mut out = std::io::Cursor::new(Vec::new());
+    w.write(&mut out, false).unwrap();
+    out.into_inner()
+}
+
+fn utc_text(seconds_of_day: f64) -> String {
+    let s = seconds_of_day.floor() as u64;
+    let us = ((seconds_of_day - s as f64) * 1e6).round() as u64;
+    format!(
+        "2022:07:23 {:02}:{:02}:{:02}.{us:06}",
+        s / 3600,
+        s / 60 % 60,
+        s % 60
+    )
+}
+
+/// Thermal frames timed by UTCAtExposure (their EXIF on the +02:00 wall clock); RGB frames by
+/// EXIF only, on the wall clock `rgb_zone_h` hours from UTC, 50 ms after each thermal frame,
+/// plus four frames 62–75 s before the first (the RGB camera started earlier). Irregular
+/// intervals, so only the true offset pairs every frame.
+fn mixed_flight(dir: &Path, rgb_zone_h: f64) -> (std::path::PathBuf, std::path::PathBuf) {
+    let (th, rgb) = (dir.join("thermal"), dir.join("rgb"));
+    std::fs::create_dir_all(&th).unwrap();
+    std::fs::create_dir_all(&rgb).unwrap();
+    let base = 7.0 * 3600.0 + 12.0 * 60.0 + 20.0;
+    let offs = [0.0, 1.7, 4.1, 5.0, 8.3, 9.9];
+    for (k, o) in offs.iter().enumerate() {
+        let utc = base + o;
+        let x = DJI_XMP.replace("2022:07:23 07:12:22.872778", &utc_text(utc));
+        std::fs::write(
+            th.join(format!("T_{k:02}.jpg")),
+            jpeg_with(Some(&wall_exif(utc + 7200.0)), Some(x.as_bytes())),
+        )
+        .unwrap();
+        std::fs::write(
+            rgb.join(format!("V_{k:02}.jpg")),
+            jpeg_with(Some(&wall_exif(utc + 0.05 + rgb_zone_h * 3600.0)), None),
+        )
+        .unwrap();
+    }
+    for (k, o) in [-75.0, -71.3, -66.2, -62.0].iter().enumerate() {
+        std::fs::write(
+            rgb.join(format!("A_{k:02}.jpg")),
+            jpeg_with(Some(&wall_exif(base + o + rgb_zone_h * 3600.0)), None),
+        )
+        .unwrap();
+    }
+    (th, rgb)
+}
+
+fn pairs_right(s: &irfuse::flight::Sync) -> bool {
+    s.pairs.len() == 6
+        && s.pairs
+            .iter()
+            .all(|p| p.thermal.name.replace('T', "V") == p.rgb.name)
+}
+
+#[test]
+fn a_utc_stream_and_a_wall_clock_stream_are_put_on_one_clock() {
+    use irfuse::flight::{open_stream, synchronise, zone::align_time_zones, SyncOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let (th, rgb) = mixed_flight(dir.path(), 2.0);
+    let (mut t, mut r) = (
+        open_stream(&th, None).unwrap(),
+        open_stream(&rgb, None).unwrap(),
+    );
+    assert_eq!(
+        (t.time_source.as_str(), r.time_source.as_str()),
+        ("xmp-utc", "exif")
+    );
+    // As they are, the clocks are two hours apart and the search, centred on the difference of
+    // the first frames (the RGB camera's early ones), misses the true offset.
+    let before = synchronise(&t, &r, &SyncOptions::default());
+    assert!(before.as_ref().map_or(true, |s| !pairs_right(s)));
+    align_time_zones(&mut t, &mut r, SyncOptions::default().max_offset_s);
+    assert!(
+        r.notes
+            .iter()
+            .any(|n| n.contains("converted to UTC with the time zone +02:00")),
+        "{:?}",
+        r.notes
+    );
+    let s = synchronise(&t, &r, &SyncOptions::default()).unwrap();
+    assert!(pairs_right(&s), "{:?}", s.pairs);
+    assert!((s.offset_s - 0.05).abs() < 0.01, "{}", s.offset_s);
+
+    // An RGB camera set to UTC: the streams overlap as they are, nothing is moved.
+    let dir = tempfile::tempdir().unwrap();
+    let (th, rgb) = mixed_flight(dir.path(), 0.0);
+    let (mut t, mut r) = (
+        open_stream(&th, None).unwrap(),
+        open_stream(&rgb, None).unwrap(),
+    );
+    let times: Vec<f64> = r.frames.iter().map(|f| f.t).collect();
+    align_time_zones(&mut t, &mut r, 30.0);
+    assert_eq!(r.frames.iter().map(|f| f.t).collect::<Vec<_>>(), times);
+    assert!(
+        r.notes.iter().any(|n| n.contains("was not applied")),
+        "{:?}",
+        r.notes
+    );
+    assert!(pairs_right(
+        &synchronise(&t, &r, &SyncOptions::default()).unwrap()
+    ));
+}

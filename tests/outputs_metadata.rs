@@ -272,3 +272,106 @@ fn composites_keep_the_rgb_frames_exif_gps_and_xmp_and_the_report_has_both() {
         );
     }
 }
+
+/// `gdalinfo -json` of `path`, or None (with a visible message) when GDAL is not installed
+/// (`scripts/test.sh` installs gdal-bin, so CI runs this).
+fn gdalinfo(path: &Path) -> Option<serde_json::Value> {
+    let out = match Command::new("gdalinfo")
+        .args(["-json", "-mdd", "all"])
+        .arg(path)
+        .output()
+    {
+        Ok(o) => o,
+        Err(_) => {
+            eprintln!(
+                "SKIPPED: gdalinfo not installed (apt-get install gdal-bin); GDAL check not run"
+            );
+            return None;
+        }
+    };
+    assert!(
+        out.status.success(),
+        "gdalinfo {}: {}",
+        path.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Some(serde_json::from_slice(&out.stdout).unwrap())
+}
+
+/// GDAL itself reads what the temperature TIFF claims: the no-data value (NaN), the unit of the
+/// band (counts with --raw, Celsius through the SDK), one float32 band of the frame's size; and
+/// the TIFF composite's EXIF GPS.
+#[test]
+fn gdal_reads_nodata_and_units_of_the_temperature_tiff() {
+    let dir = tempfile::tempdir().unwrap();
+    let sdk = shared_data("dji-sdk/linux-x64");
+    let cases: Vec<(&str, Vec<&str>, &str)> = vec![
+        ("dji/DJI_H20T.jpg", vec!["--raw"], "counts"),
+        (
+            "dji/M3T_0001_R.JPG",
+            vec!["--dji-sdk", sdk.to_str().unwrap()],
+            "Celsius",
+        ),
+    ];
+    for (src, extra, unit) in cases {
+        if unit == "Celsius" && !cfg!(all(target_os = "linux", target_arch = "x86_64")) {
+            continue;
+        }
+        let out = dir.path().join(format!("{unit}.tiff"));
+        let r = Command::new(bin())
+            .arg("temps")
+            .arg(shared_data(src))
+            .arg("-o")
+            .arg(&out)
+            .args(&extra)
+            .env_remove("IRFUSE_DJI_SDK")
+            .output()
+            .unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let Some(g) = gdalinfo(&out) else { return };
+        assert_eq!(g["size"], serde_json::json!([640, 512]), "{src}");
+        let bands = g["bands"].as_array().unwrap();
+        assert_eq!(bands.len(), 1, "{src}");
+        let b = &bands[0];
+        assert_eq!(b["type"], "Float32", "{src}: {b}");
+        // GDAL's JSON spells a NaN no-data value as the string "NaN".
+        assert_eq!(b["noDataValue"], "NaN", "{src}: {b}");
+        assert_eq!(b["unit"], unit, "{src}: {b}");
+        assert!(
+            b["description"].as_str().is_some_and(|d| !d.is_empty()),
+            "{src}: {b}"
+        );
+        println!(
+            "gdalinfo {src}: noData {} unit {}",
+            b["noDataValue"], b["unit"]
+        );
+    }
+    // A TIFF composite: GDAL reads the RGB frame's EXIF GPS from it.
+    let (th, rgb) = (dir.path().join("t.jpg"), dir.path().join("v.jpg"));
+    jpeg(&th, &[], XMP_THERMAL, 3);
+    jpeg(&rgb, &rgb_exif(), XMP_RGB, 3);
+    let prior = dir.path().join("prior.json");
+    std::fs::write(&prior, r#"{"homography": [[1,0,0],[0,1,0],[0,0,1]]}"#).unwrap();
+    let out = dir.path().join("c.tif");
+    let r = Command::new(bin())
+        .args(["fuse", "--thermal", th.to_str().unwrap(), "--rgb"])
+        .arg(&rgb)
+        .arg("-o")
+        .arg(&out)
+        .args(["--prior", prior.to_str().unwrap(), "--fallback", "prior"])
+        .args(["--register", "features", "--backend", "cpu"])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let Some(g) = gdalinfo(&out) else { return };
+    assert_eq!(g["bands"].as_array().unwrap().len(), 3);
+    // GDAL's GTiff driver puts the EXIF and GPS IFDs in its "EXIF" metadata domain.
+    let md = g["metadata"]["EXIF"].clone();
+    let lat = md["EXIF_GPSLatitude"]
+        .as_str()
+        .unwrap_or_default()
+        .to_string();
+    assert!(lat.contains("(53)") && lat.contains("(25)"), "{g}");
+    assert_eq!(md["EXIF_GPSLatitudeRef"], "N", "{g}");
+    assert_eq!(md["EXIF_GPSLongitudeRef"], "W", "{g}");
+}

@@ -108,8 +108,12 @@ fn remove_db(path: &Path) -> Result<()> {
 
 pub fn run(pipeline: &Pipeline, template: &FuseJob, o: &BatchOptions) -> Result<BatchSummary> {
     let t_run = Instant::now();
-    let thermal = flight::open_stream(&o.thermal, o.thermal_times.as_deref())?;
-    let rgb = flight::open_stream(&o.rgb, o.rgb_times.as_deref())?;
+    let mut thermal = flight::open_stream(&o.thermal, o.thermal_times.as_deref())?;
+    let mut rgb = flight::open_stream(&o.rgb, o.rgb_times.as_deref())?;
+    if o.sync.offset == flight::Offset::Estimate {
+        // A given offset is on the clocks as they are; only an estimated one may move them.
+        flight::zone::align_time_zones(&mut thermal, &mut rgb, o.sync.max_offset_s);
+    }
     let sync = flight::synchronise(&thermal, &rgb, &o.sync)?;
     plan::check_ids(&sync)?;
     let options = serde_json::json!({
@@ -120,6 +124,10 @@ pub fn run(pipeline: &Pipeline, template: &FuseJob, o: &BatchOptions) -> Result<
         "temporal": o.temporal,
         "max_jump_px": o.max_jump_px,
         "calib": template.calib.as_ref().map(|p| p.display().to_string()),
+        // The prior shapes the outputs too: --distance (a number, or `auto`) and the prior's
+        // source (a --prior file, or the calibration at a fixed distance).
+        "distance": template.distance,
+        "prior": template.register.prior.as_ref().map(|p| p.source.clone()),
     });
     let record = plan::flight_record(&thermal, &rgb, &sync, &options, o.shard);
     let db_path =

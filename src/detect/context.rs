@@ -4,6 +4,7 @@
 //! `homography`, `registration` and `inputs.{src,dst}_size` is optional and read through
 //! `serde_json::Value` lookups, so reports without drone metadata work unchanged.
 use crate::geometry::Homography;
+pub use crate::io::metadata::Gps;
 use crate::{Error, Result};
 use serde::Serialize;
 use std::path::Path;
@@ -25,17 +26,6 @@ impl Frame {
     }
 }
 
-/// A frame's position (`inputs.metadata.{thermal,rgb}.gps`).
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct Gps {
-    pub latitude: f64,
-    pub longitude: f64,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub altitude_m: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub relative_altitude_m: Option<f64>,
-}
-
 #[derive(Clone, Debug)]
 pub struct PairContext {
     /// Thermal pixel centres -> RGB pixel centres.
@@ -47,6 +37,8 @@ pub struct PairContext {
     pub rms_px: Option<f64>,
     /// mm per thermal px and per RGB px.
     pub gsd_mm: (Option<f64>, Option<f64>),
+    /// A frame's position (`inputs.metadata.{thermal,rgb}.gps`); only one with both latitude
+    /// and longitude.
     pub gps: Option<Gps>,
     pub capture_time: Option<String>,
     /// `inputs.src`: the thermal file as the report names it.
@@ -71,8 +63,8 @@ fn size(v: &serde_json::Value, key: &str) -> Option<(usize, usize)> {
 fn gps_of(m: &serde_json::Value) -> Option<Gps> {
     let g = m.get("gps")?;
     Some(Gps {
-        latitude: num(g, &["latitude"])?,
-        longitude: num(g, &["longitude"])?,
+        latitude: Some(num(g, &["latitude"])?),
+        longitude: Some(num(g, &["longitude"])?),
         altitude_m: num(g, &["altitude_m"]),
         relative_altitude_m: num(g, &["relative_altitude_m"]),
     })
@@ -210,7 +202,17 @@ pub fn temperatures(
     path: &Path,
     rig: Option<&crate::calib::Rig>,
 ) -> Result<crate::image::Plane<f32>> {
-    let t = crate::io::thermal::load_thermal_input(path)?;
+    temperatures_with(path, rig, &crate::io::thermal::ThermalOptions::from_env())
+}
+
+/// [`temperatures`] read with `opts` (a run's DJI SDK and measurement parameters,
+/// [`run_thermal_options`]).
+pub fn temperatures_with(
+    path: &Path,
+    rig: Option<&crate::calib::Rig>,
+    opts: &crate::io::thermal::ThermalOptions,
+) -> Result<crate::image::Plane<f32>> {
+    let t = crate::io::thermal::load_thermal_input_with(path, opts)?;
     let Some(c) = t.celsius else {
         let why = if t.notes.is_empty() {
             format!("a {} frame carries no temperatures", t.kind)
@@ -234,4 +236,41 @@ pub fn calib_of(options: &serde_json::Value) -> Option<std::path::PathBuf> {
         .get("calib")
         .and_then(|c| c.as_str())
         .map(std::path::PathBuf::from)
+}
+
+/// How a batch run read a pair's thermal file (`options.fuse.thermal` of the run: the DJI SDK
+/// and measurement parameters; with `--distance auto`, the pair's rangefinder distance from its
+/// stored report as the object distance), so that its temperatures are the fusion's. Without
+/// recorded options (an older run), or where they name no SDK, the environment's
+/// (`IRFUSE_DJI_SDK`).
+pub fn run_thermal_options(
+    options: &serde_json::Value,
+    report: &serde_json::Value,
+) -> crate::io::thermal::ThermalOptions {
+    let mut o = crate::io::thermal::ThermalOptions::from_env();
+    if let Some(t) = options.pointer("/fuse/thermal") {
+        if let Some(d) = t.get("dji_sdk").and_then(|d| d.as_str()) {
+            o.dji_sdk = Some(d.into());
+        }
+        if let Some(m) = t
+            .get("measurement")
+            .and_then(|m| serde_json::from_value(m.clone()).ok())
+        {
+            o.measurement = m;
+        }
+    }
+    if options.get("distance").and_then(|d| d.as_str()) == Some("auto")
+        && o.measurement.distance_m.is_none()
+    {
+        if let Some(d) = num(
+            report,
+            &["inputs", "metadata", "thermal", "rangefinder", "distance_m"],
+        )
+        .filter(|d| *d > 0.0)
+        {
+            o.measurement.distance_m = Some(d);
+            o.distance_from_rangefinder = true;
+        }
+    }
+    o
 }

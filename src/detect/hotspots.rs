@@ -244,8 +244,8 @@ impl Hotspot {
             celsius: [t.min_c, t.max_c, t.mean_c, t.p95_c],
             ring_mean_c: t.ring_mean_c,
             delta_t_c: t.delta_t_c,
-            latitude: self.gps.as_ref().map(|g| g.latitude),
-            longitude: self.gps.as_ref().map(|g| g.longitude),
+            latitude: self.gps.as_ref().and_then(|g| g.latitude),
+            longitude: self.gps.as_ref().and_then(|g| g.longitude),
             json: serde_json::to_string(self).unwrap_or_default(),
         }
     }
@@ -327,6 +327,11 @@ fn opt(v: Option<f64>) -> String {
     v.map_or(String::new(), |v| format!("{v:.3}"))
 }
 
+/// Degrees of latitude or longitude to 8 places (about 1 mm).
+fn deg(v: Option<f64>) -> String {
+    v.map_or(String::new(), |v| format!("{v:.8}"))
+}
+
 pub const CSV_HEADER: &str = "pair,rank,thermal_x0,thermal_y0,thermal_x1,thermal_y1,rgb_x0,rgb_y0,\
 rgb_x1,rgb_y1,area_px,peak_x,peak_y,min_c,max_c,mean_c,p95_c,ring_mean_c,delta_t_c,width_mm,\
 height_mm,latitude,longitude,altitude_m,capture_time";
@@ -369,8 +374,8 @@ pub fn to_csv(spots: &[Hotspot]) -> String {
             opt(t.delta_t_c),
             opt(h.size_mm.map(|m| m[0])),
             opt(h.size_mm.map(|m| m[1])),
-            h.gps.as_ref().map_or(String::new(), |g| format!("{:.8}", g.latitude)),
-            h.gps.as_ref().map_or(String::new(), |g| format!("{:.8}", g.longitude)),
+            deg(h.gps.as_ref().and_then(|g| g.latitude)),
+            deg(h.gps.as_ref().and_then(|g| g.longitude)),
             opt(h.gps.as_ref().and_then(|g| g.altitude_m)),
             csv_field(h.capture_time.as_deref().unwrap_or("")),
         );
@@ -385,9 +390,13 @@ pub fn to_geojson(spots: &[Hotspot]) -> String {
     let features: Vec<serde_json::Value> = spots
         .iter()
         .map(|h| {
-            let geometry = match &h.gps {
-                Some(g) => {
-                    let mut c = vec![g.longitude, g.latitude];
+            let position = h
+                .gps
+                .as_ref()
+                .and_then(|g| Some((g.longitude?, g.latitude?, g)));
+            let geometry = match position {
+                Some((lon, lat, g)) => {
+                    let mut c = vec![lon, lat];
                     if let Some(a) = g.altitude_m {
                         c.push(a);
                     }
@@ -450,8 +459,8 @@ mod tests {
             rms_px: None,
             gsd_mm: (Some(10.0), None),
             gps: Some(Gps {
-                latitude: 54.1,
-                longitude: 9.2,
+                latitude: Some(54.1),
+                longitude: Some(9.2),
                 altitude_m: Some(80.0),
                 relative_altitude_m: None,
             }),
@@ -495,12 +504,12 @@ pub fn from_run(
     store: bool,
 ) -> Result<RunHotspots> {
     o.validate()?;
-    let calib = db
+    let options = db
         .meta("options")?
         .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
-        .and_then(|v| super::context::calib_of(&v));
-    let rig = match &calib {
-        Some(p) => Some(crate::calib::read_rig(p)?),
+        .unwrap_or_default();
+    let rig = match super::context::calib_of(&options) {
+        Some(p) => Some(crate::calib::read_rig(&p)?),
         None => None,
     };
     let mut out = RunHotspots::default();
@@ -522,7 +531,9 @@ pub fn from_run(
                     p.thermal_location
                 )));
             }
-            let t = super::context::temperatures(&path, rig.as_ref())?;
+            // The run's own SDK and measurement parameters, not only the environment's.
+            let opts = super::context::run_thermal_options(&options, report);
+            let t = super::context::temperatures_with(&path, rig.as_ref(), &opts)?;
             of_pair(&ctx, &t, o, Some(&p.id))
         })();
         match found {

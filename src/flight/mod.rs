@@ -8,6 +8,7 @@ pub mod reader;
 pub mod sync;
 pub mod times;
 pub mod video;
+pub mod zone;
 
 pub use ids::frame_ids;
 pub use reader::FrameReader;

@@ -447,6 +447,11 @@ impl DjiSdk {
                      own object distance ({} m) is used for the temperatures",
                     file_params.distance_m
                 ));
+            } else {
+                notes.push(format!(
+                    "object distance {d} m: the laser rangefinder's (XMP LRFTargetDistance, \
+                     --distance auto)"
+                ));
             }
         }
         if wanted.iter().any(Option::is_some) {

@@ -292,6 +292,32 @@ pub fn load_rgb(path: &Path) -> Result<Rgb8> {
     })
 }
 
+/// The bytes of an image file for [`load_rgb_bytes`], refused unread when larger than any
+/// accepted image (as [`load`] does).
+pub fn read_image_file(path: &Path) -> Result<Vec<u8>> {
+    let len = std::fs::metadata(path)
+        .map_err(|e| Error::io(path, e))?
+        .len();
+    if len > MAX_ALLOC {
+        return Err(Error::InvalidInput(format!(
+            "{}: the file holds {len} bytes, more than any accepted image ({MAX_SIDE} pixels per \
+             side, {} MP)",
+            path.display(),
+            MAX_PIXELS / 1_000_000
+        )));
+    }
+    std::fs::read(path).map_err(|e| Error::io(path, e))
+}
+
+/// [`load_rgb`] of a file already in memory.
+pub fn load_rgb_bytes(path: &Path, bytes: &[u8]) -> Result<Rgb8> {
+    Ok(match load_bytes(path, bytes)? {
+        Loaded::Rgb8(c) => c,
+        Loaded::Gray8(g) => Rgb8::from_gray(&g),
+        Loaded::Gray16(g) => Rgb8::from_gray(&stretch16(&g, 0.01, 0.99).0),
+    })
+}
+
 /// A thermal frame ready for registration: `gray` is what the detectors see; `raw16` keeps the
 /// radiometric counts when the file had them, with the `(lo, hi)` counts that `stretch16` mapped
 /// to 0 and 255.

@@ -67,12 +67,21 @@ pub fn load_thermal_input(path: &Path) -> Result<ThermalInput> {
 /// counts and a note.
 pub fn load_thermal_input_with(path: &Path, opts: &ThermalOptions) -> Result<ThermalInput> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    load_thermal_bytes_with(path, &bytes, opts)
+}
+
+/// [`load_thermal_input_with`] of a file already in memory (`path` names it in errors).
+pub fn load_thermal_bytes_with(
+    path: &Path,
+    bytes: &[u8],
+    opts: &ThermalOptions,
+) -> Result<ThermalInput> {
     let named = |e: Error| match e {
         Error::InvalidInput(m) => Error::InvalidInput(format!("{}: {m}", path.display())),
         other => other,
     };
-    if is_flir(&bytes) {
-        let (f, frames) = flir::parse_flir_frame(&bytes, 0).map_err(named)?;
+    if is_flir(bytes) {
+        let (f, frames) = flir::parse_flir_frame(bytes, 0).map_err(named)?;
         let (gray, _) = read::stretch16(&f.raw, 0.01, 0.99);
         let mut notes = f.warnings.clone();
         if frames > 1 {
@@ -127,11 +136,11 @@ pub fn load_thermal_input_with(path: &Path, opts: &ThermalOptions) -> Result<The
             notes,
         });
     }
-    if bytes.starts_with(&[0xFF, 0xD8]) && dji::looks_like_dji(&bytes) {
-        let d = dji::parse_dji_rjpeg(&bytes).map_err(named)?;
+    if bytes.starts_with(&[0xFF, 0xD8]) && dji::looks_like_dji(bytes) {
+        let d = dji::parse_dji_rjpeg(bytes).map_err(named)?;
         let (gray, _) = read::stretch16(&d.raw, 0.01, 0.99);
         let (celsius, notes) =
-            dji_sdk::dji_celsius(path, &bytes, (d.raw.width, d.raw.height), opts)?;
+            dji_sdk::dji_celsius(path, bytes, (d.raw.width, d.raw.height), opts)?;
         let values = match &celsius {
             Some(t) => ThermalValues::celsius(t.clone()),
             None => ThermalValues::counts(&d.raw),
@@ -147,7 +156,7 @@ pub fn load_thermal_input_with(path: &Path, opts: &ThermalOptions) -> Result<The
         });
     }
     // Decoded from the bytes read above: the file is read once.
-    let t = read::load_thermal_bytes(path, &bytes)?;
+    let t = read::load_thermal_bytes(path, bytes)?;
     let values = match &t.raw16 {
         Some(raw) => ThermalValues::counts(raw),
         None => ThermalValues::gray(&t.gray),

@@ -15,6 +15,8 @@ pub struct MergeStats {
 /// Writes `out` (a new file, put in place only when complete) from `inputs`, which must be
 /// shards of the same flight with the same options. Where two inputs hold the same pair, the
 /// better state wins (done over failed over pending); equal states keep the earlier input's.
+/// A pair's `frame_metadata` rows (derived from its report) come with the copy that wins; an
+/// input made before that table existed contributes none.
 pub fn merge(out: &Path, inputs: &[PathBuf]) -> Result<MergeStats> {
     if inputs.is_empty() {
         return Err(Error::InvalidInput("db merge: no input databases".into()));
@@ -50,6 +52,7 @@ pub fn merge(out: &Path, inputs: &[PathBuf]) -> Result<MergeStats> {
         let e = |e| db_err(&tmp, e);
         conn.execute_batch(schema::CREATE).map_err(e)?;
         conn.execute_batch(schema::CREATE_HOTSPOTS).map_err(e)?;
+        conn.execute_batch(super::metadata::CREATE).map_err(e)?;
         let mut stats = MergeStats {
             inputs: Vec::new(),
             pairs: 0,
@@ -78,6 +81,16 @@ pub fn merge(out: &Path, inputs: &[PathBuf]) -> Result<MergeStats> {
             .map_err(e)?;
             // Rank states so a finished pair is never replaced by a worse copy.
             let rank = "CASE status WHEN 'done' THEN 2 WHEN 'failed' THEN 1 ELSE 0 END";
+            // The pairs this input's copy will win, by the rule of the upsert below.
+            tx.execute_batch(
+                "DROP TABLE IF EXISTS temp.won;
+                 CREATE TEMP TABLE won AS SELECT s.id FROM src.pairs s
+                    LEFT JOIN main.pairs p ON p.id = s.id
+                    WHERE p.id IS NULL OR (CASE s.status WHEN 'done' THEN 2
+                        WHEN 'failed' THEN 1 ELSE 0 END) > (CASE p.status WHEN 'done' THEN 2
+                        WHEN 'failed' THEN 1 ELSE 0 END);",
+            )
+            .map_err(e)?;
             let n = tx
                 .execute(
                     &format!(
@@ -111,6 +124,28 @@ pub fn merge(out: &Path, inputs: &[PathBuf]) -> Result<MergeStats> {
                     params![offset],
                 )
                 .map_err(e)?;
+            let has_metadata: bool = tx
+                .query_row(
+                    "SELECT EXISTS (SELECT 1 FROM src.sqlite_master
+                        WHERE type = 'table' AND name = 'frame_metadata')",
+                    [],
+                    |r| r.get(0),
+                )
+                .map_err(e)?;
+            tx.execute(
+                "DELETE FROM frame_metadata WHERE pair_id IN (SELECT id FROM temp.won)",
+                [],
+            )
+            .map_err(e)?;
+            if has_metadata {
+                tx.execute(
+                    "INSERT INTO frame_metadata SELECT * FROM src.frame_metadata
+                     WHERE pair_id IN (SELECT id FROM temp.won)",
+                    [],
+                )
+                .map_err(e)?;
+            }
+            tx.execute_batch("DROP TABLE temp.won;").map_err(e)?;
             // Frames of the other shards' pairs keep their pair id from whichever input had it.
             tx.execute_batch(
                 "UPDATE frames SET pair_id = (SELECT f.pair_id FROM src.frames f

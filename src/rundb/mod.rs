@@ -4,6 +4,7 @@
 mod hotspots;
 mod merge;
 pub mod metadata;
+mod mismatch;
 pub mod schema;
 mod summary;
 
@@ -202,10 +203,12 @@ impl RunDb {
                 .optional()
                 .map_err(e)?;
             if fp.as_deref() != Some(flight.fingerprint.as_str()) {
-                return Err(Error::InvalidInput(format!(
-                    "{}: this database holds another flight or was made with other options; \
-                     use another --db (or --force to start it over)",
-                    path.display()
+                let current = flight.meta.iter().find(|m| m.0 == "options");
+                return Err(Error::InvalidInput(mismatch::explain(
+                    &path.display().to_string(),
+                    db.meta("options")?.as_deref(),
+                    db.meta("irfuse_version")?.as_deref(),
+                    current.map_or("null", |m| m.1.as_str()),
                 )));
             }
             return Ok(db);

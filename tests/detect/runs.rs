@@ -541,3 +541,107 @@ fn batch_hotspots_go_into_the_database_and_the_report() {
     );
     assert_eq!(json(&j)["hotspots"].as_array().unwrap().len() as i64, total);
 }
+
+/// `hotspots --run` reads a run's DJI frames with the run's own `--dji-sdk` (recorded in its
+/// options), not only `IRFUSE_DJI_SDK`: without it the pairs would have no temperatures.
+#[cfg(all(target_os = "linux", target_arch = "x86_64"))]
+#[test]
+fn hotspots_of_a_run_use_the_runs_dji_sdk() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (th, rgb) = (d.join("thermal"), d.join("rgb"));
+    std::fs::create_dir_all(&th).unwrap();
+    std::fs::create_dir_all(&rgb).unwrap();
+    let sample = common::shared_data("dji/M3T_0001_R.JPG");
+    let sdk = common::shared_data("dji-sdk/linux-x64");
+    let (mut tc, mut rc) = (
+        String::from("path,timestamp\n"),
+        String::from("path,timestamp\n"),
+    );
+    for i in 0..2 {
+        let (tf, vf) = (th.join(format!("t{i}.jpg")), rgb.join(format!("v{i}.png")));
+        std::fs::copy(&sample, &tf).unwrap();
+        image::RgbImage::from_pixel(640, 512, image::Rgb([90, 90, 90]))
+            .save(&vf)
+            .unwrap();
+        tc.push_str(&format!("{},{}\n", tf.display(), i as f64));
+        rc.push_str(&format!("{},{}\n", vf.display(), i as f64));
+    }
+    std::fs::write(d.join("t.csv"), tc).unwrap();
+    std::fs::write(d.join("v.csv"), rc).unwrap();
+    std::fs::write(
+        d.join("prior.json"),
+        r#"{"homography": [[1,0,0],[0,1,0],[0,0,1]]}"#,
+    )
+    .unwrap();
+    let out = d.join("out");
+    let run = |args: &[&str]| {
+        let o = Command::new(common::bin())
+            .args(args)
+            .env_remove("IRFUSE_DJI_SDK")
+            .output()
+            .unwrap();
+        eprintln!("{}", String::from_utf8_lossy(&o.stderr));
+        o
+    };
+    let o = run(&[
+        "batch",
+        "--thermal",
+        s(&th),
+        "--rgb",
+        s(&rgb),
+        "--out",
+        s(&out),
+        "--thermal-times",
+        s(&d.join("t.csv")),
+        "--rgb-times",
+        s(&d.join("v.csv")),
+        "--offset-ms",
+        "0",
+        "--backend",
+        "cpu",
+        "--prior",
+        s(&d.join("prior.json")),
+        "--register",
+        "features",
+        "--fallback",
+        "prior",
+        "--no-metrics",
+        "--no-html",
+        "--dji-sdk",
+        s(&sdk),
+    ]);
+    assert_eq!(o.status.code(), Some(0));
+    let opts = irfuse::io::thermal::ThermalOptions {
+        dji_sdk: Some(sdk.clone()),
+        ..Default::default()
+    };
+    let c = irfuse::io::thermal::load_thermal_input_with(&sample, &opts)
+        .unwrap()
+        .celsius
+        .unwrap();
+    let hmax = c.data.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
+    let j = d.join("spots.json");
+    let above = format!("{}", (hmax - 3.0).floor());
+    let o = run(&[
+        "hotspots",
+        "--run",
+        s(&out.join("run.sqlite")),
+        "--above",
+        &above,
+        "--min-area",
+        "1",
+        "--json",
+        s(&j),
+    ]);
+    assert_eq!(o.status.code(), Some(0));
+    let v = json(&j);
+    assert_eq!(v["skipped"].as_array().unwrap().len(), 0, "{v}");
+    let spots = v["hotspots"].as_array().unwrap();
+    assert!(spots.len() >= 2, "{v}");
+    let m = spots
+        .iter()
+        .map(|h| h["temperatures"]["max_c"].as_f64().unwrap())
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!((m - hmax).abs() < 1e-3, "{m} vs the SDK's {hmax}");
+}
