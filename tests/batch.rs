@@ -674,7 +674,12 @@ fn db_merge_copies_frame_metadata_with_the_pairs_it_takes() {
     for p in [&a, &b, &old] {
         std::fs::copy(out.join("run.sqlite"), p).unwrap();
     }
-    let ids: Vec<String> = pair_rows(&a).into_keys().collect();
+    let ids: Vec<String> = {
+        let conn = Connection::open(&a).unwrap();
+        let mut st = conn.prepare("SELECT id FROM pairs ORDER BY seq").unwrap();
+        let rows = st.query_map([], |r| r.get(0)).unwrap();
+        rows.map(|r| r.unwrap()).collect()
+    };
     assert!(ids.len() >= 4, "{ids:?}");
     let set_status = |db: &Path, id: &str, status: &str| {
         Connection::open(db)
@@ -715,6 +720,23 @@ fn db_merge_copies_frame_metadata_with_the_pairs_it_takes() {
     .into_iter()
     .collect();
     assert_eq!(m, want);
+    let state = |db: &Path, id: &str| -> String {
+        Connection::open(db)
+            .unwrap()
+            .query_row("SELECT status FROM pairs WHERE id = ?1", [id], |r| r.get(0))
+            .unwrap()
+    };
+    assert_eq!(state(&merged, &ids[0]), "done");
+    // Pair 2's done copy came from the input without the table: the rows of the copy it
+    // replaced went with it.
+    assert_eq!(state(&merged, &ids[2]), "done");
+    // a and b alone: b's failed copy of pair 2 wins over a's pending one, without a's rows.
+    let ab = dir.path().join("ab.sqlite");
+    let mut c = Command::new(common::bin());
+    c.args(["db", "merge"]).arg(&ab).args([&a, &b]);
+    assert!(run(c).status.success());
+    assert_eq!(state(&ab, &ids[2]), "failed");
+    assert_eq!(metadata_models(&ab), want);
     // The other columns come along.
     let (lat, lrf): (f64, f64) = Connection::open(&merged)
         .unwrap()
@@ -725,19 +747,17 @@ fn db_merge_copies_frame_metadata_with_the_pairs_it_takes() {
         )
         .unwrap();
     assert_eq!((lat, lrf), (53.5, 21.375));
-    // The order of the inputs decides only between equal states.
+    // The order of the inputs decides only between equal states: b first takes pairs 1 and
+    // 3 (done in both), pair 0 is b's either way, pair 2 b's failed copy (no rows).
     let merged2 = dir.path().join("m2.sqlite");
     let mut c = Command::new(common::bin());
-    c.args(["db", "merge"]).arg(&merged2).args([&old, &b, &a]);
+    c.args(["db", "merge"]).arg(&merged2).args([&b, &a]);
     assert!(run(c).status.success());
-    let m2 = metadata_models(&merged2);
-    assert_eq!(m2.get(&ids[0]).map(String::as_str), Some("from-b"));
-    assert_eq!(
-        m2.get(&ids[1]),
-        None,
-        "old's done copy of pair 1 wins, with no rows"
-    );
-    assert_eq!(m2.get(&ids[3]), None);
+    let want2: BTreeMap<String, String> = [0, 1, 3]
+        .iter()
+        .map(|&k| (ids[k].clone(), "from-b".to_string()))
+        .collect();
+    assert_eq!(metadata_models(&merged2), want2);
 }
 
 /// A database made before this version's options existed (its recorded options lack them, so
