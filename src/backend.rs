@@ -56,6 +56,55 @@ pub struct Composite {
     pub params: BlendParams,
 }
 
+/// What a backend keeps of a frame on its device (a GPU buffer); the CPU keeps nothing.
+pub trait DeviceResident: Send + Sync {
+    /// For the backend that made it, to find its own type again.
+    fn as_any(&self) -> &dyn std::any::Any;
+    /// The owned form of [`DeviceResident::as_any`], for [`Backend::release_frame`].
+    fn into_any(self: Box<Self>) -> Box<dyn std::any::Any>;
+}
+
+/// An RGB frame as the backend computes on it: the host frame it was made from, plus the
+/// backend's device copy when it has one ([`Backend::upload_frame`]). The device copy is made
+/// once per frame, and gray conversion and composition read it; only their results come back.
+/// Hand it back with [`Backend::release_frame`] so its buffer is reused (dropped, it is freed).
+pub struct DeviceFrame<'a> {
+    host: &'a Rgb8,
+    device: Option<Box<dyn DeviceResident>>,
+}
+
+impl<'a> DeviceFrame<'a> {
+    /// A frame with no device copy: what the CPU backend (and the default methods) use.
+    pub fn host(rgb: &'a Rgb8) -> DeviceFrame<'a> {
+        DeviceFrame {
+            host: rgb,
+            device: None,
+        }
+    }
+
+    /// A frame with the backend's device copy of `rgb`.
+    pub fn with_device(rgb: &'a Rgb8, device: Box<dyn DeviceResident>) -> DeviceFrame<'a> {
+        DeviceFrame {
+            host: rgb,
+            device: Some(device),
+        }
+    }
+
+    pub fn rgb(&self) -> &'a Rgb8 {
+        self.host
+    }
+
+    /// The device copy, when the backend made one.
+    pub fn device(&self) -> Option<&dyn DeviceResident> {
+        self.device.as_deref()
+    }
+
+    /// Takes the device copy out (for [`Backend::release_frame`]).
+    pub fn take_device(&mut self) -> Option<Box<dyn DeviceResident>> {
+        self.device.take()
+    }
+}
+
 pub trait Backend: Send + Sync {
     fn kind(&self) -> BackendKind;
     /// The adapter's name as the report shows it.
@@ -79,6 +128,36 @@ pub trait Backend: Send + Sync {
         lut: &[[u8; 3]; 256],
         weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
     ) -> Result<Composite>;
+
+    /// The frame on the backend's device, uploaded once for [`Backend::gray_frame`] and
+    /// [`Backend::compose_frame`]; the CPU keeps the host frame only.
+    fn upload_frame<'a>(&self, rgb: &'a Rgb8) -> Result<DeviceFrame<'a>> {
+        check_rgb(rgb)?;
+        Ok(DeviceFrame::host(rgb))
+    }
+
+    /// [`Backend::gray`] of a frame from [`Backend::upload_frame`]: the same bytes.
+    fn gray_frame(&self, frame: &DeviceFrame) -> Result<Gray8> {
+        self.gray(frame.rgb())
+    }
+
+    /// [`Backend::compose`] onto a frame from [`Backend::upload_frame`]: the same composite,
+    /// statistics and parameters; only the composite is read back.
+    fn compose_frame(
+        &self,
+        thermal: &Gray8,
+        frame: &DeviceFrame,
+        h_inv: &[f32; 9],
+        lut: &[[u8; 3]; 256],
+        weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
+    ) -> Result<Composite> {
+        self.compose(thermal, frame.rgb(), h_inv, lut, weights)
+    }
+
+    /// Returns a frame's device copy to the backend for reuse.
+    fn release_frame(&self, mut frame: DeviceFrame) {
+        drop(frame.take_device());
+    }
 
     /// The dense-registration sums (`dense::terms`) of several parameter vectors against one
     /// source/destination field pair, in the order of `evals`.

@@ -261,7 +261,17 @@ pub fn fuse_frames(
     } = pair;
     let pair_metadata = &pair.metadata;
     let decode_ms = *decode_ms;
-    let rgb_gray = crate::io::stagelog::timed("gray", || pipeline.backend().gray(rgb))?;
+    // The RGB frame goes to the backend's device once: gray conversion and the blend read it
+    // there (the CPU keeps the host frame); only the gray frame and the composite come back.
+    let frame = pipeline.backend().upload_frame(rgb)?;
+    let rgb_gray = crate::io::stagelog::timed("gray", || pipeline.backend().gray_frame(&frame));
+    let rgb_gray = match rgb_gray {
+        Ok(g) => g,
+        Err(e) => {
+            pipeline.backend().release_frame(frame);
+            return Err(e);
+        }
+    };
     let (reg, failed) = split(crate::io::stagelog::timed("register", || {
         pipeline.register(&thermal.gray, &rgb_gray, register)
     }));
@@ -287,14 +297,21 @@ pub fn fuse_frames(
     let mut composite = None;
     if failed.is_none() {
         let t = Instant::now();
-        let r = crate::compose::render::render_with_gray(
+        let r = crate::compose::render::render_on_frame(
             pipeline.backend(),
             &thermal.values,
-            rgb,
+            &frame,
             Some(&rgb_gray),
             &reg.homography,
             &job.compose,
-        )?;
+        );
+        let r = match r {
+            Ok(r) => r,
+            Err(e) => {
+                pipeline.backend().release_frame(frame);
+                return Err(e);
+            }
+        };
         report.timings_ms.metrics = r.metrics_ms;
         report.timings_ms.warp_blend = t.elapsed().as_secs_f64() * 1e3 - r.metrics_ms;
         report.overlay = Some(r.overlay);
@@ -308,6 +325,7 @@ pub fn fuse_frames(
             *report.timings_ms.gpu.entry(stage).or_default() += ms;
         }
     }
+    pipeline.backend().release_frame(frame);
     report.timings_ms.total = decode_ms + t_total.elapsed().as_secs_f64() * 1e3;
     Ok(Fused {
         report,

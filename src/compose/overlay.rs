@@ -31,6 +31,20 @@ pub fn weighted(
     lut: &[[u8; 3]; 256],
     opts: &ComposeOptions,
 ) -> Result<(Composite, OverlayReport)> {
+    let frame = crate::backend::DeviceFrame::host(rgb);
+    weighted_on(backend, thermal, &frame, h_inv, lut, opts)
+}
+
+/// [`weighted`] onto a frame the backend already holds ([`Backend::upload_frame`]).
+pub fn weighted_on(
+    backend: &dyn Backend,
+    thermal: &Gray8,
+    frame: &crate::backend::DeviceFrame,
+    h_inv: &[f32; 9],
+    lut: &[[u8; 3]; 256],
+    opts: &ComposeOptions,
+) -> Result<(Composite, OverlayReport)> {
+    let rgb = frame.rgb();
     // The backend asks for the weights once its statistics are in; keep them for the report.
     let chosen: std::cell::Cell<Option<OverlayWeights>> = std::cell::Cell::new(None);
     let weights = |s: &OverlayStats| {
@@ -39,7 +53,7 @@ pub fn weighted(
         chosen.set(Some(w));
         Ok(p)
     };
-    let c = backend.compose(thermal, rgb, h_inv, lut, &weights)?;
+    let c = backend.compose_frame(thermal, frame, h_inv, lut, &weights)?;
     let w = match chosen.into_inner() {
         Some(w) => w,
         None => choose_weights(&c.stats, opts.alpha, opts.gamma)?,

@@ -302,6 +302,21 @@ pub fn render_with_gray(
     h: &Homography,
     opts: &ComposeOptions,
 ) -> Result<Rendered> {
+    let frame = crate::backend::DeviceFrame::host(rgb);
+    render_on_frame(backend, values, &frame, rgb_gray, h, opts)
+}
+
+/// [`render_with_gray`] onto a frame the backend already holds ([`Backend::upload_frame`]):
+/// the weighted blend reads the backend's copy, so a GPU uploads the RGB frame once per pair.
+pub fn render_on_frame(
+    backend: &dyn Backend,
+    values: &ThermalValues,
+    frame: &crate::backend::DeviceFrame,
+    rgb_gray: Option<&Gray8>,
+    h: &Homography,
+    opts: &ComposeOptions,
+) -> Result<Rendered> {
+    let rgb = frame.rgb();
     validate(opts)?;
     let t_span = Instant::now();
     let span = span::resolve(&opts.span, values)?;
@@ -343,7 +358,7 @@ pub fn render_with_gray(
         FusionMode::Weighted => {
             // The warp and palette of this pair, made once above, go to the backend.
             let (c, overlay) =
-                super::overlay::weighted(backend, &display, rgb, &h_inv, &lut, opts)?;
+                super::overlay::weighted_on(backend, &display, frame, &h_inv, &lut, opts)?;
             fusion.warp = "backend".into();
             (c.image, overlay)
         }

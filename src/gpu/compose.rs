@@ -258,6 +258,20 @@ impl Gpu {
         lut: &[[u8; 3]; 256],
         weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
     ) -> Result<Composite> {
+        self.compose_from(thermal, rgb, None, h_inv, lut, weights)
+    }
+
+    /// [`Gpu::compose`] reading the RGB frame from `resident`, its [`upload_rgb`] copy, when
+    /// given (a device frame: only the thermal frame and the tables are uploaded).
+    pub fn compose_from(
+        &self,
+        thermal: &Gray8,
+        rgb: &Rgb8,
+        resident: Option<&wgpu::Buffer>,
+        h_inv: &[f32; 9],
+        lut: &[[u8; 3]; 256],
+        weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
+    ) -> Result<Composite> {
         check_gray(thermal)?;
         check_rgb(rgb)?;
         let (w, h) = (rgb.width, rgb.height);
@@ -272,7 +286,8 @@ impl Gpu {
         let ctx = &self.ctx;
         let p = compose_params(h_inv, (thermal.width, thermal.height), (w, h));
         let sb = upload(self, &thermal.data);
-        let rb = upload_rgb(self, rgb);
+        let owned = resident.is_none().then(|| upload_rgb(self, rgb));
+        let rb = resident.or(owned.as_ref()).expect("one of the two is set");
         let lb = upload(self, bytemuck::cast_slice(&lut_luma(lut)));
         let wb = scratch(self, 4 * words8(n));
         let mb = scratch(self, 4 * words8(n));
@@ -283,7 +298,7 @@ impl Gpu {
         b.pass("warp");
         rec_warp(&mut b, ctx, &p, &sb, &wb, &mb);
         b.pass("stats");
-        rec_stats(&mut b, ctx, &p, &wb, &mb, &rb, &lb, &pb);
+        rec_stats(&mut b, ctx, &p, &wb, &mb, rb, &lb, &pb);
         b.read(&pb, 0, 4 * parts as u64);
         let (r, mut timings) = b.submit(self)?;
         let stats = sum_partials(&r[0]).stats();
@@ -299,14 +314,14 @@ impl Gpu {
         b.dispatch(
             &ctx.kernels.blend,
             &p2,
-            &[&wb, &mb, &rb, &tb, &ob],
+            &[&wb, &mb, rb, &tb, &ob],
             groups_1d(words8(n), 256),
         );
         b.read(&ob, 0, 3 * n as u64);
         let (r2, t2) = b.submit(self)?;
         timings.extend(t2);
         let image = Rgb8::from_vec(w, h, r2[0].clone());
-        self.release([sb, rb, lb, wb, mb, pb, tb, ob]);
+        self.release([sb, lb, wb, mb, pb, tb, ob].into_iter().chain(owned));
         self.add_timings(&timings);
         Ok(Composite {
             image,

@@ -14,13 +14,14 @@ pub mod compose;
 pub mod context;
 pub mod dense;
 pub mod features;
+pub mod frame;
 pub mod params;
 pub mod plan;
 pub mod pool;
 pub mod shaders;
 pub mod stages;
 
-use crate::backend::{Backend, BackendKind, Composite};
+use crate::backend::{Backend, BackendKind, Composite, DeviceFrame};
 use crate::compose::OverlayStats;
 use crate::cpu::blend::BlendParams;
 use crate::cpu::dense_field::{DstField, Field};
@@ -282,6 +283,29 @@ impl Backend for GpuBackend {
         evals: &[Eval],
     ) -> Result<Vec<Sums>> {
         self.with(|g| g.dense_terms(src, dst, frame, evals))
+    }
+
+    fn upload_frame<'a>(&self, rgb: &'a Rgb8) -> Result<DeviceFrame<'a>> {
+        self.upload_frame_impl(rgb)
+    }
+
+    fn gray_frame(&self, frame: &DeviceFrame) -> Result<Gray8> {
+        self.gray_frame_impl(frame)
+    }
+
+    fn compose_frame(
+        &self,
+        thermal: &Gray8,
+        frame: &DeviceFrame,
+        h_inv: &[f32; 9],
+        lut: &[[u8; 3]; 256],
+        weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
+    ) -> Result<Composite> {
+        self.compose_frame_impl(thermal, frame, h_inv, lut, weights)
+    }
+
+    fn release_frame(&self, frame: DeviceFrame) {
+        self.release_frame_impl(frame)
     }
 
     fn stage_timings(&self) -> Vec<(String, f64)> {

@@ -331,6 +331,12 @@ fn check_disk(img: &Gray8, x: usize, y: usize) -> Result<()> {
 impl Gpu {
     /// `cpu::gray::gray_of`.
     pub fn gray(&self, rgb: &Rgb8) -> Result<Gray8> {
+        self.gray_from(rgb, None)
+    }
+
+    /// [`Gpu::gray`] reading the frame from `resident`, its [`upload_rgb`] copy, when given
+    /// (a device frame: nothing is uploaded).
+    pub fn gray_from(&self, rgb: &Rgb8, resident: Option<&wgpu::Buffer>) -> Result<Gray8> {
         let (w, h) = (rgb.width, rgb.height);
         if rgb.data.len() != 3 * w * h {
             return Err(Error::InvalidInput(format!(
@@ -343,14 +349,15 @@ impl Gpu {
         }
         check_size(&self.ctx, w, h, 3)?;
         let ctx = &self.ctx;
-        let src = upload_rgb(self, rgb);
+        let owned = resident.is_none().then(|| upload_rgb(self, rgb));
+        let src = resident.or(owned.as_ref()).expect("one of the two is set");
         let out = scratch(self, 4 * words8(w * h));
         let mut b = Batch::new(ctx);
         b.pass("gray");
-        rec_gray(&mut b, ctx, &src, &out, w, h);
+        rec_gray(&mut b, ctx, src, &out, w, h);
         b.read(&out, 0, (w * h) as u64);
         let (r, t) = b.submit(self)?;
-        self.release([src, out]);
+        self.release(std::iter::once(out).chain(owned));
         self.add_timings(&t);
         Ok(to_gray(w, h, &r[0]))
     }

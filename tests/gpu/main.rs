@@ -104,5 +104,6 @@ const ASSETS: &[&str] = &[
 mod compose;
 mod concurrency;
 mod dense;
+mod device_frame;
 mod plumbing;
 mod stages;

@@ -1,0 +1,158 @@
+//! The device-frame path (`Backend::upload_frame`, `gray_frame`, `compose_frame`): the RGB
+//! frame uploaded once and read in place gives the same bytes as the per-call uploads, on the
+//! GPU and on the CPU, stage by stage and through `fuse::fuse_frames`.
+use super::*;
+use irfuse::backend::{CpuBackend, DeviceFrame};
+use irfuse::cpu::blend::BlendParams;
+use irfuse::cpu::stats::OverlayStats;
+
+/// Blend parameters that depend on the statistics, so a difference there shows in the blend.
+fn weights(s: &OverlayStats) -> irfuse::Result<BlendParams> {
+    Ok(BlendParams {
+        alpha: 0.45,
+        beta: 0.55,
+        offset_w: s.mean_warped as f32,
+        offset_2: s.mean_rgb as f32,
+        gamma: (s.mean_rgb as f32).min(120.0),
+    })
+}
+
+fn compose_cases() -> Vec<(Gray8, Rgb8, [f32; 9])> {
+    let mut r = SplitMix64::new(4242);
+    let mut cases = Vec::new();
+    for (i, &(w, h)) in ODD_SIZES.iter().chain(&[(1280, 720)]).enumerate() {
+        let thermal = blobs(w.div_ceil(2).max(1), h.div_ceil(2).max(1), 60 + i as u64);
+        let rgb = Rgb8::from_vec(w, h, (0..3 * w * h).map(|_| r.next_u64() as u8).collect());
+        let h_inv = super::compose::random_h_inv(
+            &mut r,
+            (thermal.width, thermal.height),
+            (rgb.width, rgb.height),
+        );
+        cases.push((thermal, rgb, h_inv));
+    }
+    let (thermal, rgb) = (load_gray(ASSETS[2]), load_rgb(ASSETS[3]));
+    let h_inv = super::compose::random_h_inv(
+        &mut r,
+        (thermal.width, thermal.height),
+        (rgb.width, rgb.height),
+    );
+    cases.push((thermal, rgb, h_inv));
+    cases
+}
+
+#[test]
+fn device_frame_equals_the_host_path_byte_for_byte() {
+    let g = gpu_or_skip!();
+    let lut = irfuse::compose::Palette::Iron.lut();
+    let mut on_device = 0;
+    for (thermal, rgb, h_inv) in compose_cases() {
+        let size = format!("{}x{}", rgb.width, rgb.height);
+        for b in [g as &dyn Backend, &CpuBackend] {
+            let frame = b.upload_frame(&rgb).expect("upload");
+            if b.kind() == irfuse::BackendKind::Gpu && rgb.width * rgb.height > 0 {
+                assert!(
+                    frame.device().is_some(),
+                    "{size}: the GPU keeps a device copy"
+                );
+                on_device += 1;
+            }
+            assert_eq!(
+                b.gray_frame(&frame).expect("gray on the frame"),
+                b.gray(&rgb).expect("gray"),
+                "{size} {:?}: gray",
+                b.kind()
+            );
+            // Twice on one upload: the device copy is read, not consumed.
+            for _ in 0..2 {
+                let got = b
+                    .compose_frame(&thermal, &frame, &h_inv, &lut, &weights)
+                    .expect("compose on the frame");
+                let want = b
+                    .compose(&thermal, &rgb, &h_inv, &lut, &weights)
+                    .expect("compose");
+                assert_eq!(got.image, want.image, "{size} {:?}: composite", b.kind());
+                // Debug text: an empty overlap's NaN means compare equal too.
+                assert_eq!(
+                    format!("{:?} {:?}", got.stats, got.params),
+                    format!("{:?} {:?}", want.stats, want.params),
+                    "{size} {:?}: statistics and parameters",
+                    b.kind()
+                );
+            }
+            b.release_frame(frame);
+        }
+    }
+    assert!(on_device > 0, "no case went through a device copy");
+    // A host frame on the GPU (no device copy) takes the upload path and agrees too.
+    let (thermal, rgb, h_inv) = compose_cases().pop().expect("a case");
+    let host = DeviceFrame::host(&rgb);
+    assert_eq!(
+        g.compose_frame(&thermal, &host, &h_inv, &lut, &weights)
+            .expect("host frame")
+            .image,
+        g.compose(&thermal, &rgb, &h_inv, &lut, &weights)
+            .expect("compose")
+            .image
+    );
+}
+
+#[test]
+fn device_frame_rejects_a_short_buffer() {
+    let g = gpu_or_skip!();
+    let short = Rgb8 {
+        width: 4,
+        height: 4,
+        data: vec![0; 47],
+    };
+    for b in [g as &dyn Backend, &CpuBackend] {
+        match b.upload_frame(&short) {
+            Err(irfuse::Error::InvalidInput(m)) => assert!(m.contains("47 bytes"), "{m}"),
+            Err(e) => panic!("{:?}: {e}", b.kind()),
+            Ok(_) => panic!("{:?}: a short buffer was accepted", b.kind()),
+        }
+    }
+}
+
+/// Through the pipeline: `fuse_frames` (which composes on the device frame) against
+/// `render_with_gray` of the same frames and homography (per-call uploads), on the GPU.
+#[test]
+fn fuse_frames_on_the_device_frame_equals_the_host_path() {
+    if backend().is_none() {
+        return;
+    }
+    let gp = irfuse::Pipeline::with_backend(Box::new(GpuBackend::any().expect("GPU backend")));
+    let photo = load_rgb("assets/photos/tno_vi_05.png");
+    let pair =
+        irfuse::eval::bench::generated_pair(&photo, (640, 512), (1280, 720), 5).expect("pair");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (tp, rp) = (dir.path().join("t.png"), dir.path().join("v.png"));
+    irfuse::io::write::write_gray_atomic(&tp, &pair.thermal).expect("thermal");
+    irfuse::io::write::write_image_atomic(&rp, &pair.rgb).expect("rgb");
+    let job = irfuse::fuse::FuseJob {
+        thermal: tp,
+        rgb: Some(rp),
+        register: irfuse::RegisterOptions::default(),
+        compose: irfuse::ComposeOptions::default(),
+        calib: None,
+        no_fallback: false,
+        options_json: serde_json::Value::Null,
+        thermal_options: Default::default(),
+        distance: None,
+    };
+    let (loaded, fused) = irfuse::fuse::fuse_files(&gp, &job).expect("fuse");
+    let composite = fused.composite.expect("the generated pair registers");
+    let host = irfuse::compose::render::render_with_gray(
+        gp.backend(),
+        &loaded.thermal.values,
+        &loaded.rgb,
+        None,
+        &fused.registration.homography,
+        &job.compose,
+    )
+    .expect("host path");
+    assert_eq!(composite, host.image, "composite");
+    assert_eq!(
+        fused.report.overlay.as_ref().map(|o| o.alpha),
+        Some(host.overlay.alpha)
+    );
+}
