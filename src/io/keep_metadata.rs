@@ -64,11 +64,9 @@ pub fn source_metadata(bytes: &[u8]) -> SourceMetadata {
 
 fn xmp_packet(bytes: &[u8]) -> Option<Vec<u8>> {
     let hay = crate::io::metadata::xmp_segment(bytes).unwrap_or(bytes);
-    let start = hay.windows(10).position(|w| w == b"<x:xmpmeta")?;
+    let start = crate::io::metadata::find(hay, b"<x:xmpmeta")?;
     let end_tag = b"</x:xmpmeta>";
-    let len = hay[start..]
-        .windows(end_tag.len())
-        .position(|w| w == end_tag)?;
+    let len = crate::io::metadata::find(&hay[start..], end_tag)?;
     let x = &hay[start..start + len + end_tag.len()];
     let ok = std::str::from_utf8(x)
         .ok()

@@ -198,8 +198,11 @@ fn find_xmp(bytes: &[u8]) -> XmpPacket<'_> {
     }
 }
 
-fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
-    hay.windows(needle.len()).position(|w| w == needle)
+/// The first occurrence of `needle` in `hay`. A vectorised substring search: the XMP packet is
+/// looked for in whole frame files (an 8 MB PNG holds none), where a byte-by-byte window
+/// compare took tens of milliseconds per file.
+pub(crate) fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
+    memchr::memmem::find(hay, needle)
 }
 
 /// Local name → value of every attribute and every text-only element of the packet, outside
@@ -555,6 +558,28 @@ fn parse_offset(s: &str) -> Option<i32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn find_is_the_first_occurrence() {
+        let naive = |h: &[u8], n: &[u8]| h.windows(n.len()).position(|w| w == n);
+        let mut r = crate::rng::SplitMix64::new(17);
+        let needle = b"<x:xmpmeta";
+        for len in [0usize, 9, 10, 11, 100, 5000] {
+            // Few symbols, so partial matches and repeats are common.
+            let mut hay: Vec<u8> = (0..len)
+                .map(|_| b"<x:m"[r.next_u64() as usize % 4])
+                .collect();
+            assert_eq!(find(&hay, needle), naive(&hay, needle), "{len}");
+            for _ in 0..3 {
+                if len >= needle.len() {
+                    let at = r.next_u64() as usize % (len - needle.len() + 1);
+                    hay[at..at + needle.len()].copy_from_slice(needle);
+                    assert_eq!(find(&hay, needle), naive(&hay, needle), "{len} at {at}");
+                }
+            }
+        }
+        assert_eq!(find(b"ab", b"abc"), None);
+    }
 
     #[test]
     fn calendar_texts() {
