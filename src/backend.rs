@@ -8,44 +8,33 @@ use crate::features::{DetectorOptions, Features};
 use crate::image::{Gray8, Rgb8};
 use crate::Result;
 
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
-)]
-#[serde(rename_all = "lowercase")]
-pub enum BackendKind {
-    Gpu,
-    Cpu,
+crate::named_enum! {
+    /// The backend that ran (the report's `backend.kind`).
+    pub enum BackendKind: clap {
+        Gpu = "gpu",
+        Cpu = "cpu",
+    }
 }
 
-/// What the user asked for: `auto` takes a hardware GPU when there is one, else the CPU.
-#[derive(
-    Clone,
-    Copy,
-    Debug,
-    Default,
-    PartialEq,
-    Eq,
-    serde::Serialize,
-    serde::Deserialize,
-    clap::ValueEnum,
-)]
-#[serde(rename_all = "lowercase")]
-pub enum BackendChoice {
-    #[default]
-    Auto,
-    Gpu,
-    Cpu,
+crate::named_enum! {
+    /// What the user asked for: `auto` takes a hardware GPU when there is one, else the CPU.
+    #[derive(Default)]
+    pub enum BackendChoice: clap {
+        #[default]
+        Auto = "auto",
+        Gpu = "gpu",
+        Cpu = "cpu",
+    }
 }
 
 impl std::str::FromStr for BackendChoice {
     type Err = String;
     fn from_str(s: &str) -> std::result::Result<Self, String> {
-        match s.to_ascii_lowercase().as_str() {
-            "auto" => Ok(BackendChoice::Auto),
-            "gpu" => Ok(BackendChoice::Gpu),
-            "cpu" => Ok(BackendChoice::Cpu),
-            _ => Err(format!("unknown backend '{s}': use auto, gpu or cpu")),
-        }
+        BackendChoice::ALL
+            .iter()
+            .copied()
+            .find(|b| b.name().eq_ignore_ascii_case(s))
+            .ok_or_else(|| format!("unknown backend '{s}': use auto, gpu or cpu"))
     }
 }
 

@@ -100,22 +100,12 @@ impl Rgb8 {
     }
 }
 
-/// What the numbers of a [`ThermalValues`] plane are.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ValueUnit {
-    Celsius,
-    Counts,
-    Gray,
-}
-
-impl std::fmt::Display for ValueUnit {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            ValueUnit::Celsius => "celsius",
-            ValueUnit::Counts => "counts",
-            ValueUnit::Gray => "gray",
-        })
+crate::named_enum! {
+    /// What the numbers of a [`ThermalValues`] plane are.
+    pub enum ValueUnit {
+        Celsius = "celsius",
+        Counts = "counts",
+        Gray = "gray",
     }
 }
 

@@ -7,36 +7,13 @@ use crate::geometry::{self, Homography, Point, RansacConfig};
 use crate::geometry::{corner_error, ErrorUnit};
 use crate::image::{Gray8, Rgb8};
 use crate::register::dense::{self, DenseOptions};
-use crate::report::{self, DenseReport, ErrorStats, OverlayReport, Report, SrcDst, Timings};
+use crate::report::{
+    self, DenseReport, DenseStart, ErrorStats, OverlayReport, Report, SrcDst, Timings,
+};
 use crate::{Error, Result};
 use std::time::Instant;
 
-/// How a registration was obtained (the report's `registration` field).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum RegistrationPath {
-    Features,
-    Prior,
-    FeaturesAndPrior,
-    /// Dense registration from a scale hint or a global search.
-    Dense,
-    /// Dense registration started from the prior.
-    DenseFromPrior,
-    /// Features, refined densely.
-    FeaturesDense,
-}
-
-impl RegistrationPath {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            RegistrationPath::Features => "features",
-            RegistrationPath::Prior => "prior",
-            RegistrationPath::FeaturesAndPrior => "features+prior",
-            RegistrationPath::Dense => "dense",
-            RegistrationPath::DenseFromPrior => "dense+prior",
-            RegistrationPath::FeaturesDense => "features+dense",
-        }
-    }
-}
+pub use crate::report::RegistrationPath;
 
 /// A known thermal -> RGB mapping (calibration, camera metadata, a previous frame).
 #[derive(Clone, Debug, PartialEq)]
@@ -45,52 +22,51 @@ pub struct Prior {
     pub source: String,
 }
 
-/// What the feature path detects and describes on (`--features-on`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum FeatureInput {
-    /// The gray images (the paper's pipeline).
-    Gray,
-    /// Their percentile-scaled gradient magnitudes ([`crate::register::dense::structure_image`]): the edge's
-    /// sign is gone, so a contrast flip (hot as dark in one modality, bright in the other) no
-    /// longer changes the descriptor bits.
-    Structure,
+crate::named_enum! {
+    /// What the feature path detects and describes on (`--features-on`).
+    pub enum FeatureInput {
+        /// The gray images (the paper's pipeline).
+        Gray = "gray",
+        /// Their percentile-scaled gradient magnitudes ([`crate::register::dense::structure_image`]): the edge's
+        /// sign is gone, so a contrast flip (hot as dark in one modality, bright in the other) no
+        /// longer changes the descriptor bits.
+        Structure = "structure",
+    }
 }
 
 impl std::str::FromStr for FeatureInput {
     type Err = String;
     fn from_str(s: &str) -> std::result::Result<Self, String> {
-        match s {
-            "gray" => Ok(FeatureInput::Gray),
-            "structure" => Ok(FeatureInput::Structure),
-            _ => Err(format!("unknown feature input {s:?} (gray, structure)")),
-        }
+        FeatureInput::from_name(s).ok_or_else(|| {
+            format!(
+                "unknown feature input {s:?} ({})",
+                FeatureInput::names_joined(", ")
+            )
+        })
     }
 }
 
-/// Which registration paths run (`--register`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum RegisterMethod {
-    /// The paper's feature pipeline; when it fails, the dense registration (cross-modal pairs).
-    Auto,
-    /// The feature pipeline only.
-    Features,
-    /// The dense registration only (from the prior, the scale hint, or a global search).
-    Dense,
+crate::named_enum! {
+    /// Which registration paths run (`--register`).
+    pub enum RegisterMethod {
+        /// The paper's feature pipeline; when it fails, the dense registration (cross-modal pairs).
+        Auto = "auto",
+        /// The feature pipeline only.
+        Features = "features",
+        /// The dense registration only (from the prior, the scale hint, or a global search).
+        Dense = "dense",
+    }
 }
 
 impl std::str::FromStr for RegisterMethod {
     type Err = String;
     fn from_str(s: &str) -> std::result::Result<Self, String> {
-        match s {
-            "auto" => Ok(RegisterMethod::Auto),
-            "features" => Ok(RegisterMethod::Features),
-            "dense" => Ok(RegisterMethod::Dense),
-            _ => Err(format!(
-                "unknown registration method {s:?} (auto, features, dense)"
-            )),
-        }
+        RegisterMethod::from_name(s).ok_or_else(|| {
+            format!(
+                "unknown registration method {s:?} ({})",
+                RegisterMethod::names_joined(", ")
+            )
+        })
     }
 }
 
@@ -381,9 +357,9 @@ impl Pipeline {
     ) -> std::result::Result<Registration, FailedRegistration> {
         let t = Instant::now();
         let (init, start) = match (&opts.prior, opts.dense.scale_hint) {
-            (Some(p), _) => (Some(p.homography), format!("prior ({})", p.source)),
-            (None, Some(s)) => (None, format!("scale hint {s}")),
-            (None, None) => (None, "search".to_string()),
+            (Some(p), _) => (Some(p.homography), DenseStart::Prior(p.source.clone())),
+            (None, Some(s)) => (None, DenseStart::ScaleHint(s)),
+            (None, None) => (None, DenseStart::Search),
         };
         let mut dopts = opts.dense.clone();
         if init.is_none() && dopts.scale_hint.is_none() {
@@ -450,13 +426,13 @@ impl Pipeline {
         reg.timings.dense = ms(t);
         match outcome {
             Ok(r) => {
-                reg.dense = Some(dense_report("features", true, &r, &dopts));
+                reg.dense = Some(dense_report(&DenseStart::Features, true, &r, &dopts));
                 reg.homography = r.homography;
                 reg.path = RegistrationPath::FeaturesDense;
             }
             Err(f) => {
                 if let Some(p) = &f.partial {
-                    reg.dense = Some(dense_report("features", false, p, &dopts));
+                    reg.dense = Some(dense_report(&DenseStart::Features, false, p, &dopts));
                 }
                 let note = format!("dense refinement not kept: {}", f.reason);
                 reg.note = Some(match reg.note.take() {
@@ -497,8 +473,8 @@ impl Pipeline {
         Report {
             homography: geometry::rows(&reg.homography),
             registration: match failed {
-                Some(_) => "failed".into(),
-                None => reg.path.as_str().into(),
+                Some(_) => RegistrationPath::Failed,
+                None => reg.path,
             },
             registration_note: failed.map(str::to_string).or_else(|| reg.note.clone()),
             keypoints: SrcDst {
@@ -529,13 +505,13 @@ impl Pipeline {
 }
 
 fn dense_report(
-    start: &str,
+    start: &DenseStart,
     accepted: bool,
     r: &dense::DenseResult,
     o: &DenseOptions,
 ) -> DenseReport {
     DenseReport {
-        start: start.to_string(),
+        start: start.clone(),
         accepted,
         homography: geometry::rows(&r.homography),
         similarity: r.similarity,
@@ -663,7 +639,7 @@ pub fn select_backend(choice: BackendChoice) -> Result<Box<dyn Backend>> {
         #[cfg(not(feature = "gpu"))]
         BackendChoice::Auto => Ok(Box::new(backend::CpuBackend)),
         #[cfg(not(feature = "gpu"))]
-        BackendChoice::Gpu => Err(crate::Error::InvalidInput(
+        BackendChoice::Gpu => Err(crate::Error::GpuUnavailable(
             "this build has no GPU backend (cargo feature \"gpu\")".into(),
         )),
         #[cfg(feature = "gpu")]

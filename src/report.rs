@@ -5,9 +5,9 @@ use serde::{Deserialize, Serialize};
 pub struct Report {
     /// Thermal (SRC) px -> RGB (DST) px, h33 = 1.
     pub homography: [[f64; 3]; 3],
-    /// "features" | "prior" | "features+prior" | "dense" | "dense+prior" | "features+dense" |
-    /// "failed".
-    pub registration: String,
+    /// How the homography was obtained ("features", "prior", "features+prior", "dense",
+    /// "dense+prior", "features+dense"), or "failed".
+    pub registration: RegistrationPath,
     /// Why registration failed or fell back; absent on a clean success.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub registration_note: Option<String>,
@@ -47,10 +47,10 @@ pub struct Report {
 }
 
 /// What the dense registration measured (`crate::register::dense`), also when it failed.
-#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct DenseReport {
-    /// How it was started: "features", "prior", "scale hint", "search".
-    pub start: String,
+    /// How it was started: "features", "prior (SOURCE)", "scale hint S", "search".
+    pub start: DenseStart,
     /// Whether its result was used (confident, not ambiguous).
     pub accepted: bool,
     /// Its optimum, thermal px -> RGB px (when not accepted: for diagnosis only, never used).
@@ -69,6 +69,84 @@ pub struct DenseReport {
     pub ms: f64,
     pub note: String,
 }
+
+crate::named_enum! {
+    /// How a registration was obtained (the report's `registration`), or that it failed. A new
+    /// path is one line here.
+    pub enum RegistrationPath {
+        Features = "features",
+        Prior = "prior",
+        FeaturesAndPrior = "features+prior",
+        /// Dense registration from a scale hint or a global search.
+        Dense = "dense",
+        /// Dense registration started from the prior.
+        DenseFromPrior = "dense+prior",
+        /// Features, refined densely.
+        FeaturesDense = "features+dense",
+        /// No trustworthy homography (the report says why).
+        Failed = "failed",
+    }
+}
+
+impl RegistrationPath {
+    /// Whether the dense registration gave the homography.
+    pub fn is_dense(self) -> bool {
+        matches!(
+            self,
+            RegistrationPath::Dense
+                | RegistrationPath::DenseFromPrior
+                | RegistrationPath::FeaturesDense
+        )
+    }
+}
+
+/// Where the dense registration started (`dense.start`).
+#[derive(Clone, Debug, PartialEq)]
+pub enum DenseStart {
+    /// The feature estimate (`--dense-refine`): "features".
+    Features,
+    /// The prior, named by its source: "prior (SOURCE)".
+    Prior(String),
+    /// The centred scaling by the scale hint: "scale hint S".
+    ScaleHint(f64),
+    /// A global search: "search".
+    Search,
+}
+
+impl std::fmt::Display for DenseStart {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DenseStart::Features => f.write_str("features"),
+            DenseStart::Prior(source) => write!(f, "prior ({source})"),
+            DenseStart::ScaleHint(s) => write!(f, "scale hint {s}"),
+            DenseStart::Search => f.write_str("search"),
+        }
+    }
+}
+
+impl std::str::FromStr for DenseStart {
+    type Err = crate::Error;
+    fn from_str(s: &str) -> crate::Result<Self> {
+        let bad = || crate::Error::InvalidInput(format!("unknown dense start {s:?}"));
+        Ok(match s {
+            "features" => DenseStart::Features,
+            "search" => DenseStart::Search,
+            _ => {
+                if let Some(v) = s.strip_prefix("scale hint ") {
+                    DenseStart::ScaleHint(v.parse().map_err(|_| bad())?)
+                } else if let Some(src) =
+                    s.strip_prefix("prior (").and_then(|r| r.strip_suffix(')'))
+                {
+                    DenseStart::Prior(src.to_string())
+                } else {
+                    return Err(bad());
+                }
+            }
+        })
+    }
+}
+
+crate::serde_via_str!(DenseStart);
 
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct SrcDst {
@@ -160,3 +238,79 @@ impl Report {
 }
 
 pub use crate::geometry::rows as matrix_rows;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compose::render::Warp;
+    use crate::compose::{AlphaRule, FusionMode, GammaMode, GammaRule, Palette};
+
+    fn json<T: Serialize>(v: &T) -> String {
+        serde_json::to_string(v).unwrap()
+    }
+
+    fn back<T: serde::de::DeserializeOwned>(s: &str) -> T {
+        serde_json::from_str(s).unwrap()
+    }
+
+    /// The names the report has always written, value by value.
+    #[test]
+    fn report_enums_keep_their_json_names() {
+        let paths = [
+            (RegistrationPath::Features, "features"),
+            (RegistrationPath::Prior, "prior"),
+            (RegistrationPath::FeaturesAndPrior, "features+prior"),
+            (RegistrationPath::Dense, "dense"),
+            (RegistrationPath::DenseFromPrior, "dense+prior"),
+            (RegistrationPath::FeaturesDense, "features+dense"),
+            (RegistrationPath::Failed, "failed"),
+        ];
+        assert_eq!(paths.len(), RegistrationPath::ALL.len());
+        for (p, name) in paths {
+            assert_eq!(json(&p), format!("\"{name}\""));
+            assert_eq!(back::<RegistrationPath>(&json(&p)), p);
+        }
+        assert!(serde_json::from_str::<RegistrationPath>("\"sideways\"").is_err());
+        let starts = [
+            (DenseStart::Features, "features"),
+            (
+                DenseStart::Prior("rig at 12 m".into()),
+                "prior (rig at 12 m)",
+            ),
+            (DenseStart::ScaleHint(1.5), "scale hint 1.5"),
+            (DenseStart::ScaleHint(0.3333), "scale hint 0.3333"),
+            (DenseStart::Search, "search"),
+        ];
+        for (s, name) in starts {
+            assert_eq!(json(&s), format!("\"{name}\""));
+            assert_eq!(back::<DenseStart>(&json(&s)), s);
+        }
+        let gammas = [
+            (GammaRule::Mode(GammaMode::Balanced), "balanced"),
+            (GammaRule::Mode(GammaMode::Paper), "paper"),
+            (GammaRule::Mode(GammaMode::Value(0.0)), "value(0.0)"),
+            (GammaRule::Mode(GammaMode::Value(-12.5)), "value(-12.5)"),
+            (GammaRule::None, "none"),
+        ];
+        for (g, name) in gammas {
+            // The form the report wrote before: the lowercased Debug form of the mode.
+            if let GammaRule::Mode(m) = g {
+                assert_eq!(format!("{m:?}").to_lowercase(), name);
+            }
+            assert_eq!(json(&g), format!("\"{name}\""));
+            assert_eq!(back::<GammaRule>(&json(&g)), g);
+        }
+        for (a, name) in [
+            (AlphaRule::Fixed, "fixed"),
+            (AlphaRule::EqualVariance, "equal-variance"),
+            (AlphaRule::EqualSplit, "equal-split (a source is flat)"),
+        ] {
+            assert_eq!(json(&a), format!("\"{name}\""));
+        }
+        assert_eq!(json(&FusionMode::Saliency), "\"saliency\"");
+        assert_eq!(json(&Warp::Backend), "\"backend\"");
+        assert_eq!(json(&Palette::WhiteHot), "\"white-hot\"");
+        assert_eq!(back::<Palette>("\"black-hot\""), Palette::BlackHot);
+        assert_eq!(json(&crate::BackendKind::Cpu), "\"cpu\"");
+    }
+}

@@ -1,7 +1,7 @@
 //! `report.html`: a contact sheet of the run that a person opens in a browser. Flagged and
 //! failed pairs come first; each thumbnail links to its composite. A small script counts the
 //! images that did not load into `data-broken` on the body, which the browser test reads.
-use crate::rundb::{RunDb, StoredPair};
+use crate::rundb::{PairStatus, RunDb, StoredPair};
 use crate::Result;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -31,10 +31,10 @@ fn href(rel: &str) -> String {
 }
 
 fn rank(p: &StoredPair) -> u8 {
-    match (p.status.as_str(), p.flagged) {
-        ("failed", _) => 0,
+    match (p.status, p.flagged) {
+        (PairStatus::Failed, _) => 0,
         (_, true) => 1,
-        ("done", false) => 2,
+        (PairStatus::Done, false) => 2,
         _ => 3,
     }
 }
@@ -82,8 +82,8 @@ pre.summary {{ background: #fff; padding: .8em; border: 1px solid #ddd; }}
             _ => "card",
         };
         let _ = write!(h, "<div class=\"{class}\" id=\"{}\">", esc(&p.id));
-        match (&p.thumbnail, &p.output, p.status.as_str()) {
-            (Some(t), Some(o), "done") => {
+        match (&p.thumbnail, &p.output, p.status) {
+            (Some(t), Some(o), PairStatus::Done) => {
                 let _ = write!(
                     h,
                     "<a href=\"{}\"><img src=\"{}\" alt=\"{}\" loading=\"eager\"></a>",
@@ -92,7 +92,7 @@ pre.summary {{ background: #fff; padding: .8em; border: 1px solid #ddd; }}
                     esc(&p.id)
                 );
             }
-            (None, Some(o), "done") => {
+            (None, Some(o), PairStatus::Done) => {
                 let _ = write!(
                     h,
                     "<a href=\"{}\"><div class=\"none\">composite</div></a>",
@@ -100,7 +100,7 @@ pre.summary {{ background: #fff; padding: .8em; border: 1px solid #ddd; }}
                 );
             }
             _ => {
-                let _ = write!(h, "<div class=\"none\">{}</div>", esc(&p.status));
+                let _ = write!(h, "<div class=\"none\">{}</div>", esc(p.status.name()));
             }
         }
         let mut rows = vec![
@@ -243,7 +243,7 @@ mod tests {
             t: seq as f64,
             thermal: format!("{id}_t.png"),
             rgb: format!("{id}_v.png"),
-            status: status.into(),
+            status: PairStatus::from_name(status).unwrap(),
             reason: (status == "failed").then(|| "cannot decode".into()),
             registration: Some("features".into()),
             h: None,

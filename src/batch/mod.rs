@@ -18,8 +18,8 @@ pub use worker::{OutFormat, Outputs};
 
 use crate::flight::{self, FrameLoc, Pair, Stream, SyncOptions};
 use crate::fuse::{FuseJob, LoadedPair};
-use crate::pipeline::{Pipeline, Prior};
-use crate::rundb::{PairResult, RunDb};
+use crate::pipeline::{Pipeline, Prior, RegistrationPath};
+use crate::rundb::{PairResult, PairStatus, RunDb};
 use crate::{Error, Result};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -163,7 +163,7 @@ pub fn run(pipeline: &Pipeline, template: &FuseJob, o: &BatchOptions) -> Result<
         };
         let thumb_ok =
             o.outputs.thumb_width == 0 || o.outputs.dir.join(o.outputs.thumb_rel(&p.id)).is_file();
-        status == "done"
+        *status == PairStatus::Done
             && output
                 .as_ref()
                 .is_some_and(|out| o.outputs.dir.join(out).is_file())
@@ -288,8 +288,8 @@ pub fn run(pipeline: &Pipeline, template: &FuseJob, o: &BatchOptions) -> Result<
                 }
                 log.push(("sqlite", t_db.elapsed().as_secs_f64() * 1e3));
                 stages.add_pair(&log);
-                match result.0.status.as_str() {
-                    "done" => summary.done += 1,
+                match result.0.status {
+                    PairStatus::Done => summary.done += 1,
                     _ => summary.failed += 1,
                 }
                 if result.0.flag.is_some() {
@@ -314,8 +314,14 @@ pub fn run(pipeline: &Pipeline, template: &FuseJob, o: &BatchOptions) -> Result<
     }
     // Counts over the whole shard, previous runs included: the exit code speaks for the flight.
     let stored = db.pairs()?;
-    summary.done = stored.iter().filter(|p| p.status == "done").count();
-    summary.failed = stored.iter().filter(|p| p.status == "failed").count();
+    summary.done = stored
+        .iter()
+        .filter(|p| p.status == PairStatus::Done)
+        .count();
+    summary.failed = stored
+        .iter()
+        .filter(|p| p.status == PairStatus::Failed)
+        .count();
     summary.flagged = stored.iter().filter(|p| p.flagged).count();
     if let Some(h) = &o.hotspots {
         let found = crate::detect::hotspots::from_run(&mut db, h, true)?;
@@ -393,9 +399,9 @@ fn finalise(
         r.decode_ms = before.decode_ms;
         r.compute_ms += before.compute_ms;
     };
-    if result.status == "failed" && result.stage.as_deref() == Some("registration") {
+    if result.status == PairStatus::Failed && result.stage.as_deref() == Some("registration") {
         let (mut r2, h2) = retry(!template.no_fallback);
-        if r2.status == "done" {
+        if r2.status == PairStatus::Done {
             add_time(&mut r2, &result);
             r2.prior_from = Some(ref_id.clone());
             r2.jump_px = h2.map(|h| temporal::jump_px(&h, &ref_h, thermal_size));
@@ -418,7 +424,9 @@ fn finalise(
     result.jump_px = Some(jump);
     if jump > max_jump {
         let (mut r2, h2) = retry(false);
-        if r2.status == "done" && r2.registration.as_deref() == Some("features+prior") {
+        if r2.status == PairStatus::Done
+            && r2.registration.as_deref() == Some(RegistrationPath::FeaturesAndPrior.name())
+        {
             add_time(&mut r2, &result);
             r2.prior_from = Some(ref_id.clone());
             r2.jump_px = h2.map(|h| temporal::jump_px(&h, &ref_h, thermal_size));
@@ -430,7 +438,7 @@ fn finalise(
         }
         // The independent result stands (the camera may really have moved), flagged. A retry
         // that wrote other outputs is undone by writing the independent ones again.
-        if r2.status == "done" {
+        if r2.status == PairStatus::Done {
             let (mut r3, _) =
                 worker::fuse_and_write(pipeline, template, &o.outputs, &pair, &frames, None);
             add_time(&mut r3, &result);

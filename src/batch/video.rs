@@ -21,7 +21,7 @@ pub fn durations(times: &[f64]) -> Vec<f64> {
 pub fn write_video(pairs: &[StoredPair], dir: &Path, out: &Path) -> Result<()> {
     let done: Vec<&StoredPair> = pairs
         .iter()
-        .filter(|p| p.status == "done" && p.output.is_some())
+        .filter(|p| p.status == crate::rundb::PairStatus::Done && p.output.is_some())
         .collect();
     if done.is_empty() {
         return Err(Error::Processing(

@@ -7,7 +7,7 @@ use crate::geometry::Homography;
 use crate::image::Rgb8;
 use crate::io::write;
 use crate::pipeline::Pipeline;
-use crate::rundb::PairResult;
+use crate::rundb::{PairResult, PairStatus};
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -72,7 +72,7 @@ pub struct Outcome {
 fn failed(id: &str, stage: &str, reason: String) -> PairResult {
     PairResult {
         id: id.to_string(),
-        status: "failed".into(),
+        status: PairStatus::Failed,
         stage: Some(stage.into()),
         reason: Some(reason),
         ..Default::default()
@@ -169,7 +169,7 @@ pub fn fuse_and_write(
             Ok(()) => (
                 PairResult {
                     id: id.into(),
-                    status: "done".into(),
+                    status: PairStatus::Done,
                     registration: Some("io-only".into()),
                     output: Some(out.composite_rel(id)),
                     thumbnail: (out.thumb_width > 0).then(|| out.thumb_rel(id)),
@@ -196,7 +196,7 @@ pub fn fuse_and_write(
     }
     let mut r = PairResult {
         id: id.into(),
-        registration: Some(rep.registration.clone()),
+        registration: Some(rep.registration.name().to_string()),
         keypoints: Some((rep.keypoints.src, rep.keypoints.dst)),
         matches: Some(rep.matches),
         inliers: Some(rep.inliers),
@@ -211,7 +211,7 @@ pub fn fuse_and_write(
         ..Default::default()
     };
     let Some(img) = &fused.composite else {
-        r.status = "failed".into();
+        r.status = PairStatus::Failed;
         r.stage = Some("registration".into());
         r.reason = fused.failed.clone();
         return (r, None);
@@ -225,7 +225,7 @@ pub fn fuse_and_write(
         return (f, None);
     }
     r.encode_ms = t.elapsed().as_secs_f64() * 1e3;
-    r.status = "done".into();
+    r.status = PairStatus::Done;
     r.output = Some(out.composite_rel(id));
     r.thumbnail = (out.thumb_width > 0).then(|| out.thumb_rel(id));
     (r, Some(fused.registration.homography))

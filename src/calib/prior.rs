@@ -39,9 +39,10 @@ pub fn prior_homography(rig: &Rig, distance_m: f64) -> Homography {
 /// [`prior_homography`] with the distance checked: Err for d ≤ 0 or non-finite.
 pub fn prior_homography_checked(rig: &Rig, distance_m: f64) -> crate::Result<Homography> {
     if !(distance_m.is_finite() && distance_m > 0.0) {
-        return Err(crate::Error::InvalidInput(format!(
-            "--distance must be a positive number of metres, got {distance_m}"
-        )));
+        return Err(crate::Error::bad_option(
+            "distance",
+            format!("`distance` must be a positive number of metres, got {distance_m}"),
+        ));
     }
     let h = prior_homography(rig, distance_m);
     if h.iter().all(|v| v.is_finite()) {

@@ -44,7 +44,7 @@ pub(super) fn eval_register(a: &EvalArgs) -> Result<i32> {
             registration: if failed.is_some() {
                 "failed".into()
             } else {
-                reg.path.as_str().into()
+                reg.path.name().into()
             },
             error_px: error.filter(|e| e.is_finite()),
             inliers: reg.inlier_count,

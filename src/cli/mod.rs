@@ -7,6 +7,7 @@ mod bench;
 mod boxes;
 mod calibrate;
 mod commands;
+#[cfg(feature = "batch")]
 mod dataset;
 #[cfg(feature = "batch")]
 mod db;
@@ -20,12 +21,17 @@ mod synth;
 
 use clap::Parser;
 
+/// The flag of a library option named in an error message.
+fn flag(option: &str) -> String {
+    format!("--{}", option.replace('_', "-"))
+}
+
 pub fn run() -> i32 {
     let cli = args::Cli::parse();
     match commands::dispatch(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("irfuse: error: {e}");
+            eprintln!("irfuse: error: {}", e.message_with_options(flag));
             e.exit_code()
         }
     }

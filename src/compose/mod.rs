@@ -19,6 +19,6 @@ pub use overlay::OverlayReport;
 pub use palette::Palette;
 pub use span::{Span, ThermalValues, ValueUnit};
 pub use weights::{
-    choose_weights, overlay_stats, overlay_sums, GammaMode, OverlayStats, OverlaySums,
-    OverlayWeights,
+    choose_weights, overlay_stats, overlay_sums, AlphaRule, GammaMode, GammaRule, OverlayStats,
+    OverlaySums, OverlayWeights,
 };

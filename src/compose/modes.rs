@@ -20,47 +20,30 @@ use crate::cpu::gray::gray_of;
 use crate::image::{Gray8, Rgb8};
 use crate::{Error, Result};
 use rayon::prelude::*;
-use std::fmt;
 use std::str::FromStr;
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum FusionMode {
-    /// The paper's overlay R = α·I_w + β·I_2 + γ (METHOD 2.7–2.10), on the backend.
-    #[default]
-    Weighted,
-    /// RGB detail added onto the colourised thermal image (MSX-like).
-    Edges,
-    /// Per-pixel weights from local Laplacian energy.
-    Saliency,
+crate::named_enum! {
+    /// How the composite blends the two frames (`mode`).
+    #[derive(Default)]
+    pub enum FusionMode {
+        /// The paper's overlay R = α·I_w + β·I_2 + γ (METHOD 2.7–2.10), on the backend.
+        #[default]
+        Weighted = "weighted",
+        /// RGB detail added onto the colourised thermal image (MSX-like).
+        Edges = "edges",
+        /// Per-pixel weights from local Laplacian energy.
+        Saliency = "saliency",
+    }
 }
 
 impl FromStr for FusionMode {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        match s.trim().to_ascii_lowercase().as_str() {
-            "weighted" => Ok(FusionMode::Weighted),
-            "edges" => Ok(FusionMode::Edges),
-            "saliency" => Ok(FusionMode::Saliency),
-            _ => Err(Error::InvalidInput(format!(
+        FusionMode::from_name_loose(s).ok_or_else(|| {
+            Error::InvalidInput(format!(
                 "unknown fusion mode {s:?}: use weighted, edges or saliency"
-            ))),
-        }
-    }
-}
-
-impl fmt::Display for FusionMode {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            FusionMode::Weighted => "weighted",
-            FusionMode::Edges => "edges",
-            FusionMode::Saliency => "saliency",
+            ))
         })
-    }
-}
-
-impl serde::Serialize for FusionMode {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
-        s.serialize_str(&self.to_string())
     }
 }
 

@@ -1,7 +1,8 @@
 //! The weighted overlay of METHOD 2.7–2.10 on a backend: warp with `h_inv`, colour with the
 //! palette, weights chosen from the overlap statistics ([`super::choose_weights`]), blend; and
 //! the report of what was chosen (the report's `overlay` block).
-use super::{choose_weights, ComposeOptions, OverlayStats, OverlayWeights};
+use super::weights::{AlphaRule, GammaRule};
+use super::{choose_weights, ComposeOptions, OverlayStats, OverlayWeights, Palette};
 use crate::backend::{Backend, Composite};
 use crate::image::{Gray8, Rgb8};
 use crate::Result;
@@ -16,9 +17,9 @@ pub struct OverlayReport {
     pub std_warped: f64,
     pub std_rgb: f64,
     pub valid_fraction: f64,
-    pub gamma_mode: String,
-    pub alpha_rule: String,
-    pub palette: String,
+    pub gamma_mode: GammaRule,
+    pub alpha_rule: AlphaRule,
+    pub palette: Palette,
 }
 
 /// The weighted composite of `thermal` warped into `rgb` by `h_inv` (RGB px -> thermal px, the
@@ -53,9 +54,9 @@ pub fn weighted(
         std_warped: c.stats.std_warped,
         std_rgb: c.stats.std_rgb,
         valid_fraction: c.stats.valid_pixels as f64 / (rgb.width * rgb.height).max(1) as f64,
-        gamma_mode: format!("{:?}", opts.gamma).to_lowercase(),
-        alpha_rule: w.alpha_rule.to_string(),
-        palette: opts.palette.to_string(),
+        gamma_mode: GammaRule::Mode(opts.gamma),
+        alpha_rule: w.alpha_rule,
+        palette: opts.palette,
     };
     Ok((c, rep))
 }

@@ -11,28 +11,26 @@
 //! so the tables are exact, identical on every platform, and can be uploaded to the GPU as they
 //! are. Index 0 is the coldest value of the stretched thermal frame, 255 the hottest.
 
-use std::fmt;
 use std::str::FromStr;
 
-/// A thermal colour map. Serialised with the same kebab-case names as [`FromStr`] and
-/// [`fmt::Display`] use.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Palette {
-    /// "Ironbow": black, deep blue-violet, magenta, red, orange, yellow, white.
-    Iron,
-    /// Hot is white: the plain gray ramp, named the way thermal cameras name it.
-    WhiteHot,
-    /// Hot is black: the inverted gray ramp.
-    BlackHot,
-    /// Blue, cyan, green, yellow, red in equal steps.
-    Rainbow,
-    /// The plain gray ramp (same table as `WhiteHot`).
-    Gray,
-    /// Cold end in navy and sky blues, hot end in gold to near white: cold detail stands out.
-    Arctic,
-    /// Black, dark teal, crimson, orange, pale yellow: a darker, higher-contrast cousin of iron.
-    Lava,
+crate::named_enum! {
+    /// A thermal colour map, named the same in the CLI, the report and messages.
+    pub enum Palette {
+        /// "Ironbow": black, deep blue-violet, magenta, red, orange, yellow, white.
+        Iron = "iron",
+        /// Hot is white: the plain gray ramp, named the way thermal cameras name it.
+        WhiteHot = "white-hot",
+        /// Hot is black: the inverted gray ramp.
+        BlackHot = "black-hot",
+        /// Blue, cyan, green, yellow, red in equal steps.
+        Rainbow = "rainbow",
+        /// The plain gray ramp (same table as `WhiteHot`).
+        Gray = "gray",
+        /// Cold end in navy and sky blues, hot end in gold to near white: cold detail stands out.
+        Arctic = "arctic",
+        /// Black, dark teal, crimson, orange, pale yellow: a darker, higher-contrast cousin of iron.
+        Lava = "lava",
+    }
 }
 
 type Points = &'static [(u8, [u8; 3])];
@@ -71,33 +69,10 @@ const LAVA: Points = &[
     (255, [255, 255, 200]),
 ];
 
-const ALL: &[Palette] = &[
-    Palette::Iron,
-    Palette::WhiteHot,
-    Palette::BlackHot,
-    Palette::Rainbow,
-    Palette::Gray,
-    Palette::Arctic,
-    Palette::Lava,
-];
-
 impl Palette {
     /// Every palette, in the order the CLI help lists them.
     pub fn all() -> &'static [Palette] {
-        ALL
-    }
-
-    /// The name accepted by [`FromStr`] and printed by [`fmt::Display`].
-    pub fn name(self) -> &'static str {
-        match self {
-            Palette::Iron => "iron",
-            Palette::WhiteHot => "white-hot",
-            Palette::BlackHot => "black-hot",
-            Palette::Rainbow => "rainbow",
-            Palette::Gray => "gray",
-            Palette::Arctic => "arctic",
-            Palette::Lava => "lava",
-        }
+        Palette::ALL
     }
 
     fn points(self) -> Points {
@@ -141,28 +116,18 @@ fn div_round(n: i32, d: i32) -> i32 {
     }
 }
 
-impl fmt::Display for Palette {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
 impl FromStr for Palette {
     type Err = crate::Error;
 
     /// Accepts the names of [`Palette::name`], ignoring ASCII case and surrounding spaces.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let s = s.trim();
-        ALL.iter()
-            .copied()
-            .find(|p| p.name().eq_ignore_ascii_case(s))
-            .ok_or_else(|| {
-                let names: Vec<&str> = ALL.iter().map(|p| p.name()).collect();
-                crate::Error::InvalidInput(format!(
-                    "unknown palette {s:?}; valid palettes: {}",
-                    names.join(", ")
-                ))
-            })
+        Palette::from_name_loose(s).ok_or_else(|| {
+            crate::Error::InvalidInput(format!(
+                "unknown palette {:?}; valid palettes: {}",
+                s.trim(),
+                Palette::names_joined(", ")
+            ))
+        })
     }
 }
 

@@ -10,6 +10,7 @@ use super::isotherm::{isotherm_mask, paint, IsothermReport};
 use super::legend::{draw_legend, LegendReport};
 use super::modes::{self, FusionMode};
 use super::span::{self, ResolvedSpan, ThermalValues, ValueUnit};
+use super::weights::{AlphaRule, GammaRule};
 use super::{ComposeOptions, OverlayReport};
 use crate::backend::Backend;
 use crate::cpu::gray::gray_chunk;
@@ -25,9 +26,9 @@ use std::time::Instant;
 /// How the composite was made, beyond the overlay weights (the report's `fusion` block).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FusionReport {
-    pub mode: String,
+    pub mode: FusionMode,
     /// Which warp produced the colourised thermal frame: "backend" or "cpu".
-    pub warp: String,
+    pub warp: Warp,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub edge_strength: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
@@ -40,6 +41,16 @@ pub struct FusionReport {
     /// What was skipped or how numbers are to be read (no temperatures, no room for a legend).
     #[serde(skip_serializing_if = "Vec::is_empty", default)]
     pub notes: Vec<String>,
+}
+
+crate::named_enum! {
+    /// Which warp produced the colourised thermal frame (the report's `fusion.warp`).
+    pub enum Warp {
+        /// The backend's, inside its weighted overlay.
+        Backend = "backend",
+        /// The CPU warp of the edges and saliency modes.
+        Cpu = "cpu",
+    }
 }
 
 /// The metrics of a composite and what they were computed on.
@@ -261,22 +272,29 @@ fn halve_rows_body(r0: &[u8], r1: &[u8], out: &mut [u8], mask: bool) {
 pub fn validate(opts: &ComposeOptions) -> Result<()> {
     if let Some(a) = opts.alpha {
         if !(0.0..=1.0).contains(&a) {
-            return Err(Error::InvalidInput(format!(
-                "--alpha {a} must be within 0..=1"
-            )));
+            return Err(Error::bad_option(
+                "alpha",
+                format!("`alpha` {a} must be within 0..=1"),
+            ));
         }
         if opts.mode != FusionMode::Weighted {
-            return Err(Error::InvalidInput(format!(
-                "--alpha applies to --mode weighted only (the mode is {})",
-                opts.mode
-            )));
+            return Err(Error::bad_option(
+                "alpha",
+                format!(
+                    "`alpha` applies to `mode` weighted only (the mode is {})",
+                    opts.mode
+                ),
+            ));
         }
     }
     if !(opts.edge_strength.is_finite() && (0.0..=16.0).contains(&opts.edge_strength)) {
-        return Err(Error::InvalidInput(format!(
-            "--edge-strength {} must be a number within 0..=16",
-            opts.edge_strength
-        )));
+        return Err(Error::bad_option(
+            "edge_strength",
+            format!(
+                "`edge_strength` {} must be a number within 0..=16",
+                opts.edge_strength
+            ),
+        ));
     }
     Ok(())
 }
@@ -329,8 +347,8 @@ pub fn render_with_gray(
         ));
     }
     let mut fusion = FusionReport {
-        mode: opts.mode.to_string(),
-        warp: "cpu".into(),
+        mode: opts.mode,
+        warp: Warp::Cpu,
         edge_strength: None,
         detail_radius_px: None,
         saliency_radius_px: None,
@@ -344,7 +362,7 @@ pub fn render_with_gray(
             // The warp and palette of this pair, made once above, go to the backend.
             let (c, overlay) =
                 super::overlay::weighted(backend, &display, rgb, &h_inv, &lut, opts)?;
-            fusion.warp = "backend".into();
+            fusion.warp = Warp::Backend;
             (c.image, overlay)
         }
         FusionMode::Edges | FusionMode::Saliency => {
@@ -354,20 +372,12 @@ pub fn render_with_gray(
                 fusion.edge_strength = Some(opts.edge_strength);
                 fusion.detail_radius_px = Some(modes::detail_radius(w, hh));
                 let img = modes::fuse_edges(&wd, &valid, rgb, &lut, opts.edge_strength as f32);
-                (
-                    img,
-                    1.0,
-                    "edges mode: colourised thermal plus strength x RGB detail",
-                )
+                (img, 1.0, AlphaRule::EdgesMode)
             } else {
                 fusion.saliency_radius_px = Some(modes::saliency_radius(w, hh));
                 let (img, mean_wt) = modes::fuse_saliency(&wd, &valid, rgb, &lut);
                 fusion.mean_thermal_weight = Some(mean_wt);
-                (
-                    img,
-                    mean_wt,
-                    "saliency mode: mean of the per-pixel thermal weights",
-                )
+                (img, mean_wt, AlphaRule::SaliencyMode)
             };
             let overlay = OverlayReport {
                 alpha,
@@ -378,9 +388,9 @@ pub fn render_with_gray(
                 std_warped: stats.std_warped,
                 std_rgb: stats.std_rgb,
                 valid_fraction: stats.valid_pixels as f64 / (w * hh).max(1) as f64,
-                gamma_mode: "none".into(),
-                alpha_rule: rule.into(),
-                palette: opts.palette.to_string(),
+                gamma_mode: GammaRule::None,
+                alpha_rule: rule,
+                palette: opts.palette,
             };
             warped = Some((wd, valid));
             (img, overlay)

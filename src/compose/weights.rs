@@ -71,6 +71,62 @@ impl fmt::Display for GammaMode {
     }
 }
 
+crate::named_enum! {
+    /// How α was chosen (the report's `overlay.alpha_rule`); the modes other than `weighted`
+    /// say what their α means.
+    pub enum AlphaRule {
+        /// Given by the user (`alpha`).
+        Fixed = "fixed",
+        /// α = σ_2 / (σ_w + σ_2).
+        EqualVariance = "equal-variance",
+        /// α = 0.5: a source is flat, equal variance would erase the other.
+        EqualSplit = "equal-split (a source is flat)",
+        /// The edges mode: α = 1, the colourised thermal frame plus the RGB detail.
+        EdgesMode = "edges mode: colourised thermal plus strength x RGB detail",
+        /// The saliency mode: α = the mean per-pixel thermal weight.
+        SaliencyMode = "saliency mode: mean of the per-pixel thermal weights",
+    }
+}
+
+/// The γ rule of a composite (the report's `overlay.gamma_mode`): the [`GammaMode`] of a
+/// weighted overlay ("balanced", "paper", "value(G)"), "none" for the other modes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum GammaRule {
+    Mode(GammaMode),
+    None,
+}
+
+impl fmt::Display for GammaRule {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            GammaRule::None => f.write_str("none"),
+            GammaRule::Mode(GammaMode::Value(g)) => write!(f, "value({g:?})"),
+            GammaRule::Mode(m) => write!(f, "{m}"),
+        }
+    }
+}
+
+impl FromStr for GammaRule {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        if s == "none" {
+            return Ok(GammaRule::None);
+        }
+        if let Some(g) = s.strip_prefix("value(").and_then(|r| r.strip_suffix(')')) {
+            if let Ok(g) = g.parse::<f64>() {
+                return Ok(GammaRule::Mode(GammaMode::Value(g)));
+            }
+        }
+        match s {
+            "balanced" => Ok(GammaRule::Mode(GammaMode::Balanced)),
+            "paper" => Ok(GammaRule::Mode(GammaMode::Paper)),
+            _ => Err(Error::InvalidInput(format!("unknown gamma mode {s:?}"))),
+        }
+    }
+}
+
+crate::serde_via_str!(GammaRule);
+
 /// The chosen blend, in f64 for the report; [`OverlayWeights::blend_params`] gives the f32
 /// parameters both backends use.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -82,8 +138,8 @@ pub struct OverlayWeights {
     pub offset_w: f64,
     /// Subtracted from the RGB pixel before weighting (m_2 in `Balanced`, else 0).
     pub offset_rgb: f64,
-    /// "equal-variance" (α = σ_2 / (σ_w + σ_2)) or "fixed" (given by the user).
-    pub alpha_rule: &'static str,
+    /// How α was chosen.
+    pub alpha_rule: AlphaRule,
     /// "balanced", "paper" or "value".
     pub gamma_rule: &'static str,
 }
@@ -138,17 +194,17 @@ pub fn choose_weights(
         ));
     }
     let (alpha, alpha_rule) = match alpha {
-        Some(a) => (a, "fixed"),
+        Some(a) => (a, AlphaRule::Fixed),
         None => {
             // A flat image carries no detail to balance against: equal variance would hand it
             // all the weight (σ = 0 on one side gives α = 0 or 1) and erase the other image.
             if stats.std_warped > 0.0 && stats.std_rgb > 0.0 {
                 (
                     stats.std_rgb / (stats.std_warped + stats.std_rgb),
-                    "equal-variance",
+                    AlphaRule::EqualVariance,
                 )
             } else {
-                (0.5, "equal-split (a source is flat)")
+                (0.5, AlphaRule::EqualSplit)
             }
         }
     };
@@ -240,7 +296,7 @@ mod tests {
         let w = choose_weights(&stats(100.0, 60.0, 30.0, 10.0), None, GammaMode::Balanced).unwrap();
         assert_eq!((w.alpha, w.beta), (0.25, 0.75));
         assert_eq!(w.alpha * 30.0, w.beta * 10.0);
-        assert_eq!(w.alpha_rule, "equal-variance");
+        assert_eq!(w.alpha_rule, AlphaRule::EqualVariance);
         assert_eq!((w.gamma, w.offset_w, w.offset_rgb), (80.0, 100.0, 60.0));
         assert_eq!(w.gamma_rule, "balanced");
     }
@@ -251,7 +307,7 @@ mod tests {
         let w = choose_weights(&s, Some(0.7), GammaMode::Paper).unwrap();
         assert_eq!(w.alpha, 0.7);
         assert!((w.beta - 0.3).abs() < 1e-15);
-        assert_eq!(w.alpha_rule, "fixed");
+        assert_eq!(w.alpha_rule, AlphaRule::Fixed);
         assert_eq!((w.gamma, w.offset_w, w.offset_rgb), (80.0, 0.0, 0.0));
         let w = choose_weights(&s, Some(1.0), GammaMode::Value(0.0)).unwrap();
         assert_eq!((w.alpha, w.beta, w.gamma, w.offset_w), (1.0, 0.0, 0.0, 0.0));

@@ -4,24 +4,16 @@
 //! `homography`, `registration` and `inputs.{src,dst}_size` is optional and read through
 //! `serde_json::Value` lookups, so reports without drone metadata work unchanged.
 use crate::geometry::Homography;
+use crate::report::RegistrationPath;
 use crate::{Error, Result};
 use serde::Serialize;
 use std::path::Path;
 
-/// Which frame of a pair a label or an image is in.
-#[derive(Copy, Clone, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Frame {
-    Thermal,
-    Rgb,
-}
-
-impl Frame {
-    pub fn name(self) -> &'static str {
-        match self {
-            Frame::Thermal => "thermal",
-            Frame::Rgb => "rgb",
-        }
+crate::named_enum! {
+    /// Which frame of a pair a label or an image is in.
+    pub enum Frame: clap {
+        Thermal = "thermal",
+        Rgb = "rgb",
     }
 }
 
@@ -40,6 +32,7 @@ pub struct Gps {
 pub struct PairContext {
     /// Thermal pixel centres -> RGB pixel centres.
     pub h: Homography,
+    /// The report's `registration` as written (empty when absent); [`PairContext::path`] reads it.
     pub registration: String,
     pub thermal_size: (usize, usize),
     pub rgb_size: (usize, usize),
@@ -95,7 +88,7 @@ impl PairContext {
             .and_then(|r| r.as_str())
             .unwrap_or("")
             .to_string();
-        if registration == "failed" {
+        if RegistrationPath::from_name(&registration) == Some(RegistrationPath::Failed) {
             return Err(Error::RegistrationFailed(format!(
                 "{what}: the registration failed; its homography is not trustworthy"
             )));
@@ -179,16 +172,20 @@ impl PairContext {
         det.abs().sqrt().max(1e-9)
     }
 
+    /// How the report's homography was obtained; None when the report does not say (or names a
+    /// path this version does not know).
+    pub fn path(&self) -> Option<RegistrationPath> {
+        RegistrationPath::from_name(&self.registration)
+    }
+
     /// The stated uncertainty of the mapping in thermal px (docs/DETECTION.md): from the
     /// inliers' RMS error on the feature paths (at least 1 px), 3 px on the dense paths (their
     /// documented accuracy bound), `prior_px` when only the prior was used.
     pub fn uncertainty_px(&self, prior_px: f64) -> f64 {
-        let reg = self.registration.as_str();
-        if reg == "prior" || reg.is_empty() {
-            return prior_px;
-        }
-        if reg.contains("dense") {
-            return DENSE_UNCERTAINTY_PX;
+        match self.path() {
+            None | Some(RegistrationPath::Prior) => return prior_px,
+            Some(p) if p.is_dense() => return DENSE_UNCERTAINTY_PX,
+            Some(_) => {}
         }
         match self.rms_px {
             Some(r) => (r / self.scale()).max(1.0),

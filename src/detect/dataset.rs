@@ -25,23 +25,17 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-#[derive(Copy, Clone, Debug, PartialEq, Eq, PartialOrd, Ord, clap::ValueEnum, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ImageKind {
-    Fused,
-    Rgb,
-    Thermal,
+crate::named_enum! {
+    /// Which images a dataset holds.
+    #[derive(PartialOrd, Ord)]
+    pub enum ImageKind: clap {
+        Fused = "fused",
+        Rgb = "rgb",
+        Thermal = "thermal",
+    }
 }
 
 impl ImageKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            ImageKind::Fused => "fused",
-            ImageKind::Rgb => "rgb",
-            ImageKind::Thermal => "thermal",
-        }
-    }
-
     fn frame(self) -> Frame {
         match self {
             ImageKind::Thermal => Frame::Thermal,
@@ -236,7 +230,7 @@ pub fn build(db: &RunDb, o: &DatasetOptions) -> Result<DatasetSummary> {
     let mut left_out = Vec::new();
     let mut kept: Vec<(PairEntry, PairContext)> = Vec::new();
     for e in entries {
-        if e.status != "done" {
+        if e.status != crate::rundb::PairStatus::Done {
             left_out.push(LeftOut {
                 pair: e.pair.id.clone(),
                 image: None,

@@ -234,6 +234,7 @@ pub struct Hotspot {
 
 impl Hotspot {
     /// The row the run database stores for this spot.
+    #[cfg(feature = "batch")]
     pub fn row(&self) -> crate::rundb::HotspotRow {
         let t = &self.temperatures;
         crate::rundb::HotspotRow {
@@ -480,6 +481,7 @@ mod tests {
 
 /// What [`from_run`] found: the spots of every finished pair, and the pairs it could not
 /// search (no temperatures, a video frame, a missing file), with the reason.
+#[cfg(feature = "batch")]
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct RunHotspots {
     pub spots: Vec<Hotspot>,
@@ -489,6 +491,7 @@ pub struct RunHotspots {
 
 /// Hot spots of every finished pair of a run, from the stored reports and the thermal files;
 /// with `store`, each pair's spots replace its rows of the `hotspots` table.
+#[cfg(feature = "batch")]
 pub fn from_run(
     db: &mut crate::rundb::RunDb,
     o: &HotspotOptions,
@@ -505,7 +508,7 @@ pub fn from_run(
     };
     let mut out = RunHotspots::default();
     for e in db.pair_entries()? {
-        if e.status != "done" {
+        if e.status != crate::rundb::PairStatus::Done {
             continue;
         }
         let p = &e.pair;

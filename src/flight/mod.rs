@@ -15,53 +15,25 @@ pub use sync::{synchronise, Offset, OffsetCandidate, OffsetSearch, Pair, Sync, S
 
 use crate::{Error, Result};
 use serde::Serialize;
-use std::fmt;
 use std::path::{Path, PathBuf};
 
-/// What a stream is read from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum SourceKind {
-    Folder,
-    Video,
-}
-
-/// Where a frame's time came from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum TimeSource {
-    Csv,
-    Exif,
-    /// DJI's XMP `UTCAtExposure` (UTC, microseconds), when every frame has it.
-    XmpUtc,
-    FileName,
-    VideoPts,
-}
-
-impl TimeSource {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            TimeSource::Csv => "csv",
-            TimeSource::Exif => "exif",
-            TimeSource::XmpUtc => "xmp-utc",
-            TimeSource::FileName => "file-name",
-            TimeSource::VideoPts => "video-pts",
-        }
+crate::named_enum! {
+    /// What a stream is read from.
+    pub enum SourceKind {
+        Folder = "folder",
+        Video = "video",
     }
 }
 
-impl fmt::Display for TimeSource {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl fmt::Display for SourceKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            SourceKind::Folder => "folder",
-            SourceKind::Video => "video",
-        })
+crate::named_enum! {
+    /// Where a frame's time came from.
+    pub enum TimeSource {
+        Csv = "csv",
+        Exif = "exif",
+        /// DJI's XMP `UTCAtExposure` (UTC, microseconds), when every frame has it.
+        XmpUtc = "xmp-utc",
+        FileName = "file-name",
+        VideoPts = "video-pts",
     }
 }
 

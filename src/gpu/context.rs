@@ -213,7 +213,7 @@ impl Context {
             ..Default::default()
         }))
         .map_err(|e| {
-            Error::InvalidInput(format!(
+            Error::GpuUnavailable(format!(
                 "GPU adapter {}: cannot open a device: {e}",
                 describe_adapter(&info)
             ))
@@ -283,7 +283,7 @@ impl Context {
             ),
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Processing(format!(
+            return Err(Error::GpuFailed(format!(
                 "GPU adapter {}: building the pipelines failed: {e}",
                 describe_adapter(&info)
             )));

@@ -170,7 +170,7 @@ impl Gpu {
         }
         let msg = v.join("; ");
         v.clear();
-        Err(Error::Processing(format!("GPU error: {msg}")))
+        Err(Error::GpuFailed(format!("GPU error: {msg}")))
     }
 }
 
@@ -179,6 +179,8 @@ fn same_kind(e: &Error) -> Error {
     match e {
         Error::InvalidInput(m) => Error::InvalidInput(m.clone()),
         Error::Processing(m) => Error::Processing(m.clone()),
+        Error::GpuUnavailable(m) => Error::GpuUnavailable(m.clone()),
+        Error::GpuFailed(m) => Error::GpuFailed(m.clone()),
         other => Error::Processing(other.to_string()),
     }
 }
@@ -192,7 +194,7 @@ pub struct GpuBackend {
 impl GpuBackend {
     /// Opens the best adapter the policy allows (see [`context::choose_adapter`]).
     pub fn new(policy: AdapterPolicy) -> Result<GpuBackend> {
-        let adapter = context::choose_adapter(policy).map_err(Error::InvalidInput)?;
+        let adapter = context::choose_adapter(policy).map_err(Error::GpuUnavailable)?;
         Self::with_adapter(adapter)
     }
 
@@ -221,7 +223,7 @@ impl GpuBackend {
         let u = self.gpu.check_uncaptured();
         let r = r?;
         if let Some(e) = verr.or(merr) {
-            return Err(Error::Processing(format!("GPU error: {e}")));
+            return Err(Error::GpuFailed(format!("GPU error: {e}")));
         }
         u?;
         Ok(r)

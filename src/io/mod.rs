@@ -6,6 +6,7 @@ pub mod dji_sdk;
 pub mod flir;
 pub mod keep_metadata;
 pub mod metadata;
+pub mod names;
 pub mod read;
 pub mod stagelog;
 pub mod thermal;

@@ -22,7 +22,7 @@ pub struct DonePair {
 #[derive(Clone, Debug)]
 pub struct PairEntry {
     pub pair: DonePair,
-    pub status: String,
+    pub status: super::PairStatus,
     pub reason: Option<String>,
 }
 

@@ -51,12 +51,39 @@ pub struct FlightRecord {
     pub pairs: Vec<PairRow>,
 }
 
+crate::named_enum! {
+    /// Where a pair stands (the `pairs.status` column; its CHECK lists the same names).
+    #[derive(Default)]
+    pub enum PairStatus {
+        /// Not processed yet.
+        #[default]
+        Pending = "pending",
+        Done = "done",
+        Failed = "failed",
+    }
+}
+
+impl rusqlite::types::ToSql for PairStatus {
+    fn to_sql(&self) -> rusqlite::Result<rusqlite::types::ToSqlOutput<'_>> {
+        Ok(self.name().into())
+    }
+}
+
+impl rusqlite::types::FromSql for PairStatus {
+    fn column_result(v: rusqlite::types::ValueRef<'_>) -> rusqlite::types::FromSqlResult<Self> {
+        let s = v.as_str()?;
+        PairStatus::from_name(s).ok_or_else(|| {
+            rusqlite::types::FromSqlError::Other(format!("unknown pair status {s:?}").into())
+        })
+    }
+}
+
 /// What processing one pair gave.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct PairResult {
     pub id: String,
-    /// "done" or "failed".
-    pub status: String,
+    /// Done or failed.
+    pub status: PairStatus,
     /// Where a failure happened: "decode", "registration", "compose", "encode".
     pub stage: Option<String>,
     pub reason: Option<String>,
@@ -90,7 +117,7 @@ pub struct StoredPair {
     pub t: f64,
     pub thermal: String,
     pub rgb: String,
-    pub status: String,
+    pub status: PairStatus,
     pub reason: Option<String>,
     pub registration: Option<String>,
     pub h: Option<[[f64; 3]; 3]>,
@@ -276,7 +303,7 @@ impl RunDb {
     }
 
     /// Status and output of every pair (resume decides from these).
-    pub fn statuses(&self) -> Result<HashMap<String, (String, Option<String>)>> {
+    pub fn statuses(&self) -> Result<HashMap<String, (PairStatus, Option<String>)>> {
         let e = |e| db_err(&self.path, e);
         let mut st = self
             .conn
@@ -332,7 +359,7 @@ impl RunDb {
         Ok(self
             .pairs()?
             .into_iter()
-            .filter(|p| p.status == "done")
+            .filter(|p| p.status == PairStatus::Done)
             .filter_map(|p| p.h.map(|h| (p.seq, (p.id, h))))
             .collect())
     }

@@ -51,7 +51,7 @@ pub fn summary(db: &RunDb) -> Result<Summary> {
     let conn = db.connection();
     let e = |e| super::db_err(db.path(), e);
     let pairs = db.pairs()?;
-    let count = |s: &str| pairs.iter().filter(|p| p.status == s).count();
+    let count = |s: super::PairStatus| pairs.iter().filter(|p| p.status == s).count();
     let unpaired = |stream: &str| -> Result<usize> {
         conn.query_row(
             "SELECT COUNT(*) FROM frames WHERE stream = ?1 AND pair_id IS NULL",
@@ -63,9 +63,9 @@ pub fn summary(db: &RunDb) -> Result<Summary> {
     };
     let mut s = Summary {
         pairs: pairs.len(),
-        done: count("done"),
-        failed: count("failed"),
-        pending: count("pending"),
+        done: count(super::PairStatus::Done),
+        failed: count(super::PairStatus::Failed),
+        pending: count(super::PairStatus::Pending),
         flagged: pairs.iter().filter(|p| p.flagged).count(),
         unpaired_thermal: unpaired("thermal")?,
         unpaired_rgb: unpaired("rgb")?,
@@ -84,14 +84,14 @@ pub fn summary(db: &RunDb) -> Result<Summary> {
         median_inliers: median(
             pairs
                 .iter()
-                .filter(|p| p.status == "done")
+                .filter(|p| p.status == super::PairStatus::Done)
                 .filter_map(|p| p.inliers.map(|v| v as f64))
                 .collect(),
         ),
         median_rms_px: median(
             pairs
                 .iter()
-                .filter(|p| p.status == "done")
+                .filter(|p| p.status == super::PairStatus::Done)
                 .filter_map(|p| p.rms_px)
                 .collect(),
         ),

@@ -33,7 +33,7 @@ fn flight(n: usize, fp: &str) -> FlightRecord {
 fn done(id: &str, inliers: usize) -> PairResult {
     PairResult {
         id: id.into(),
-        status: "done".into(),
+        status: PairStatus::Done,
         registration: Some("features".into()),
         h: Some([[1.0, 0.0, 2.0], [0.0, 1.0, 3.0], [0.0, 0.0, 1.0]]),
         inliers: Some(inliers),
@@ -52,7 +52,7 @@ fn records_survive_reopening_and_another_flight_is_refused() {
     db.record(&done("p1", 40), run).unwrap();
     let mut failed = PairResult {
         id: "p2".into(),
-        status: "failed".into(),
+        status: PairStatus::Failed,
         stage: Some("decode".into()),
         reason: Some("truncated".into()),
         ..Default::default()
@@ -63,9 +63,12 @@ fn records_survive_reopening_and_another_flight_is_refused() {
 
     let db = RunDb::create_or_open(&path, &flight(3, "abc")).unwrap();
     let st = db.statuses().unwrap();
-    assert_eq!(st["p0"].0, "pending");
-    assert_eq!(st["p1"], ("done".into(), Some("composites/p1.png".into())));
-    assert_eq!(st["p2"].0, "failed");
+    assert_eq!(st["p0"].0, PairStatus::Pending);
+    assert_eq!(
+        st["p1"],
+        (PairStatus::Done, Some("composites/p1.png".into()))
+    );
+    assert_eq!(st["p2"].0, PairStatus::Failed);
     let hs = db.done_homographies().unwrap();
     assert_eq!(hs.len(), 1);
     assert_eq!(hs[&1].1[0][2], 2.0);
@@ -110,7 +113,7 @@ fn merge_joins_shards_and_keeps_the_better_state() {
     db.record(
         &PairResult {
             id: "p1".into(),
-            status: "failed".into(),
+            status: PairStatus::Failed,
             stage: Some("registration".into()),
             ..Default::default()
         },
@@ -126,8 +129,8 @@ fn merge_joins_shards_and_keeps_the_better_state() {
         assert_eq!((s.pairs, s.done), (4, 3));
         let m = RunDb::open(&out).unwrap();
         let st = m.statuses().unwrap();
-        assert_eq!(st["p1"].0, "done");
-        assert_eq!(st["p2"].0, "pending");
+        assert_eq!(st["p1"].0, PairStatus::Done);
+        assert_eq!(st["p2"].0, PairStatus::Pending);
     }
     let mut other = flight(2, "zzz");
     other.pairs.truncate(1);
@@ -164,7 +167,7 @@ fn a_version_1_database_is_migrated_on_open_and_keeps_its_pairs() {
     let mut db = RunDb::open(&path).unwrap();
     assert_eq!(db.meta("schema_version").unwrap().as_deref(), Some("2"));
     let p = db.pairs().unwrap();
-    assert_eq!((p[0].status.as_str(), p[0].inliers), ("done", Some(33)));
+    assert_eq!((p[0].status, p[0].inliers), (PairStatus::Done, Some(33)));
     db.replace_hotspots("p0", &[]).unwrap();
     assert!(db.hotspots().unwrap().is_empty());
     // A later version is still refused.
@@ -177,4 +180,22 @@ fn a_version_1_database_is_migrated_on_open_and_keeps_its_pairs() {
     drop(db);
     let e = RunDb::open(&path).err().unwrap().to_string();
     assert!(e.contains("schema version 3"), "{e}");
+}
+
+#[test]
+fn pair_statuses_are_the_schemas_and_read_back() {
+    let check = "CHECK (status IN ('pending', 'done', 'failed'))";
+    assert!(schema::CREATE.contains(check));
+    let listed: Vec<String> = PairStatus::ALL
+        .iter()
+        .map(|s| format!("'{}'", s.name()))
+        .collect();
+    assert_eq!(format!("CHECK (status IN ({}))", listed.join(", ")), check);
+    let conn = rusqlite::Connection::open_in_memory().unwrap();
+    for &s in PairStatus::ALL {
+        let back: PairStatus = conn.query_row("SELECT ?1", [s], |r| r.get(0)).unwrap();
+        assert_eq!(back, s);
+    }
+    let bad: rusqlite::Result<PairStatus> = conn.query_row("SELECT 'doen'", [], |r| r.get(0));
+    assert!(bad.is_err());
 }
