@@ -50,6 +50,7 @@ pub enum Command {
     /// run, with boxes in both frames, temperatures and GPS: CSV, JSON, GeoJSON.
     Hotspots(super::hotspots::HotspotsArgs),
     /// Write a YOLO dataset (images/, labels/, data.yaml) from a batch run, split by segment.
+    #[cfg(feature = "batch")]
     Dataset(super::dataset::DatasetArgs),
     /// Print a file's drone and camera metadata (GPS, gimbal, rangefinder, capture time, camera)
     /// from its EXIF and XMP as JSON.

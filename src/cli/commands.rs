@@ -31,6 +31,7 @@ pub fn dispatch(cli: Cli) -> Result<i32> {
         Command::Db(c) => db(&c),
         Command::Boxes(a) => super::boxes::run(&a),
         Command::Hotspots(a) => super::hotspots::run(&a),
+        #[cfg(feature = "batch")]
         Command::Dataset(a) => super::dataset::run(&a),
         Command::Info { file } => {
             let v = irfuse::io::metadata::info_json(&file)?;

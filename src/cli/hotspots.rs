@@ -77,8 +77,18 @@ pub fn run(a: &HotspotsArgs) -> Result<i32> {
                     note.unwrap_or_else(|| "no temperatures".into())
                 )));
             };
-            (hotspots::of_pair(&ctx, &t, &o, None)?, Vec::new())
+            (
+                hotspots::of_pair(&ctx, &t, &o, None)?,
+                Vec::<(String, String)>::new(),
+            )
         }
+        #[cfg(not(feature = "batch"))]
+        (None, Some(_)) => {
+            return Err(Error::InvalidInput(
+                "this build has no run database (cargo feature \"batch\")".into(),
+            ))
+        }
+        #[cfg(feature = "batch")]
         (None, Some(db)) => {
             let mut d = irfuse::rundb::RunDb::open(db)?;
             let r = hotspots::from_run(&mut d, &o, false)?;

@@ -5,6 +5,7 @@
 //! right/bottom edge; internally "edge pixels" u = x·W. The report's homography uses pixel
 //! centres (the centre of the top-left pixel is 0, 0), so u = x_centre + 0.5. docs/DETECTION.md.
 pub mod context;
+#[cfg(feature = "batch")]
 pub mod dataset;
 pub mod hotspots;
 pub mod labels;

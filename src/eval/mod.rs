@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod crossmodal;
 pub mod nmi;
+#[cfg(feature = "synth")]
 pub mod synth;
 
 use crate::geometry::{Homography, Point};
