@@ -6,7 +6,7 @@ use crate::Result;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-fn esc(s: &str) -> String {
+pub(super) fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
@@ -161,6 +161,10 @@ pub fn write_html(db: &RunDb, dir: &Path) -> Result<PathBuf> {
     );
     let path = dir.join("report.html");
     let mut page = render(&pairs, &title, &s.text);
+    let rig = super::rig::html_section(db)?;
+    if let Some(at) = page.find("<div class=\"sheet\">") {
+        page.insert_str(at, &rig);
+    }
     let spots = db.hotspots()?;
     if !spots.is_empty() {
         if let Some(at) = page.find("<div class=\"sheet\">") {

@@ -7,6 +7,7 @@
 mod html;
 pub mod plan;
 mod progress;
+pub mod rig;
 pub mod temporal;
 mod video;
 pub mod worker;
@@ -53,6 +54,9 @@ pub struct BatchOptions {
     pub command_line: String,
     /// `--hotspots`: search every finished pair for hot spots into the database and report.
     pub hotspots: Option<crate::detect::hotspots::HotspotOptions>,
+    /// `--rig-consensus` / `--rig FILE`: the flight's rig model and the pass through its
+    /// window ([`rig`]).
+    pub rig: Option<rig::RigOptions>,
 }
 
 /// What a batch run did.
@@ -84,6 +88,9 @@ pub struct BatchSummary {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub hotspots: Option<usize>,
     pub hotspot_pairs_skipped: usize,
+    /// The rig model and what its pass did (`--rig-consensus`, `--rig FILE`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rig: Option<rig::RigSummary>,
 }
 
 /// Peak resident memory of this process (Linux), for the run record and the memory test.
@@ -112,6 +119,11 @@ pub fn run(pipeline: &Pipeline, template: &FuseJob, o: &BatchOptions) -> Result<
     let rgb = flight::open_stream(&o.rgb, o.rgb_times.as_deref())?;
     let sync = flight::synchronise(&thermal, &rgb, &o.sync)?;
     plan::check_ids(&sync)?;
+    // A bad rig file stops the run before any work.
+    let loaded_rig = match &o.rig {
+        Some(r) => rig::load(r)?,
+        None => None,
+    };
     let options = serde_json::json!({
         "fuse": template.options_json,
         "format": o.outputs.format,
@@ -311,6 +323,21 @@ pub fn run(pipeline: &Pipeline, template: &FuseJob, o: &BatchOptions) -> Result<
     summary.stages_ms = stages.summary();
     if let Some(e) = record_error {
         return Err(e);
+    }
+    if let Some(ro) = &o.rig {
+        let s = rig::apply(
+            pipeline,
+            template,
+            o,
+            ro,
+            &mut db,
+            run_id,
+            &sync.pairs[range.clone()],
+            &todo_ids,
+            loaded_rig,
+            (&thermal, &rgb),
+        )?;
+        summary.rig = Some(s);
     }
     // Counts over the whole shard, previous runs included: the exit code speaks for the flight.
     let stored = db.pairs()?;

@@ -155,13 +155,25 @@ pub fn fuse_and_write(
     frames: &LoadedPair,
     prior: Option<(&crate::pipeline::Prior, bool)>,
 ) -> (PairResult, Option<Homography>) {
-    let id = pair.id.as_str();
     let mut register = std::borrow::Cow::Borrowed(&frames.register);
     if let Some((p, fallback)) = prior {
         let r = register.to_mut();
         r.prior = Some(p.clone());
         r.fallback_prior = fallback;
     }
+    fuse_and_write_with(pipeline, template, out, pair, frames, &register)
+}
+
+/// [`fuse_and_write`] with the registration options given whole (the rig pass's window).
+pub fn fuse_and_write_with(
+    pipeline: &Pipeline,
+    template: &FuseJob,
+    out: &Outputs,
+    pair: &Pair,
+    frames: &LoadedPair,
+    register: &crate::pipeline::RegisterOptions,
+) -> (PairResult, Option<Homography>) {
+    let id = pair.id.as_str();
     let decode_ms = frames.decode_ms;
     if out.io_only {
         let t = Instant::now();
@@ -183,7 +195,7 @@ pub fn fuse_and_write(
         };
     }
     let t = Instant::now();
-    let fused = match fuse::fuse_frames(pipeline, frames, &register, &pair.thermal.name, template) {
+    let fused = match fuse::fuse_frames(pipeline, frames, register, &pair.thermal.name, template) {
         Ok(f) => f,
         Err(e) => return (failed(id, "compose", e.to_string()), None),
     };

@@ -449,6 +449,21 @@ pub struct BatchArgs {
     /// (docs/DETECTION.md).
     #[arg(long)]
     pub hotspots: Option<irfuse::detect::hotspots::HotspotOptions>,
+    /// Combine the flight's confident pairs into one rig model (H, or H(d) with rangefinder
+    /// distances), re-register every pair inside a window around it, and use the model for
+    /// pairs that find no confident alignment there (registration "rig"). docs/BATCH.md.
+    #[arg(long)]
+    pub rig_consensus: bool,
+    /// Rig model file (implies --rig-consensus): read when it exists (the consensus is then
+    /// skipped), else the consensus model is written to it at the end.
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Half-width of the window around the rig model, thermal px.
+    #[arg(long, default_value_t = irfuse::batch::rig::DEFAULT_WINDOW_PX)]
+    pub rig_window: f64,
+    /// A confident pair within this many thermal px of the rig model agrees with it.
+    #[arg(long, default_value_t = irfuse::register::rig::ConsensusOptions::default().inlier_px)]
+    pub rig_inlier: f64,
     #[command(flatten)]
     pub method: MethodArgs,
     #[command(flatten)]

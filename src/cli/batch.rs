@@ -62,6 +62,7 @@ pub(super) fn batch(a: &BatchArgs) -> Result<i32> {
         progress_bar: std::io::stderr().is_terminal(),
         command_line: std::env::args().collect::<Vec<_>>().join(" "),
         hotspots: a.hotspots.clone(),
+        rig: rig_options(a)?,
     };
     let s = irfuse::batch::run(&pipeline, &template, &opts)?;
     if let Some(j) = &a.json {
@@ -94,8 +95,54 @@ pub(super) fn batch(a: &BatchArgs) -> Result<i32> {
             s.hotspot_pairs_skipped
         );
     }
+    if let Some(r) = &s.rig {
+        match &r.model {
+            Some(m) => println!(
+                "batch: rig model ({}) from {} of {} confident pairs, spread median {:.2} / max \
+                 {:.2} thermal px; pairs: {} agree, {} re-registered in the window, {} given the \
+                 model, {} disagreed",
+                r.source,
+                m.inliers,
+                m.samples,
+                m.spread.median_px,
+                m.spread.max_px,
+                r.agrees,
+                r.window,
+                r.rig,
+                r.disagreed
+            ),
+            None => eprintln!(
+                "batch: no rig model: {}",
+                r.reason.as_deref().unwrap_or("?")
+            ),
+        }
+    }
     if let Some(h) = &s.html {
         println!("batch: report {}", h.display());
     }
     Ok(if s.failed > 0 { 1 } else { 0 })
+}
+
+/// `--rig-consensus`, `--rig FILE`, `--rig-window`, `--rig-inlier`.
+fn rig_options(a: &BatchArgs) -> Result<Option<irfuse::batch::rig::RigOptions>> {
+    if !a.rig_consensus && a.rig.is_none() {
+        return Ok(None);
+    }
+    for (name, v) in [
+        ("--rig-window", a.rig_window),
+        ("--rig-inlier", a.rig_inlier),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(Error::InvalidInput(format!(
+                "{name} must be a positive number"
+            )));
+        }
+    }
+    let mut o = irfuse::batch::rig::RigOptions {
+        file: a.rig.clone(),
+        window_px: a.rig_window,
+        ..Default::default()
+    };
+    o.consensus.inlier_px = a.rig_inlier;
+    Ok(Some(o))
 }

@@ -1,4 +1,5 @@
 //! Registration of a thermal frame onto an RGB frame beyond the feature path: the dense
-//! (similarity-driven) registration of cross-modal pairs.
+//! (similarity-driven) registration of cross-modal pairs, and the rig model of a flight.
 
 pub mod dense;
+pub mod rig;

@@ -4,6 +4,7 @@
 mod hotspots;
 mod merge;
 pub mod metadata;
+pub mod rig;
 pub mod schema;
 mod summary;
 

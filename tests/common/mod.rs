@@ -19,3 +19,5 @@ pub fn shared_data(rel: &str) -> PathBuf {
 pub fn bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_irfuse"))
 }
+
+pub mod rig_flight;

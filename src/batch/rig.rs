@@ -1,0 +1,489 @@
+//! The rig pass of `irfuse batch` (`--rig-consensus`, `--rig FILE`; docs/BATCH.md, "Rig
+//! model"). After every pair registered on its own, the pairs that registered confidently are
+//! combined into the flight's rig model ([`crate::register::rig`]), or the model is read from
+//! `--rig FILE`. Then each pair is checked against it: a confident registration within the
+//! window stays as it is; every other pair is registered again with the model as its prior,
+//! inside a tight window around it; a pair that finds no confident alignment there gets the
+//! model itself, recorded as registration "rig" (never as a confident registration). A pair
+//! whose own confident registration disagrees with the model is flagged. The model, its spread
+//! and each pair's verdict go into the run database (`rundb::rig`), the HTML report and the
+//! run summary; with `--rig FILE` a model built here is written there at the end.
+use super::worker;
+use super::BatchOptions;
+use crate::flight::{FrameLoc, Pair};
+use crate::fuse::{FuseJob, LoadedPair};
+use crate::geometry::{self, Homography};
+use crate::pipeline::{Pipeline, Prior, RegisterOptions};
+use crate::register::rig::{consensus, ConsensusOptions, RigModel, RigSample};
+use crate::rundb::rig::{OwnRegistration, RigModelRow, RigPairRow};
+use crate::rundb::{PairResult, RunDb};
+use crate::{Error, Result};
+use rayon::prelude::*;
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+
+/// The strings the rig pass writes (registration, verdicts, model sources), in one place.
+pub mod names {
+    /// `pairs.registration` of a pair that got the rig model itself.
+    pub const REGISTRATION_RIG: &str = "rig";
+    /// `pairs.prior_from` of a pair re-registered inside the rig window.
+    pub const PRIOR_FROM_RIG: &str = "rig";
+    /// `rig_pairs.verdict`: its own confident registration lies within the window.
+    pub const VERDICT_AGREES: &str = "agrees";
+    /// … re-registered confidently inside the window around the model.
+    pub const VERDICT_WINDOW: &str = "window";
+    /// … no confident alignment inside the window: the model itself.
+    pub const VERDICT_RIG: &str = "rig";
+    /// … the pair could not be processed again (decode or encode failure).
+    pub const VERDICT_FAILED: &str = "failed";
+    /// `rig_model.source`.
+    pub const SOURCE_CONSENSUS: &str = "consensus";
+    pub const SOURCE_FILE: &str = "file";
+    pub const SOURCE_NONE: &str = "none";
+    /// Registrations that count as confident (the pipeline's own paths; not "prior", not
+    /// "rig", not "io-only").
+    pub const CONFIDENT: &[&str] = &[
+        "features",
+        "features+prior",
+        "dense",
+        "dense+prior",
+        "features+dense",
+    ];
+}
+use names::*;
+
+/// The rig pass's options.
+#[derive(Clone, Debug)]
+pub struct RigOptions {
+    /// `--rig FILE`: read the model from it when it exists (no consensus), else write the
+    /// consensus model to it.
+    pub file: Option<PathBuf>,
+    pub consensus: ConsensusOptions,
+    /// Half-width of the window around the model, thermal px (`--rig-window`).
+    pub window_px: f64,
+}
+
+impl Default for RigOptions {
+    fn default() -> Self {
+        RigOptions {
+            file: None,
+            consensus: ConsensusOptions::default(),
+            window_px: DEFAULT_WINDOW_PX,
+        }
+    }
+}
+
+/// Default window: the 3 thermal px accuracy target itself (docs/BATCH.md).
+pub const DEFAULT_WINDOW_PX: f64 = 3.0;
+
+/// The `--rig FILE` format.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct RigFile {
+    format: String,
+    version: u32,
+    model: RigModel,
+}
+
+const FORMAT: &str = "irfuse-rig-model";
+
+/// Reads `--rig FILE` when it exists. A file that is not a rig model is bad input (exit 2).
+pub fn load(o: &RigOptions) -> Result<Option<RigModel>> {
+    let Some(path) = &o.file else {
+        return Ok(None);
+    };
+    if !path.exists() {
+        return Ok(None);
+    }
+    let bad = |m: String| Error::InvalidInput(format!("--rig {}: {m}", path.display()));
+    let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+    let f: RigFile =
+        serde_json::from_str(&text).map_err(|e| bad(format!("not a rig model ({e})")))?;
+    if f.format != FORMAT || f.version != 1 {
+        return Err(bad(format!(
+            "format {:?} version {}, expected {FORMAT:?} version 1",
+            f.format, f.version
+        )));
+    }
+    f.model.validate().map_err(|e| bad(e.to_string()))?;
+    Ok(Some(f.model))
+}
+
+/// Writes the model to `path` atomically.
+pub fn save(path: &Path, m: &RigModel) -> Result<()> {
+    let f = RigFile {
+        format: FORMAT.into(),
+        version: 1,
+        model: m.clone(),
+    };
+    let text = serde_json::to_string_pretty(&f).map_err(|e| Error::Processing(e.to_string()))?;
+    crate::io::write::write_bytes_atomic(path, text.as_bytes())
+}
+
+/// What the rig pass did (in the run summary and `batch --json`).
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct RigSummary {
+    /// "consensus", "file" or "none".
+    pub source: String,
+    pub file: Option<PathBuf>,
+    pub model: Option<RigModel>,
+    /// Why there is no model.
+    pub reason: Option<String>,
+    pub window_px: f64,
+    /// Pairs by verdict.
+    pub agrees: usize,
+    pub window: usize,
+    pub rig: usize,
+    pub failed: usize,
+    /// Pairs whose own confident registration disagreed with the model.
+    pub disagreed: usize,
+}
+
+fn confident(o: &OwnRegistration) -> bool {
+    o.status == "done"
+        && o.prior_from.is_none()
+        && o.h.is_some()
+        && o.registration
+            .as_deref()
+            .is_some_and(|r| CONFIDENT.contains(&r))
+}
+
+/// The registration options of the window around `h` (thermal px `window_px`, the rig's
+/// `scale` RGB px per thermal px): guided matching and the prior tolerance at the window,
+/// dense starts close to the model, the model itself as the fallback.
+fn windowed(
+    base: &RegisterOptions,
+    h: Homography,
+    window_px: f64,
+    scale: f64,
+    rgb: (usize, usize),
+) -> RegisterOptions {
+    let mut r = base.clone();
+    let dst_scale = (rgb.0.max(rgb.1) as f64 / r.detector.max_side.max(1) as f64).max(1.0);
+    let tol = window_px * scale / dst_scale;
+    r.prior = Some(Prior {
+        homography: h,
+        source: "rig model".into(),
+    });
+    r.fallback_prior = true;
+    r.prior_tolerance_px = tol;
+    r.guide_radius_px = (2.0 * tol).max(4.0);
+    r.dense.start_spread = 0.01;
+    r.dense.start_rotation_deg = 0.5;
+    r
+}
+
+/// Options that render with `h` as it is (the features cannot succeed; the prior is used).
+fn forced(base: &RegisterOptions, h: Homography) -> RegisterOptions {
+    let mut r = base.clone();
+    r.method = crate::pipeline::RegisterMethod::Features;
+    r.min_inliers = usize::MAX;
+    r.dense_refine = false;
+    r.prior = Some(Prior {
+        homography: h,
+        source: "rig model".into(),
+    });
+    r.fallback_prior = true;
+    r
+}
+
+fn load_frames(
+    pair: &Pair,
+    template: &FuseJob,
+    readers: Option<&mut super::StreamReaders>,
+) -> Result<LoadedPair> {
+    let video = matches!(pair.thermal.loc, FrameLoc::Video { .. })
+        || matches!(pair.rgb.loc, FrameLoc::Video { .. });
+    match (video, readers) {
+        (true, Some(r)) => r.load(pair, template),
+        _ => worker::load_files(pair, template),
+    }
+}
+
+/// One pair through the window: what to record and the verdict.
+fn check_pair(
+    pipeline: &Pipeline,
+    template: &FuseJob,
+    o: &BatchOptions,
+    ro: &RigOptions,
+    model: &RigModel,
+    pair: &Pair,
+    own: &OwnRegistration,
+    frames: Result<LoadedPair>,
+) -> (Option<PairResult>, RigPairRow) {
+    let d = own.distance_m;
+    let h_rig = model.at(d);
+    let own_gap = own
+        .h
+        .map(|h| model.distance_px(&geometry::from_rows(&h), d));
+    let disagreed = confident(own) && own_gap.is_some_and(|g| g > ro.window_px);
+    let mut row = RigPairRow {
+        own: own.clone(),
+        own_gap_px: own_gap,
+        verdict: VERDICT_FAILED.into(),
+        gap_px: None,
+    };
+    let frames = match frames {
+        Ok(f) => f,
+        Err(_) => return (None, row),
+    };
+    let rgb = (frames.rgb.width, frames.rgb.height);
+    let opts = windowed(&frames.register, h_rig, ro.window_px, model.scale(d), rgb);
+    let (mut r, h) =
+        worker::fuse_and_write_with(pipeline, template, &o.outputs, pair, &frames, &opts);
+    let gap = h.map(|h| model.distance_px(&h, d));
+    let inside = r.status == "done"
+        && r.registration.as_deref() != Some("prior")
+        && gap.is_some_and(|g| g <= ro.window_px);
+    if !inside && r.status == "done" && r.registration.as_deref() != Some("prior") {
+        // A result that left the window is not the rig's: render with the model itself.
+        let (r2, _) = worker::fuse_and_write_with(
+            pipeline,
+            template,
+            &o.outputs,
+            pair,
+            &frames,
+            &forced(&frames.register, h_rig),
+        );
+        r = r2;
+    }
+    if r.status != "done" {
+        return (Some(r), row);
+    }
+    let own_note = match (disagreed, own_gap) {
+        (true, Some(g)) => Some(format!(
+            "its own {} registration is {g:.1} thermal px from the rig model",
+            own.registration.as_deref().unwrap_or("?")
+        )),
+        _ => None,
+    };
+    if inside {
+        row.verdict = VERDICT_WINDOW.into();
+        row.gap_px = gap;
+        r.prior_from = Some(PRIOR_FROM_RIG.into());
+        r.flag = own_note.map(|n| format!("{n}; re-registered inside the rig window"));
+    } else {
+        row.verdict = VERDICT_RIG.into();
+        row.gap_px = Some(0.0);
+        r.registration = Some(REGISTRATION_RIG.into());
+        r.prior_from = Some(PRIOR_FROM_RIG.into());
+        r.flag = own_note.map(|n| format!("{n}; the rig model used"));
+    }
+    (Some(r), row)
+}
+
+/// The rig pass over `pairs` (the shard's pairs; `redone`: those registered on their own in
+/// this run). `loaded`: the model of `--rig FILE`.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn apply(
+    pipeline: &Pipeline,
+    template: &FuseJob,
+    o: &BatchOptions,
+    ro: &RigOptions,
+    db: &mut RunDb,
+    run_id: i64,
+    pairs: &[Pair],
+    redone: &HashSet<&str>,
+    loaded: Option<RigModel>,
+    streams: (&crate::flight::Stream, &crate::flight::Stream),
+) -> Result<RigSummary> {
+    db.ensure_rig_tables()?;
+    let ids: HashSet<&str> = pairs.iter().map(|p| p.id.as_str()).collect();
+    let owns: Vec<OwnRegistration> = db
+        .own_registrations(redone)?
+        .into_iter()
+        .filter(|r| ids.contains(r.id.as_str()))
+        .collect();
+    let size = owns.iter().find_map(|r| r.thermal_size);
+    let mut summary = RigSummary {
+        file: ro.file.clone(),
+        window_px: ro.window_px,
+        ..Default::default()
+    };
+    let from_file = loaded.is_some();
+    let model = match loaded {
+        Some(m) => {
+            if let Some(s) = size.filter(|s| [s.0, s.1] != m.thermal_size) {
+                return Err(Error::InvalidInput(format!(
+                    "--rig: the model is for {}×{} thermal frames, this flight's are {}×{}",
+                    m.thermal_size[0], m.thermal_size[1], s.0, s.1
+                )));
+            }
+            summary.source = SOURCE_FILE.into();
+            Ok(m)
+        }
+        None => {
+            summary.source = SOURCE_CONSENSUS.into();
+            let samples: Vec<RigSample> = owns
+                .iter()
+                .filter(|r| confident(r))
+                .filter_map(|r| {
+                    Some(RigSample {
+                        id: r.id.clone(),
+                        h: geometry::from_rows(&r.h?),
+                        distance_m: r.distance_m,
+                    })
+                })
+                .collect();
+            match size {
+                Some(s) => consensus(&samples, s, &ro.consensus),
+                None => Err(Error::Processing(
+                    "rig consensus: no pair has a report with the thermal frame size".into(),
+                )),
+            }
+        }
+    };
+    let model = match model {
+        Ok(m) => m,
+        Err(e) => {
+            summary.source = SOURCE_NONE.into();
+            summary.reason = Some(e.to_string());
+            db.record_rig_model(&RigModelRow {
+                run: run_id,
+                source: SOURCE_NONE.into(),
+                file: ro.file.as_ref().map(|p| p.display().to_string()),
+                window_px: Some(ro.window_px),
+                reason: summary.reason.clone(),
+                ..Default::default()
+            })?;
+            return Ok(summary);
+        }
+    };
+    let todo: Vec<(&Pair, &OwnRegistration)> = pairs
+        .iter()
+        .filter_map(|p| owns.iter().find(|r| r.id == p.id).map(|r| (p, r)))
+        .collect();
+    let mut agree_rows = Vec::new();
+    let mut work = Vec::new();
+    for (p, own) in todo {
+        let gap = own
+            .h
+            .map(|h| model.distance_px(&geometry::from_rows(&h), own.distance_m));
+        let agrees = confident(own) && gap.is_some_and(|g| g <= ro.window_px);
+        // A pair a previous rig pass replaced is processed again unless it agreed then too.
+        let untouched = redone.contains(p.id.as_str())
+            || own.verdict.is_none()
+            || own.verdict.as_deref() == Some(VERDICT_AGREES);
+        if agrees && untouched {
+            agree_rows.push(RigPairRow {
+                own: own.clone(),
+                own_gap_px: gap,
+                verdict: VERDICT_AGREES.into(),
+                gap_px: gap,
+            });
+        } else {
+            work.push((p, own));
+        }
+    }
+    let video = pairs.iter().any(|p| {
+        matches!(p.thermal.loc, FrameLoc::Video { .. })
+            || matches!(p.rgb.loc, FrameLoc::Video { .. })
+    });
+    let results: Vec<(Option<PairResult>, RigPairRow)> = if video {
+        let mut readers = super::StreamReaders::new(streams.0, streams.1);
+        work.iter()
+            .map(|(p, own)| {
+                let f = load_frames(p, template, Some(&mut readers));
+                check_pair(pipeline, template, o, ro, &model, p, own, f)
+            })
+            .collect()
+    } else {
+        work.par_iter()
+            .map(|(p, own)| {
+                let f = load_frames(p, template, None);
+                check_pair(pipeline, template, o, ro, &model, p, own, f)
+            })
+            .collect()
+    };
+    for row in &agree_rows {
+        db.record_rig_pair(row, run_id)?;
+        summary.agrees += 1;
+    }
+    for (r, row) in &results {
+        if let Some(r) = r {
+            db.record(r, run_id)?;
+        }
+        db.record_rig_pair(row, run_id)?;
+        match row.verdict.as_str() {
+            VERDICT_WINDOW => summary.window += 1,
+            VERDICT_RIG => summary.rig += 1,
+            _ => summary.failed += 1,
+        }
+        if confident(&row.own) && row.own_gap_px.is_some_and(|g| g > ro.window_px) {
+            summary.disagreed += 1;
+        }
+    }
+    db.record_rig_model(&RigModelRow {
+        run: run_id,
+        source: summary.source.clone(),
+        file: ro.file.as_ref().map(|p| p.display().to_string()),
+        homography: Some(model.homography),
+        model: serde_json::to_value(&model).ok(),
+        inliers: Some(model.inliers as i64),
+        samples: Some(model.samples as i64),
+        spread_median_px: Some(model.spread.median_px),
+        spread_rms_px: Some(model.spread.rms_px),
+        spread_max_px: Some(model.spread.max_px),
+        window_px: Some(ro.window_px),
+        reason: None,
+    })?;
+    if let (Some(path), false) = (&ro.file, from_file) {
+        save(path, &model)?;
+    }
+    summary.model = Some(model);
+    Ok(summary)
+}
+
+/// The report's rig section (empty without a rig pass).
+pub fn html_section(db: &RunDb) -> Result<String> {
+    let Some(m) = db.latest_rig_model()? else {
+        return Ok(String::new());
+    };
+    let verdicts = db.rig_verdicts()?;
+    let mut s = String::from("<h2 id=\"rig\">Rig model</h2>\n<table class=\"rig\">");
+    let mut row = |k: &str, v: String| {
+        s.push_str(&format!(
+            "<tr><td>{}</td><td>{}</td></tr>",
+            super::html::esc(k),
+            super::html::esc(&v)
+        ))
+    };
+    row("source", m.source.clone());
+    if let Some(f) = &m.file {
+        row("file", f.clone());
+    }
+    if let Some(r) = &m.reason {
+        row("no model", r.clone());
+    }
+    if let Some(h) = &m.homography {
+        let rows: Vec<String> = h
+            .iter()
+            .map(|r| format!("[{:.5}, {:.5}, {:.3}]", r[0], r[1], r[2]))
+            .collect();
+        row("H (thermal → RGB)", rows.join(" "));
+    }
+    if let Some(d) = m
+        .model
+        .as_ref()
+        .and_then(|v| v.get("distance_range_m"))
+        .filter(|v| !v.is_null())
+    {
+        row("H(d) over distances (m)", d.to_string());
+    }
+    if let (Some(i), Some(n)) = (m.inliers, m.samples) {
+        row("inliers / confident pairs", format!("{i} / {n}"));
+    }
+    if let (Some(a), Some(b), Some(c)) = (m.spread_median_px, m.spread_rms_px, m.spread_max_px) {
+        row(
+            "spread (thermal px)",
+            format!("median {a:.2}, rms {b:.2}, max {c:.2}"),
+        );
+    }
+    if let Some(w) = m.window_px {
+        row("window (thermal px)", format!("{w:.1}"));
+    }
+    for (v, n) in verdicts {
+        row(&format!("pairs: {v}"), n.to_string());
+    }
+    s.push_str("</table>\n");
+    Ok(s)
+}

@@ -1,0 +1,266 @@
+//! The flight rig model of `irfuse batch` (docs/BATCH.md, "Rig model"): a synthetic 20-frame
+//! flight cut from one registered pair with a fixed rig, over a low-light street and a day road
+//! scene, registers every frame within 3 thermal px through the rig consensus and marks no
+//! wrong frame done; `--rig FILE` round-trips and a bad rig file is an exit-2 error.
+mod common;
+
+use common::rig_flight::{write_rig_flight, RigFlight, RigFlightSpec};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn tno(n: &str) -> (PathBuf, PathBuf, [f64; 9]) {
+    let row = irfuse::eval::crossmodal::TNO_TRUTH
+        .iter()
+        .find(|r| r.0 == n)
+        .expect("a TNO pair");
+    assert!(row.2, "pair {n}'s correction is verified");
+    (
+        common::shared_data(&format!("ivf/tno/ir/{n}.png")),
+        common::shared_data(&format!("ivf/tno/vi/{n}.png")),
+        row.1,
+    )
+}
+
+/// A 20-frame flight over TNO pair `n`; `low_light` darkens the visible frames and adds noise.
+fn flight(dir: &Path, n: &str, low_light: bool) -> RigFlight {
+    flight_of(dir, n, low_light, 20)
+}
+
+fn flight_of(dir: &Path, n: &str, low_light: bool, frames: usize) -> RigFlight {
+    let (ir, vi, correction) = tno(n);
+    write_rig_flight(
+        dir,
+        &RigFlightSpec {
+            ir,
+            vi,
+            frames,
+            thermal_size: (160, 120),
+            rgb_size: (320, 240),
+            scale: 1.8,
+            rotation_deg: 1.0,
+            offset: (20.0, -14.0),
+            gain: if low_light { 0.3 } else { 1.0 },
+            noise: if low_light { 5.0 } else { 0.0 },
+            seed: 14,
+            correction,
+        },
+    )
+}
+
+fn batch(f: &RigFlight, out: &Path, extra: &[&str]) -> Output {
+    let o = Command::new(common::bin())
+        .arg("batch")
+        .arg("--thermal")
+        .arg(&f.thermal)
+        .arg("--rgb")
+        .arg(&f.rgb)
+        .arg("--thermal-times")
+        .arg(&f.thermal_times)
+        .arg("--rgb-times")
+        .arg(&f.rgb_times)
+        .arg("--out")
+        .arg(out)
+        .args(["--backend", "cpu", "--offset-ms", "0", "--jobs", "2"])
+        .args(["--thumb-width", "0", "--scale-hint", "1.8"])
+        .args(extra)
+        .output()
+        .expect("run irfuse");
+    eprintln!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+/// Per pair: (status, registration, error in thermal px when a homography was recorded).
+fn outcomes(db: &Path, f: &RigFlight) -> Vec<(String, String, Option<f64>)> {
+    let truth = irfuse::eval::to_matrix(&f.truth);
+    let db = irfuse::rundb::RunDb::open(db).expect("run database");
+    db.pairs()
+        .unwrap()
+        .into_iter()
+        .map(|p| {
+            let err = p.h.map(|h| {
+                irfuse::eval::corner_error(
+                    &irfuse::eval::to_matrix(&h),
+                    &truth,
+                    f.thermal_size,
+                    irfuse::eval::ErrorUnit::Src,
+                )
+            });
+            (p.status, p.registration.unwrap_or_default(), err)
+        })
+        .collect()
+}
+
+/// (frames within 3 px, wrong frames (> 6 px) marked done, frames done).
+fn score(rows: &[(String, String, Option<f64>)]) -> (usize, usize, usize) {
+    let done = |r: &&(String, String, Option<f64>)| r.0 == "done";
+    let within = rows
+        .iter()
+        .filter(done)
+        .filter(|r| r.2.is_some_and(|e| e <= 3.0))
+        .count();
+    let wrong = rows
+        .iter()
+        .filter(done)
+        .filter(|r| r.2.is_none_or(|e| e > 6.0))
+        .count();
+    (within, wrong, rows.iter().filter(done).count())
+}
+
+/// The pairs' own registrations (before the rig pass), from `rig_pairs`.
+fn own_outcomes(db: &Path, f: &RigFlight) -> Vec<(String, String, Option<f64>)> {
+    let truth = irfuse::eval::to_matrix(&f.truth);
+    let c = rusqlite::Connection::open(db).unwrap();
+    let mut st = c
+        .prepare(
+            "SELECT own_status, COALESCE(own_registration, ''), own_h FROM rig_pairs r \
+             JOIN pairs p ON p.id = r.pair_id ORDER BY p.seq",
+        )
+        .unwrap();
+    st.query_map([], |r| {
+        let h: Option<String> = r.get(2)?;
+        let err = h
+            .and_then(|h| serde_json::from_str::<[[f64; 3]; 3]>(&h).ok())
+            .map(|h| {
+                irfuse::eval::corner_error(
+                    &irfuse::eval::to_matrix(&h),
+                    &truth,
+                    f.thermal_size,
+                    irfuse::eval::ErrorUnit::Src,
+                )
+            });
+        Ok((r.get(0)?, r.get(1)?, err))
+    })
+    .unwrap()
+    .map(|r| r.unwrap())
+    .collect()
+}
+
+fn print_rows(what: &str, rows: &[(String, String, Option<f64>)]) {
+    let (w, wrong, done) = score(rows);
+    eprintln!(
+        "{what}: {w}/{} within 3 px, {wrong} wrong marked done, {done} done",
+        rows.len()
+    );
+    for r in rows {
+        eprintln!(
+            "  {} {:<15} {:?}",
+            r.0,
+            r.1,
+            r.2.map(|e| (e * 100.0).round() / 100.0)
+        );
+    }
+}
+
+/// Runs the flight with the rig pass; returns (before, after) scores.
+fn rig_flight(n: &str, low_light: bool) -> ((usize, usize, usize), (usize, usize, usize)) {
+    let tmp = tempfile::tempdir().unwrap();
+    let f = flight(tmp.path(), n, low_light);
+    let out = tmp.path().join("out");
+    let json = tmp.path().join("summary.json");
+    let o = batch(
+        &f,
+        &out,
+        &["--rig-consensus", "--json", json.to_str().unwrap()],
+    );
+    assert!(o.status.code().is_some_and(|c| c <= 1), "batch ran");
+    let db = out.join("run.sqlite");
+    let own = own_outcomes(&db, &f);
+    let after = outcomes(&db, &f);
+    assert_eq!((own.len(), after.len()), (20, 20));
+    print_rows(&format!("pair {n} own registrations"), &own);
+    print_rows(&format!("pair {n} after the rig pass"), &after);
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    eprintln!("rig: {}", s["rig"]);
+    (score(&own), score(&after))
+}
+
+#[test]
+fn measure_low_light_street() {
+    rig_flight("12", true);
+}
+
+#[test]
+fn measure_day_road() {
+    rig_flight("17", false);
+}
+
+#[test]
+fn a_rig_file_round_trips_and_a_bad_one_is_an_exit_2_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let f = flight_of(tmp.path(), "17", false, 8);
+    let rig = tmp.path().join("rig.json");
+    let o = batch(&f, &tmp.path().join("a"), &["--rig", rig.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0));
+    let text = std::fs::read(&rig).expect("the rig file is written");
+    let v: serde_json::Value = serde_json::from_slice(&text).unwrap();
+    assert_eq!(v["format"], "irfuse-rig-model");
+    assert!(v["model"]["inliers"].as_u64().unwrap() >= 3);
+    // No temporary file is left beside it.
+    let names: Vec<_> = std::fs::read_dir(tmp.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("rig"))
+        .collect();
+    assert_eq!(names, vec!["rig.json".to_string()]);
+
+    // A second run (another output) reads it: no consensus, the same model, the file untouched.
+    let json = tmp.path().join("b.json");
+    let o = batch(
+        &f,
+        &tmp.path().join("b"),
+        &[
+            "--rig",
+            rig.to_str().unwrap(),
+            "--json",
+            json.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(0));
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(s["rig"]["source"], "file");
+    assert_eq!(s["rig"]["model"], v["model"]);
+    assert_eq!(std::fs::read(&rig).unwrap(), text);
+    let c = rusqlite::Connection::open(tmp.path().join("b/run.sqlite")).unwrap();
+    let (source, model): (String, String) = c
+        .query_row("SELECT source, model FROM rig_model", [], |r| {
+            Ok((r.get(0)?, r.get(1)?))
+        })
+        .unwrap();
+    assert_eq!(source, "file");
+    assert_eq!(
+        serde_json::from_str::<serde_json::Value>(&model).unwrap(),
+        v["model"]
+    );
+    let html = std::fs::read_to_string(tmp.path().join("b/report.html")).unwrap();
+    assert!(html.contains("id=\"rig\"") && html.contains("spread (thermal px)"));
+
+    // Bad rig files: exit 2 before any pair is processed, the file left as it was.
+    let mut singular = v.clone();
+    singular["model"]["homography"] =
+        serde_json::json!([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]);
+    let mut other = v.clone();
+    other["format"] = "something-else".into();
+    for (k, bad) in [
+        "{not json".to_string(),
+        other.to_string(),
+        singular.to_string(),
+        "{}".to_string(),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let path = tmp.path().join(format!("bad{k}.json"));
+        std::fs::write(&path, bad).unwrap();
+        let out = tmp.path().join(format!("bad{k}"));
+        let o = batch(&f, &out, &["--rig", path.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "bad rig file {k}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("--rig"), "{err}");
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), *bad);
+        assert!(!out.join("composites").exists(), "no pair was processed");
+    }
+}

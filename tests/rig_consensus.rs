@@ -1,0 +1,134 @@
+//! The rig consensus (`irfuse::register::rig`): outliers rejected, spread computed, H(d) fitted
+//! when distances vary.
+use irfuse::geometry::Homography;
+use irfuse::register::rig::*;
+use irfuse::rng::SplitMix64;
+
+const SIZE: (usize, usize) = (160, 120);
+
+/// A rig of scale 2 at distance `d`: the RGB camera 0.1 m beside the thermal one, 1000 px
+/// focal length, so the parallax shift is 100/d RGB px.
+fn rig_at(d: Option<f64>) -> Homography {
+    let mut h = Homography::identity();
+    h[(0, 0)] = 2.0;
+    h[(1, 1)] = 2.0;
+    h[(0, 2)] = 20.0 + d.map_or(0.0, |d| 100.0 / d);
+    h[(1, 2)] = 10.0;
+    h
+}
+
+/// `h` with its corners moved by up to `px` RGB px (seeded).
+fn jitter(h: &Homography, px: f64, r: &mut SplitMix64) -> Homography {
+    let mut c = corners_of(h, SIZE).unwrap();
+    for p in c.iter_mut() {
+        p[0] += px * (2.0 * r.next_f64() - 1.0);
+        p[1] += px * (2.0 * r.next_f64() - 1.0);
+    }
+    homography_of(&c, SIZE).unwrap()
+}
+
+fn sample(i: usize, h: Homography, d: Option<f64>) -> RigSample {
+    RigSample {
+        id: format!("p{i}"),
+        h,
+        distance_m: d,
+    }
+}
+
+#[test]
+fn outliers_are_rejected_and_the_spread_is_the_inliers() {
+    let mut r = SplitMix64::new(3);
+    let truth = rig_at(None);
+    let mut s: Vec<RigSample> = (0..10)
+        .map(|i| sample(i, jitter(&truth, 1.0, &mut r), None))
+        .collect();
+    // Seven wrong claims, scattered (a third of them more than the inliers' share would allow
+    // a mean to survive): 20-80 px away.
+    for k in 0..7 {
+        let mut h = rig_at(None);
+        h[(0, 2)] += 40.0 + 20.0 * k as f64 * if k % 2 == 0 { 1.0 } else { -1.0 };
+        h[(1, 1)] *= 1.0 + 0.05 * k as f64;
+        s.push(sample(10 + k, h, None));
+    }
+    let m = consensus(&s, SIZE, &ConsensusOptions::default()).unwrap();
+    assert_eq!((m.inliers, m.samples), (10, 17));
+    assert!(m.corners_c1.is_none());
+    let err = m.distance_px(&truth, None);
+    assert!(err < 0.5, "model {err} thermal px from the rig");
+    // Corner jitter of ±1 RGB px is at most 0.5 thermal px per corner at scale 2.
+    assert!(m.spread.max_px <= 0.5 + 1e-9 && m.spread.max_px > 0.0);
+    assert!(m.spread.median_px <= m.spread.max_px && m.spread.rms_px <= m.spread.max_px);
+    assert!(m.distance_px(&s[12].h, None) > m.inlier_px);
+    m.validate().unwrap();
+}
+
+#[test]
+fn too_few_agreeing_pairs_make_no_model() {
+    let mut s = vec![sample(0, rig_at(None), None), sample(1, rig_at(None), None)];
+    assert!(consensus(&s, SIZE, &ConsensusOptions::default()).is_err());
+    // Three that agree among twelve scattered: below the share of 30%.
+    s.push(sample(2, rig_at(None), None));
+    for k in 0..9 {
+        let mut h = rig_at(None);
+        h[(1, 2)] += 15.0 * (k + 1) as f64;
+        s.push(sample(3 + k, h, None));
+    }
+    let e = consensus(&s, SIZE, &ConsensusOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("fewer than"), "{e}");
+}
+
+#[test]
+fn h_of_d_is_fitted_when_the_distance_varies() {
+    let mut r = SplitMix64::new(5);
+    let mut s = Vec::new();
+    for i in 0..12 {
+        let d = 5.0 + 2.0 * i as f64;
+        s.push(sample(i, jitter(&rig_at(Some(d)), 0.5, &mut r), Some(d)));
+    }
+    // Two wrong claims.
+    let mut h = rig_at(Some(8.0));
+    h[(1, 2)] += 30.0;
+    s.push(sample(20, h, Some(8.0)));
+    s.push(sample(21, rig_at(Some(30.0)), Some(9.0)));
+    let m = consensus(&s, SIZE, &ConsensusOptions::default()).unwrap();
+    assert!(m.corners_c1.is_some());
+    assert_eq!(m.inliers, 12);
+    for d in [5.0, 10.0, 27.0] {
+        let e = m.distance_px(&rig_at(Some(d)), Some(d));
+        assert!(e < 0.5, "H({d}) is {e} thermal px off");
+        let e2 = irfuse::geometry::corner_error(
+            &m.at(Some(d)),
+            &rig_at(Some(d)),
+            SIZE,
+            irfuse::geometry::ErrorUnit::Src,
+        );
+        assert!(e2 < 0.5, "at({d}) is {e2} thermal px off");
+    }
+    // One H cannot fit these: 20 px of parallax (10 thermal px) between 5 and 27 m.
+    let one = consensus(
+        &s.iter()
+            .cloned()
+            .map(|mut x| {
+                x.distance_m = None;
+                x
+            })
+            .collect::<Vec<_>>(),
+        SIZE,
+        &ConsensusOptions::default(),
+    );
+    assert!(one.map_or(true, |m| m.inliers < 12));
+    let d = m.reference_distance_m.unwrap();
+    assert!((5.0..=27.0).contains(&d));
+    m.validate().unwrap();
+}
+
+#[test]
+fn a_bad_model_is_refused() {
+    let s: Vec<RigSample> = (0..4).map(|i| sample(i, rig_at(None), None)).collect();
+    let mut m = consensus(&s, SIZE, &ConsensusOptions::default()).unwrap();
+    assert_eq!(m.spread.max_px, 0.0);
+    m.homography[0][0] = f64::NAN;
+    assert!(m.validate().is_err());
+    m.homography = [[0.0; 3]; 3];
+    assert!(m.validate().is_err());
+}
