@@ -155,8 +155,11 @@ fn print_rows(what: &str, rows: &[(String, String, Option<f64>)]) {
     }
 }
 
-/// Runs the flight with the rig pass; returns (before, after) scores.
-fn rig_flight(n: &str, low_light: bool) -> ((usize, usize, usize), (usize, usize, usize)) {
+type Score = (usize, usize, usize);
+
+/// Runs the flight with the rig pass; returns the scores before (each pair's own registration)
+/// and after it, and the run summary's `rig` object.
+fn rig_flight(n: &str, low_light: bool) -> (Score, Score, serde_json::Value) {
     let tmp = tempfile::tempdir().unwrap();
     let f = flight(tmp.path(), n, low_light);
     let out = tmp.path().join("out");
@@ -168,30 +171,73 @@ fn rig_flight(n: &str, low_light: bool) -> ((usize, usize, usize), (usize, usize
     );
     assert!(o.status.code().is_some_and(|c| c <= 1), "batch ran");
     let db = out.join("run.sqlite");
-    let own = own_outcomes(&db, &f);
     let after = outcomes(&db, &f);
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let rig = s["rig"].clone();
+    // Without a model the pass changes nothing: the pairs are their own registrations.
+    let own = if rig["model"].is_null() {
+        after.clone()
+    } else {
+        own_outcomes(&db, &f)
+    };
     assert_eq!((own.len(), after.len()), (20, 20));
     print_rows(&format!("pair {n} own registrations"), &own);
     print_rows(&format!("pair {n} after the rig pass"), &after);
-    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
-    eprintln!("rig: {}", s["rig"]);
-    (score(&own), score(&after))
+    eprintln!("rig: {rig}");
+    (score(&own), score(&after), rig)
 }
 
+/// A day road scene: single frames register a third of the flight and claim wrong ones; the rig
+/// pass brings every frame within 3 thermal px and marks no wrong frame done.
 #[test]
-fn measure_low_light_street() {
-    rig_flight("12", true);
+fn a_day_road_flight_comes_out_within_3_px_through_the_rig() {
+    let (before, after, rig) = rig_flight("17", false);
+    eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
+    assert_eq!(rig["source"], "consensus");
+    assert!(rig["model"]["spread"]["max_px"].as_f64().unwrap() <= 3.0);
+    assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
+    assert_eq!(after.1, 0, "wrong frames marked done");
+    assert!(before.0 < after.0, "the rig pass helped");
 }
 
+/// A low-light street: too few frames register confidently for a consensus. The pass must then
+/// say so and change nothing; if it does build a model, the flight must meet the target.
 #[test]
-fn measure_day_road() {
-    rig_flight("17", false);
+fn a_low_light_street_flight_never_gets_a_wrong_rig() {
+    let (before, after, rig) = rig_flight("12", true);
+    eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
+    if rig["model"].is_null() {
+        assert_eq!(rig["source"], "none");
+        assert!(rig["reason"].as_str().unwrap().contains("rig consensus"));
+        assert_eq!(before, after);
+    } else {
+        assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
+        assert_eq!(after.1, 0, "wrong frames marked done");
+    }
 }
 
 #[test]
 fn a_rig_file_round_trips_and_a_bad_one_is_an_exit_2_error() {
     let tmp = tempfile::tempdir().unwrap();
-    let f = flight_of(tmp.path(), "17", false, 8);
+    // The visible image on both sides: every pair registers (features), quickly.
+    let vi = common::shared_data("ivf/tno/vi/17.png");
+    let f = write_rig_flight(
+        tmp.path(),
+        &RigFlightSpec {
+            ir: vi.clone(),
+            vi,
+            frames: 6,
+            thermal_size: (160, 120),
+            rgb_size: (320, 240),
+            scale: 1.8,
+            rotation_deg: 1.0,
+            offset: (20.0, -14.0),
+            gain: 1.0,
+            noise: 0.0,
+            seed: 14,
+            correction: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        },
+    );
     let rig = tmp.path().join("rig.json");
     let o = batch(&f, &tmp.path().join("a"), &["--rig", rig.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(0));
