@@ -116,7 +116,7 @@ fn h_of_d_is_fitted_when_the_distance_varies() {
         SIZE,
         &ConsensusOptions::default(),
     );
-    assert!(one.map_or(true, |m| m.inliers < 12));
+    assert!(one.is_err() || one.is_ok_and(|m| m.inliers < 12));
     let d = m.reference_distance_m.unwrap();
     assert!((5.0..=27.0).contains(&d));
     m.validate().unwrap();

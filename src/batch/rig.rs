@@ -200,6 +200,7 @@ fn load_frames(
 }
 
 /// One pair through the window: what to record and the verdict.
+#[allow(clippy::too_many_arguments)]
 fn check_pair(
     pipeline: &Pipeline,
     template: &FuseJob,
