@@ -5,6 +5,7 @@ mod hotspots;
 mod merge;
 pub mod metadata;
 mod mismatch;
+pub mod rig;
 pub mod schema;
 mod summary;
 
