@@ -410,7 +410,7 @@ fn flight_times_use_utc_at_exposure_when_every_frame_has_it() {
     write_frame(dir.path(), "a.jpg", "2022:07:23 07:12:22.100000");
     write_frame(dir.path(), "b.jpg", "2022:07:23 07:12:22.500000");
     let s = irfuse::flight::open_stream(dir.path(), None).unwrap();
-    assert_eq!(s.time_source.as_str(), "xmp-utc");
+    assert_eq!(s.time_source.name(), "xmp-utc");
     let dt = s.frames[1].t - s.frames[0].t;
     assert!((dt - 0.4).abs() < 1e-6, "{dt}");
     // One frame without it: the stream falls back to EXIF (whole seconds + SubSecTimeOriginal).
@@ -420,7 +420,7 @@ fn flight_times_use_utc_at_exposure_when_every_frame_has_it() {
     )
     .unwrap();
     let s = irfuse::flight::open_stream(dir.path(), None).unwrap();
-    assert_eq!(s.time_source.as_str(), "exif");
+    assert_eq!(s.time_source.name(), "exif");
 }
 
 /// EXIF with only a wall-clock DateTimeOriginal and SubSecTimeOriginal (no zone tag), as DJI
@@ -510,7 +510,7 @@ fn a_utc_stream_and_a_wall_clock_stream_are_put_on_one_clock() {
         open_stream(&rgb, None).unwrap(),
     );
     assert_eq!(
-        (t.time_source.as_str(), r.time_source.as_str()),
+        (t.time_source.name(), r.time_source.name()),
         ("xmp-utc", "exif")
     );
     // As they are, the clocks are two hours apart and the search, centred on the difference of

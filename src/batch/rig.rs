@@ -232,10 +232,10 @@ fn check_pair(
     let (mut r, h) =
         worker::fuse_and_write_with(pipeline, template, &o.outputs, pair, &frames, &opts);
     let gap = h.map(|h| model.distance_px(&h, d));
-    let inside = r.status == "done"
+    let inside = r.status == crate::rundb::PairStatus::Done
         && r.registration.as_deref() != Some("prior")
         && gap.is_some_and(|g| g <= ro.window_px);
-    if !inside && r.status == "done" && r.registration.as_deref() != Some("prior") {
+    if !inside && r.status == crate::rundb::PairStatus::Done && r.registration.as_deref() != Some("prior") {
         // A result that left the window is not the rig's: render with the model itself.
         let (r2, _) = worker::fuse_and_write_with(
             pipeline,
@@ -247,7 +247,7 @@ fn check_pair(
         );
         r = r2;
     }
-    if r.status != "done" {
+    if r.status != crate::rundb::PairStatus::Done {
         return (Some(r), row);
     }
     let own_note = match (disagreed, own_gap) {

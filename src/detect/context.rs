@@ -7,7 +7,7 @@ use crate::geometry::Homography;
 pub use crate::io::metadata::Gps;
 use crate::report::RegistrationPath;
 use crate::{Error, Result};
-use serde::Serialize;
+
 use std::path::Path;
 
 crate::named_enum! {
