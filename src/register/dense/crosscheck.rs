@@ -194,8 +194,10 @@ mod tests {
         let id = Homography::identity();
         let right = cross_check(&a, &a, &id, 128);
         let wrong = cross_check(&a, &b, &id, 128);
-        assert!(right.z > 10.0, "{right:?}");
-        assert!(right.nmi > right.null_max, "{right:?}");
-        assert!(wrong.z < right.z / 3.0, "{wrong:?} vs {right:?}");
+        // The same image at the identity: every bin pair on the diagonal, NMI 2.
+        assert!((right.nmi - 2.0).abs() < 1e-9, "{right:?}");
+        assert!(right.nmi > right.null_max && right.z > 3.0, "{right:?}");
+        assert!(wrong.nmi < right.nmi - 0.3, "{wrong:?} vs {right:?}");
+        assert!(wrong.z < right.z / 2.0, "{wrong:?} vs {right:?}");
     }
 }

@@ -88,11 +88,14 @@ pub struct Bounds {
     pub prior_move: f64,
 }
 
-/// Default of [`super::DenseOptions::min_agree`] (docs/CROSSMODAL.md, "Never lie").
+/// Default of [`super::DenseOptions::min_agree`]: off. On the evaluation set's tuning part
+/// correct claims had 0 of 9 starts agreeing as often as 9 of 9 (the hops move the optimum
+/// after the count), so the count does not separate them from false ones (docs/CROSSMODAL.md).
 pub const DEFAULT_MIN_AGREE: usize = 0;
 
-/// Default of [`super::DenseOptions::min_nmi_z`] (docs/CROSSMODAL.md, "Never lie").
-pub const DEFAULT_MIN_NMI_Z: f64 = f64::NEG_INFINITY;
+/// Default of [`super::DenseOptions::min_nmi_z`], fixed on the evaluation set's tuning part
+/// (docs/CROSSMODAL.md, "Never lie"): the one false claim there read 6.1, correct claims 2.0–27.
+pub const DEFAULT_MIN_NMI_Z: f64 = 8.0;
 
 /// The default bounds: head-room over the worst of the true maps of the evaluation set's tuning
 /// part (scale 4.0% from the hint, anisotropy 12.2%, perspective 15.3% — the evaluation's random
