@@ -102,7 +102,7 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
         ("--max-perspective", m.max_perspective),
         ("--max-prior-move", m.max_prior_move),
     ] {
-        if !(v >= 0.0) {
+        if v.is_nan() || v < 0.0 {
             return Err(Error::InvalidInput(format!(
                 "{name} {v} must be a number >= 0"
             )));

@@ -86,7 +86,7 @@ fn nmi_at(s: &Mag, d: &Mag, h: &Homography) -> (f64, f64) {
                 s.map.sy * y as f64 + s.map.oy,
             );
             let wq = h[(2, 0)] * px + h[(2, 1)] * py + h[(2, 2)];
-            if !(wq.abs() > 1e-12) {
+            if wq.is_nan() || wq.abs() <= 1e-12 {
                 continue;
             }
             let u = (h[(0, 0)] * px + h[(0, 1)] * py + h[(0, 2)]) / wq;
@@ -107,11 +107,9 @@ fn nmi_at(s: &Mag, d: &Mag, h: &Homography) -> (f64, f64) {
     }
     let mut ps = [0f64; BINS];
     let mut pd = [0f64; BINS];
-    for i in 0..BINS {
-        for j in 0..BINS {
-            ps[i] += joint[i * BINS + j];
-            pd[j] += joint[i * BINS + j];
-        }
+    for (k, &c) in joint.iter().enumerate() {
+        ps[k / BINS] += c;
+        pd[k % BINS] += c;
     }
     let hj = entropy(&joint, n);
     let v = if hj > 0.0 {

@@ -657,7 +657,7 @@ pub fn register_dense_on(
             partial: Some(Box::new(result)),
         });
     }
-    if !(cross.z >= opts.min_nmi_z) {
+    if cross.z.is_nan() || cross.z < opts.min_nmi_z {
         return Err(DenseFailure {
             kind: FailureKind::Unconfirmed,
             reason: format!(

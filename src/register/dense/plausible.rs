@@ -152,7 +152,7 @@ pub fn implausible(
     if let Some(p) = &reference.prior {
         let d = crate::geometry::corner_error(h, p, src, crate::geometry::ErrorUnit::Dst);
         let long = sh.scale * src.0.max(src.1) as f64;
-        if !(d <= bounds.prior_move * long) {
+        if d.is_nan() || d > bounds.prior_move * long {
             return Some(format!(
                 "moved {d:.1} px from the prior ({:.1}% of the footprint; bound {:.0}%)",
                 100.0 * d / long,
