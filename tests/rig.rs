@@ -89,7 +89,11 @@ fn outcomes(db: &Path, f: &RigFlight) -> Vec<(String, String, Option<f64>)> {
                     irfuse::eval::ErrorUnit::Src,
                 )
             });
-            (p.status.name().to_string(), p.registration.unwrap_or_default(), err)
+            (
+                p.status.name().to_string(),
+                p.registration.unwrap_or_default(),
+                err,
+            )
         })
         .collect()
 }

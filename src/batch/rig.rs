@@ -235,7 +235,10 @@ fn check_pair(
     let inside = r.status == crate::rundb::PairStatus::Done
         && r.registration.as_deref() != Some("prior")
         && gap.is_some_and(|g| g <= ro.window_px);
-    if !inside && r.status == crate::rundb::PairStatus::Done && r.registration.as_deref() != Some("prior") {
+    if !inside
+        && r.status == crate::rundb::PairStatus::Done
+        && r.registration.as_deref() != Some("prior")
+    {
         // A result that left the window is not the rig's: render with the model itself.
         let (r2, _) = worker::fuse_and_write_with(
             pipeline,
