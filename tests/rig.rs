@@ -109,7 +109,7 @@ fn score(rows: &[(String, String, Option<f64>)]) -> (usize, usize, usize) {
     let wrong = rows
         .iter()
         .filter(done)
-        .filter(|r| r.2.is_none_or(|e| e > 6.0))
+        .filter(|r| !r.2.is_some_and(|e| e <= 6.0))
         .count();
     (within, wrong, rows.iter().filter(done).count())
 }
