@@ -51,20 +51,8 @@ impl Loaded {
 /// reduced by `>> 8`; float colour is converted by the `image` crate).
 pub fn load(path: &Path) -> Result<Loaded> {
     // One read of the whole file, then decoding from memory: fewer system calls than a buffered
-    // file reader, and the bytes serve the JPEG truncation check without a second read. A file
-    // larger than the decoder may allocate cannot hold an accepted image: refused unread.
-    let len = std::fs::metadata(path)
-        .map_err(|e| Error::io(path, e))?
-        .len();
-    if len > MAX_ALLOC {
-        return Err(Error::InvalidInput(format!(
-            "{}: the file holds {len} bytes, more than any accepted image ({MAX_SIDE} pixels per \
-             side, {} MP)",
-            path.display(),
-            MAX_PIXELS / 1_000_000
-        )));
-    }
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    // file reader, and the bytes serve the JPEG truncation check without a second read.
+    let bytes = read_image_file(path)?;
     load_bytes(path, &bytes)
 }
 
@@ -285,15 +273,19 @@ fn jpeg_is_truncated(b: &[u8]) -> bool {
 /// Loads any supported image as RGB: gray is replicated into the three channels; 16-bit gray is
 /// first reduced to 8 bits with [`stretch16`] at the 1st and 99th percentiles.
 pub fn load_rgb(path: &Path) -> Result<Rgb8> {
-    Ok(match load(path)? {
+    Ok(loaded_to_rgb(load(path)?))
+}
+
+fn loaded_to_rgb(l: Loaded) -> Rgb8 {
+    match l {
         Loaded::Rgb8(c) => c,
         Loaded::Gray8(g) => Rgb8::from_gray(&g),
         Loaded::Gray16(g) => Rgb8::from_gray(&stretch16(&g, 0.01, 0.99).0),
-    })
+    }
 }
 
-/// The bytes of an image file for [`load_rgb_bytes`], refused unread when larger than any
-/// accepted image (as [`load`] does).
+/// The bytes of an image file for [`load_bytes`] / [`load_rgb_bytes`]; a file larger than the
+/// decoder may allocate cannot hold an accepted image, so it is refused unread.
 pub fn read_image_file(path: &Path) -> Result<Vec<u8>> {
     let len = std::fs::metadata(path)
         .map_err(|e| Error::io(path, e))?
@@ -311,11 +303,7 @@ pub fn read_image_file(path: &Path) -> Result<Vec<u8>> {
 
 /// [`load_rgb`] of a file already in memory.
 pub fn load_rgb_bytes(path: &Path, bytes: &[u8]) -> Result<Rgb8> {
-    Ok(match load_bytes(path, bytes)? {
-        Loaded::Rgb8(c) => c,
-        Loaded::Gray8(g) => Rgb8::from_gray(&g),
-        Loaded::Gray16(g) => Rgb8::from_gray(&stretch16(&g, 0.01, 0.99).0),
-    })
+    Ok(loaded_to_rgb(load_bytes(path, bytes)?))
 }
 
 /// A thermal frame ready for registration: `gray` is what the detectors see; `raw16` keeps the
