@@ -40,13 +40,14 @@ pub struct LoadedPair {
     pub metadata: PairMetadata,
 }
 
-/// The metadata of a pair's files, and the RGB file itself (whose EXIF, GPS and XMP the
-/// composite keeps).
+/// The metadata of a pair's files, and what the composite keeps of the RGB file (its EXIF, GPS
+/// and XMP, taken from the bytes its decoder read, so writing the composite reads nothing again).
 #[derive(Clone, Debug, Default)]
 pub struct PairMetadata {
     pub thermal: Option<crate::io::metadata::Metadata>,
     pub rgb: Option<crate::io::metadata::Metadata>,
     pub rgb_path: Option<PathBuf>,
+    pub rgb_keep: Option<crate::io::keep_metadata::SourceMetadata>,
 }
 
 impl PairMetadata {
@@ -60,6 +61,7 @@ impl PairMetadata {
             thermal: read(thermal),
             rgb: read(rgb),
             rgb_path: rgb.map(std::path::Path::to_path_buf),
+            rgb_keep: rgb.and_then(crate::io::keep_metadata::read_source),
         }
     }
 }
@@ -85,22 +87,24 @@ pub fn load_pair(job: &FuseJob) -> Result<LoadedPair> {
         let opts = thermal_options_for(job, Some(&meta));
         crate::io::thermal::load_thermal_bytes_with(path, &bytes, &opts).map(|t| (t, meta))
     })?;
-    let (rgb, rgb_meta) = match &job.rgb {
+    let (rgb, rgb_meta, rgb_keep) = match &job.rgb {
         Some(p) => {
-            let (img, meta) = crate::io::stagelog::timed("decode rgb", || {
+            let (img, meta, keep) = crate::io::stagelog::timed("decode rgb", || {
                 let bytes = read::read_image_file(p)?;
                 let meta = metadata_from_bytes(&bytes);
-                read::load_rgb_bytes(p, &bytes).map(|img| (img, meta))
+                let keep = crate::io::keep_metadata::source_metadata(&bytes);
+                read::load_rgb_bytes(p, &bytes).map(|img| (img, meta, keep))
             })?;
-            (Some((img, p.display().to_string())), Some(meta))
+            (Some((img, p.display().to_string())), Some(meta), Some(keep))
         }
-        None => (None, None),
+        None => (None, None, None),
     };
     let mut pair = prepare(thermal, rgb, job)?;
     pair.metadata = PairMetadata {
         thermal: Some(thermal_meta),
         rgb: rgb_meta,
         rgb_path: job.rgb.clone(),
+        rgb_keep,
     };
     apply_rangefinder_prior(&mut pair, job)?;
     pair.decode_ms = t.elapsed().as_secs_f64() * 1e3;

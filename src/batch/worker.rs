@@ -177,7 +177,7 @@ pub fn fuse_and_write_with(
     let decode_ms = frames.decode_ms;
     if out.io_only {
         let t = Instant::now();
-        return match write_outputs(out, id, &frames.rgb, frames.metadata.rgb_path.as_deref()) {
+        return match write_outputs(out, id, &frames.rgb, frames.metadata.rgb_keep.as_ref()) {
             Ok(()) => (
                 PairResult {
                     id: id.into(),
@@ -230,7 +230,7 @@ pub fn fuse_and_write_with(
     };
     r.h = Some(rep.homography);
     let t = Instant::now();
-    if let Err(e) = write_outputs(out, id, img, frames.metadata.rgb_path.as_deref()) {
+    if let Err(e) = write_outputs(out, id, img, frames.metadata.rgb_keep.as_ref()) {
         let mut f = failed(id, "encode", e.to_string());
         f.decode_ms = decode_ms;
         f.compute_ms = compute_ms;
@@ -243,7 +243,12 @@ pub fn fuse_and_write_with(
     (r, Some(fused.registration.homography))
 }
 
-fn write_outputs(out: &Outputs, id: &str, img: &Rgb8, rgb_source: Option<&Path>) -> Result<()> {
+fn write_outputs(
+    out: &Outputs,
+    id: &str,
+    img: &Rgb8,
+    rgb_source: Option<&crate::io::keep_metadata::SourceMetadata>,
+) -> Result<()> {
     use crate::io::stagelog::timed;
     let path = out.dir.join(out.composite_rel(id));
     // The composite keeps the RGB frame's EXIF, GPS and XMP.

@@ -36,8 +36,11 @@ pub(super) fn fuse(a: &FuseArgs) -> Result<i32> {
     if let Some(img) = &fused.composite {
         // The composite is in the RGB frame's geometry: it keeps that frame's EXIF, GPS and XMP
         // (the thermal file's for a FLIR file's own visible photo).
-        let source = a.rgb.as_deref().unwrap_or(&a.thermal);
-        irfuse::io::keep_metadata::write_composite(&a.output, img, Some(source))?;
+        let source = match &a.rgb {
+            Some(_) => frames.metadata.rgb_keep.clone(),
+            None => irfuse::io::keep_metadata::read_source(&a.thermal),
+        };
+        irfuse::io::keep_metadata::write_composite(&a.output, img, source.as_ref())?;
     }
     report.timings_ms.total = t_total.elapsed().as_secs_f64() * 1e3;
     if let Some(r) = &a.report {

@@ -288,16 +288,19 @@ pub fn rgb_tiff(img: &Rgb8, src: Option<&SourceMetadata>) -> Result<Vec<u8>> {
 }
 
 /// Writes the composite `img` to `path` (format by extension, atomically) with the EXIF, GPS
-/// and XMP of `source` (the RGB frame), when it has any.
-pub fn write_composite(path: &Path, img: &Rgb8, source: Option<&Path>) -> Result<()> {
+/// and XMP of `source` (the RGB frame's, [`source_metadata`]), when it has any.
+pub fn write_composite(path: &Path, img: &Rgb8, source: Option<&SourceMetadata>) -> Result<()> {
     crate::io::write::write_bytes_atomic(path, &encode_composite(path, img, source)?)
 }
 
 /// The bytes [`write_composite`] would write (encoding apart from writing, so a batch can time
 /// the two stages separately).
-pub fn encode_composite(path: &Path, img: &Rgb8, source: Option<&Path>) -> Result<Vec<u8>> {
-    let src = source.and_then(read_source).filter(|s| !s.is_empty());
-    let Some(src) = src else {
+pub fn encode_composite(
+    path: &Path,
+    img: &Rgb8,
+    source: Option<&SourceMetadata>,
+) -> Result<Vec<u8>> {
+    let Some(src) = source.filter(|s| !s.is_empty()) else {
         return crate::io::write::encode_image(path, img);
     };
     let ext = path
@@ -305,9 +308,9 @@ pub fn encode_composite(path: &Path, img: &Rgb8, source: Option<&Path>) -> Resul
         .and_then(|e| e.to_str())
         .map(|e| e.to_ascii_lowercase());
     if matches!(ext.as_deref(), Some("tif" | "tiff")) {
-        rgb_tiff(img, Some(&src))
+        rgb_tiff(img, Some(src))
     } else {
-        embed(crate::io::write::encode_image(path, img)?, &src)
+        embed(crate::io::write::encode_image(path, img)?, src)
     }
 }
 
