@@ -139,7 +139,7 @@ pub struct RigSummary {
 }
 
 fn confident(o: &OwnRegistration) -> bool {
-    o.status == "done"
+    o.status == crate::rundb::PairStatus::Done
         && o.prior_from.is_none()
         && o.h.is_some()
         && o.registration

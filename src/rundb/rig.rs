@@ -41,7 +41,7 @@ CREATE TABLE IF NOT EXISTS rig_pairs (
 #[derive(Clone, Debug, PartialEq)]
 pub struct OwnRegistration {
     pub id: String,
-    pub status: String,
+    pub status: super::PairStatus,
     pub registration: Option<String>,
     pub h: Option<Rows3>,
     /// Set when the pair was registered with another pair's homography as prior.
