@@ -145,6 +145,18 @@ pub struct StampedTime {
     pub resolution_s: f64,
 }
 
+/// An EXIF date and time as seconds since 1970, read as if UTC (None: not a valid date).
+pub(crate) fn exif_seconds(dt: &exif::DateTime) -> Option<f64> {
+    calendar_seconds(
+        dt.year as i64,
+        dt.month as u32,
+        dt.day as u32,
+        dt.hour as u32,
+        dt.minute as u32,
+        dt.second as u32,
+    )
+}
+
 /// The EXIF capture time of `path`: DateTimeOriginal + SubSecTimeOriginal, shifted to UTC by
 /// OffsetTimeOriginal when present. `Ok(Err(reason))` when the file has no usable EXIF time.
 pub fn exif_time(path: &Path) -> Result<std::result::Result<StampedTime, String>> {
@@ -185,14 +197,7 @@ pub fn exif_time(path: &Path) -> Result<std::result::Result<StampedTime, String>
             return Ok(Err(format!("bad EXIF OffsetTimeOriginal ({e})")));
         }
     }
-    let Some(base) = calendar_seconds(
-        dt.year as i64,
-        dt.month as u32,
-        dt.day as u32,
-        dt.hour as u32,
-        dt.minute as u32,
-        dt.second as u32,
-    ) else {
+    let Some(base) = exif_seconds(&dt) else {
         return Ok(Err(format!(
             "EXIF DateTimeOriginal {dt} is not a valid date"
         )));

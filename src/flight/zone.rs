@@ -56,14 +56,7 @@ fn ascii(x: &exif::Exif, tag: exif::Tag) -> Option<Vec<u8>> {
 fn wall_clock(path: &Path) -> Option<f64> {
     let x = exif_of(path)?;
     let dt = exif::DateTime::from_ascii(&ascii(&x, exif::Tag::DateTimeOriginal)?).ok()?;
-    crate::io::calendar::calendar_seconds(
-        dt.year as i64,
-        dt.month as u32,
-        dt.day as u32,
-        dt.hour as u32,
-        dt.minute as u32,
-        dt.second as u32,
-    )
+    super::times::exif_seconds(&dt)
 }
 
 /// The zone (seconds east of UTC) the UTC stream's wall clock shows, when its sampled frames
