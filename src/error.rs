@@ -24,11 +24,14 @@ pub enum Error {
     /// An option has a value (or a combination with another option) the engine cannot use.
     /// `option` is its library name (a field of the options struct, e.g. `edge_strength`); the
     /// message names it and any other option as `` `name` ``, which a front end replaces with
-    /// its own spelling of the option (the CLI: `--edge-strength`).
+    /// its own spelling of the option (the CLI: `--edge-strength`). `literal` lists backticked
+    /// text of the message that names no option (e.g. a path in a run database's recorded
+    /// options, `` `fuse.thermal` ``): a front end keeps it as it is.
     #[error("invalid input: {message}")]
     BadOption {
         option: &'static str,
         message: String,
+        literal: Vec<String>,
     },
     /// The caller asked for something the engine cannot do with these inputs.
     #[error("invalid input: {0}")]
@@ -66,16 +69,32 @@ impl Error {
         Error::BadOption {
             option,
             message: message.into(),
+            literal: Vec::new(),
+        }
+    }
+
+    /// [`Error::bad_option`] whose message also holds backticked text that names no option:
+    /// `literal`, which [`Error::message_with_options`] keeps as it is.
+    pub fn bad_option_with_literals(
+        option: &'static str,
+        message: impl Into<String>,
+        literal: Vec<String>,
+    ) -> Self {
+        Error::BadOption {
+            option,
+            message: message.into(),
+            literal,
         }
     }
 
     /// The message with every `` `name` `` of an option replaced by `spell(name)` (a front end's
-    /// spelling of the option); other text is kept as it is.
+    /// spelling of the option); other text, and an [`Error::BadOption`]'s `literal` text, is kept
+    /// as it is.
     pub fn message_with_options(&self, spell: impl Fn(&str) -> String) -> String {
         let text = self.to_string();
-        if !matches!(self, Error::BadOption { .. }) {
+        let Error::BadOption { literal, .. } = self else {
             return text;
-        }
+        };
         let mut out = String::with_capacity(text.len());
         let mut rest = text.as_str();
         while let Some(i) = rest.find('`') {
@@ -83,7 +102,12 @@ impl Error {
                 break;
             };
             out.push_str(&rest[..i]);
-            out.push_str(&spell(&rest[i + 1..i + 1 + j]));
+            let name = &rest[i + 1..i + 1 + j];
+            if literal.iter().any(|l| l == name) {
+                out.push_str(&rest[i..i + 2 + j]);
+            } else {
+                out.push_str(&spell(name));
+            }
             rest = &rest[i + 2 + j..];
         }
         out.push_str(rest);
@@ -120,7 +144,16 @@ mod tests {
         assert_eq!(Error::GpuUnavailable("none".into()).exit_code(), 2);
         assert_eq!(Error::GpuFailed("lost".into()).exit_code(), 1);
         assert_eq!(Error::RegistrationFailed("x".into()).exit_code(), 1);
-        // Other variants are left as they are, backticks included.
+        // Literal text of a bad option is kept; other variants are left as they are.
+        let e = Error::bad_option_with_literals(
+            "db",
+            "`fuse.thermal` and `seed` differ; use another `db`",
+            vec!["fuse.thermal".into(), "seed".into()],
+        );
+        assert_eq!(
+            e.message_with_options(|n| format!("--{n}")),
+            "invalid input: `fuse.thermal` and `seed` differ; use another --db"
+        );
         let other = Error::InvalidInput("`a`".into());
         assert_eq!(
             other.message_with_options(|_| "X".into()),

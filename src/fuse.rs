@@ -156,7 +156,7 @@ pub fn apply_rangefinder_prior(pair: &mut LoadedPair, job: &FuseJob) -> Result<(
             pair.register.fallback_prior = !job.no_fallback;
         }
         None => pair.thermal.notes.push(
-            "--distance auto: the frame has no laser rangefinder distance \
+            "scene distance auto: the frame has no laser rangefinder distance \
              (XMP LRFTargetDistance), so no calibration prior"
                 .into(),
         ),
@@ -172,12 +172,12 @@ fn ground_sample_of(
     use crate::calib::ground_sample::{focal_px_from_metadata, ground_sample, SceneDistance};
     let lrf = rangefinder_distance(pair.metadata.thermal.as_ref());
     let distance = match job.distance {
-        Some(SceneDistance::Metres(d)) => Some((d, "--distance")),
+        Some(SceneDistance::Metres(d)) => Some((d, "distance")),
         _ => lrf.map(|d| (d, "rangefinder")).or(job
             .thermal_options
             .measurement
             .distance_m
-            .map(|d| (d, "--object-distance"))),
+            .map(|d| (d, "object_distance"))),
     };
     let (tw, th) = (pair.thermal.gray.width, pair.thermal.gray.height);
     let (rw, rh) = (pair.rgb.width, pair.rgb.height);
@@ -221,10 +221,13 @@ pub fn prepare(
         Some(v) => v,
         None => {
             let Some(v) = thermal.visible.clone() else {
-                return Err(Error::InvalidInput(format!(
-                    "{}: no --rgb given and the file has no embedded visible image",
-                    job.thermal.display()
-                )));
+                return Err(Error::bad_option(
+                    "rgb",
+                    format!(
+                        "{}: no `rgb` given and the file has no embedded visible image",
+                        job.thermal.display()
+                    ),
+                ));
             };
             if register.prior.is_none() {
                 if let Some(h) = thermal.alignment {

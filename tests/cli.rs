@@ -249,6 +249,12 @@ fn bad_options_are_usage_errors() {
         "1.5",
     ]);
     assert_eq!(o.status.code(), Some(2));
+    // The library names the option `alpha`; the CLI spells it as its flag.
+    assert!(
+        stderr(&o).contains("invalid input: --alpha 1.5 must be within 0..=1"),
+        "{}",
+        stderr(&o)
+    );
     let o = run(&[
         "fuse",
         "--rgb",

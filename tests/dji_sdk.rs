@@ -266,7 +266,7 @@ fn no_sdk_is_exit_2_with_how_to_give_one_and_raw_still_works() {
     // Without an SDK the library gives counts and says how to get temperatures.
     let t = load_thermal_input_with(&f, &ThermalOptions::default()).unwrap();
     assert!(t.celsius.is_none());
-    assert!(t.notes[0].contains("--dji-sdk"), "{:?}", t.notes);
+    assert!(t.notes[0].contains("`dji_sdk`"), "{:?}", t.notes);
 }
 
 #[test]

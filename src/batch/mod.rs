@@ -157,10 +157,13 @@ pub fn run(pipeline: &Pipeline, template: &FuseJob, o: &BatchOptions) -> Result<
             .find(|m| m.0 == "shard")
             .map(|m| m.1.as_str())
     {
-        return Err(Error::InvalidInput(format!(
-            "{}: this database belongs to another shard; use another --db",
-            db_path.display()
-        )));
+        return Err(Error::bad_option(
+            "db",
+            format!(
+                "{}: this database belongs to another shard; use another `db`",
+                db_path.display()
+            ),
+        ));
     }
     for sub in ["composites", "thumbs"] {
         crate::io::write::remove_stale_temporaries(&o.outputs.dir.join(sub));

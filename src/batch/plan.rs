@@ -25,31 +25,32 @@ impl std::fmt::Display for Shard {
     }
 }
 
-/// The job-array variables that `--shard auto/N` reads, in order.
+/// The job-array variables that a shard of `auto/N` reads, in order.
 pub const SHARD_ENV: &[&str] = &["JOB_COMPLETION_INDEX", "SLURM_ARRAY_TASK_ID"];
 
 impl std::str::FromStr for Shard {
     type Err = String;
 
     /// `K/N` with 0 ≤ K < N, or `auto/N`: K from `JOB_COMPLETION_INDEX` (Kubernetes Indexed
-    /// Job) or `SLURM_ARRAY_TASK_ID` (minus `SLURM_ARRAY_TASK_MIN` when set).
+    /// Job) or `SLURM_ARRAY_TASK_ID` (minus `SLURM_ARRAY_TASK_MIN` when set). Err says what is
+    /// wrong, not the value or the option (a front end names them, as clap does).
     fn from_str(s: &str) -> std::result::Result<Self, String> {
         let (k, n) = s
             .split_once('/')
-            .ok_or_else(|| format!("--shard {s}: expected K/N, e.g. 0/4 or auto/4"))?;
+            .ok_or_else(|| "expected K/N, e.g. 0/4 or auto/4".to_string())?;
         let count: usize = n
             .trim()
             .parse()
-            .map_err(|_| format!("--shard {s}: N is not a number"))?;
+            .map_err(|_| "N is not a number".to_string())?;
         let index = if k.trim() == "auto" {
             shard_from_env(&|v| std::env::var(v).ok())?
         } else {
             k.trim()
                 .parse()
-                .map_err(|_| format!("--shard {s}: K is not a number"))?
+                .map_err(|_| "K is not a number".to_string())?
         };
         if count == 0 || index >= count {
-            return Err(format!("--shard {s}: need 0 <= K < N"));
+            return Err("need 0 <= K < N".to_string());
         }
         Ok(Shard { index, count })
     }
@@ -75,10 +76,7 @@ pub fn shard_from_env(var: &dyn Fn(&str) -> Option<String>) -> std::result::Resu
             .checked_sub(min)
             .ok_or_else(|| format!("SLURM_ARRAY_TASK_ID={v} is below SLURM_ARRAY_TASK_MIN"));
     }
-    Err(format!(
-        "--shard auto/N: none of {} is set",
-        SHARD_ENV.join(", ")
-    ))
+    Err(format!("auto/N: none of {} is set", SHARD_ENV.join(", ")))
 }
 
 pub fn location(f: &Frame) -> String {

@@ -94,7 +94,7 @@ pub fn load(o: &RigOptions) -> Result<Option<RigModel>> {
     if !path.exists() {
         return Ok(None);
     }
-    let bad = |m: String| Error::InvalidInput(format!("--rig {}: {m}", path.display()));
+    let bad = |m: String| Error::bad_option("rig", format!("`rig` {}: {m}", path.display()));
     let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
     let f: RigFile =
         serde_json::from_str(&text).map_err(|e| bad(format!("not a rig model ({e})")))?;
@@ -307,10 +307,13 @@ pub(super) fn apply(
     let model = match loaded {
         Some(m) => {
             if let Some(s) = size.filter(|s| [s.0, s.1] != m.thermal_size) {
-                return Err(Error::InvalidInput(format!(
-                    "--rig: the model is for {}×{} thermal frames, this flight's are {}×{}",
-                    m.thermal_size[0], m.thermal_size[1], s.0, s.1
-                )));
+                return Err(Error::bad_option(
+                    "rig",
+                    format!(
+                        "`rig`: the model is for {}×{} thermal frames, this flight's are {}×{}",
+                        m.thermal_size[0], m.thermal_size[1], s.0, s.1
+                    ),
+                ));
             }
             summary.source = SOURCE_FILE.into();
             Ok(m)

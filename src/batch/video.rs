@@ -25,7 +25,7 @@ pub fn write_video(pairs: &[StoredPair], dir: &Path, out: &Path) -> Result<()> {
         .collect();
     if done.is_empty() {
         return Err(Error::Processing(
-            "--video: no finished composites to encode".into(),
+            "no finished composites to encode into a video".into(),
         ));
     }
     let times: Vec<f64> = done.iter().map(|p| p.t).collect();
@@ -84,7 +84,8 @@ pub fn write_video(pairs: &[StoredPair], dir: &Path, out: &Path) -> Result<()> {
             )))
         }
         Err(e) => Err(Error::Processing(format!(
-            "--video needs ffmpeg on the PATH (Debian: apt-get install ffmpeg): {e}"
+            "encoding the composites into a video needs ffmpeg on the PATH \
+             (Debian: apt-get install ffmpeg): {e}"
         ))),
     }
 }

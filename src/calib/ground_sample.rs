@@ -149,7 +149,10 @@ pub struct GroundSample {
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub rgb: Option<f64>,
     pub distance_m: f64,
-    /// "--distance", "rangefinder" or "--object-distance".
+    /// Where `distance_m` comes from: "distance" (the scene distance given, the CLI's
+    /// `--distance`), "rangefinder" (the frame's laser rangefinder) or "object_distance" (the
+    /// object distance of the temperatures, `ThermalOptions::measurement`; the CLI's
+    /// `--object-distance`).
     pub distance_source: String,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub thermal_focal_source: Option<String>,

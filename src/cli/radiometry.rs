@@ -241,7 +241,7 @@ fn dji_temps(args: &TempsArgs, bytes: &[u8]) -> Result<(Plane<f32>, serde_json::
         )));
     }
     let dir = irfuse::io::dji_sdk::resolve_dir(args.dji_sdk.as_deref())
-        .ok_or_else(|| Error::InvalidInput(irfuse::io::dji_sdk::no_sdk_message(path)))?;
+        .ok_or_else(|| irfuse::io::dji_sdk::no_sdk_error(path))?;
     let sdk = irfuse::io::dji_sdk::load(&dir)?;
     let o = irfuse::io::dji_sdk::Overrides {
         emissivity: args.emissivity,

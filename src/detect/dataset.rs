@@ -189,31 +189,36 @@ fn yaml_str(s: &str) -> String {
 
 pub fn build(db: &RunDb, o: &DatasetOptions) -> Result<DatasetSummary> {
     if o.images.is_empty() {
-        return Err(Error::InvalidInput(
-            "--images: name at least one of fused, rgb, thermal".into(),
+        return Err(Error::bad_option(
+            "images",
+            "`images`: name at least one of fused, rgb, thermal",
         ));
     }
     if o.split.iter().any(|f| !(f.is_finite() && *f >= 0.0)) || o.split[0] <= 0.0 {
-        return Err(Error::InvalidInput(
-            "--split: three non-negative fractions, the first (train) above 0".into(),
+        return Err(Error::bad_option(
+            "split",
+            "`split`: three non-negative fractions, the first (train) above 0",
         ));
     }
     if let Some(l) = &o.labels {
         if !l.is_dir() {
-            return Err(Error::InvalidInput(format!(
-                "--labels {}: no such folder",
-                l.display()
-            )));
+            return Err(Error::bad_option(
+                "labels",
+                format!("`labels` {}: no such folder", l.display()),
+            ));
         }
     }
     for sub in ["images", "labels"] {
         let p = o.out.join(sub);
         if p.exists() {
             if !o.force {
-                return Err(Error::InvalidInput(format!(
-                    "{}: already exists; use another --out or --force to replace the dataset",
-                    p.display()
-                )));
+                return Err(Error::bad_option(
+                    "out",
+                    format!(
+                        "{}: already exists; use another `out` or `force` to replace the dataset",
+                        p.display()
+                    ),
+                ));
             }
             std::fs::remove_dir_all(&p).map_err(|e| Error::io(&p, e))?;
         }

@@ -143,7 +143,8 @@ pub fn map_labels(
             };
             if frac < o.min_visible {
                 r.dropped = Some(format!(
-                    "only {:.0}% of the mapped shape is in the valid area (--min-visible {})",
+                    "only {:.0}% of the mapped shape is in the valid area (below the minimum \
+                     visible fraction {})",
                     100.0 * frac,
                     o.min_visible
                 ));

@@ -129,7 +129,7 @@ fn align(utc: &Stream, wall: &mut Stream, max_off: f64) {
         Err(why) => {
             wall.notes.push(format!(
                 "{what}; no time zone could be measured on {} ({why}): if the pairing is \
-                 wrong, give --offset-ms or times CSVs",
+                 wrong, give the clock offset or times CSVs",
                 utc.source.display()
             ));
             return;
@@ -146,7 +146,7 @@ fn align(utc: &Stream, wall: &mut Stream, max_off: f64) {
     if overlaps(0.0) {
         wall.notes.push(format!(
             "{what}; the time zone {z} of {} was not applied: the streams overlap in time as \
-             they are (a camera set to UTC?); if the pairing is wrong, give --offset-ms",
+             they are (a camera set to UTC?); if the pairing is wrong, give the clock offset",
             utc.source.display()
         ));
         return;

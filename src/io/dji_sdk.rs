@@ -172,14 +172,18 @@ pub fn resolve_dir(cli: Option<&Path>) -> Option<PathBuf> {
     })
 }
 
-/// The message for a DJI file when no SDK is given.
-pub fn no_sdk_message(file: &Path) -> String {
-    format!(
-        "{}: DJI R-JPEG temperatures need DJI's Thermal SDK, which is not part of irfuse: \
-         download it from https://www.dji.com/downloads/softwares/dji-thermal-sdk and give its \
-         library folder (the one holding {LIB_NAME} and the libv_* libraries) with \
-         --dji-sdk DIR or {ENV_VAR}=DIR; --raw writes the raw counts without it",
-        file.display()
+/// The refusal of DJI temperatures for `file` when no SDK is given: a [`Error::BadOption`] for
+/// `dji_sdk` that also names `raw` (the raw counts, which need no SDK).
+pub fn no_sdk_error(file: &Path) -> Error {
+    Error::bad_option(
+        "dji_sdk",
+        format!(
+            "{}: DJI R-JPEG temperatures need DJI's Thermal SDK, which is not part of irfuse: \
+             download it from https://www.dji.com/downloads/softwares/dji-thermal-sdk and give \
+             its library folder (the one holding {LIB_NAME} and the libv_* libraries) with \
+             `dji_sdk` DIR or {ENV_VAR}=DIR; `raw` writes the raw counts without it",
+            file.display()
+        ),
     )
 }
 
@@ -229,10 +233,13 @@ fn open_global(path: &Path) -> std::result::Result<libloading::Library, libloadi
 /// Loads the SDK in `dir` (once per process; later calls return the same one).
 pub fn load(dir: &Path) -> Result<Arc<DjiSdk>> {
     let bad = |why: String| {
-        Error::InvalidInput(format!(
-            "--dji-sdk {}: not a usable DJI Thermal SDK folder: {why}",
-            dir.display()
-        ))
+        Error::bad_option(
+            "dji_sdk",
+            format!(
+                "`dji_sdk` {}: not a usable DJI Thermal SDK folder: {why}",
+                dir.display()
+            ),
+        )
     };
     let key = std::fs::canonicalize(dir).map_err(|e| bad(e.to_string()))?;
     let mut cache = loaded().lock().unwrap_or_else(|p| p.into_inner());
@@ -372,11 +379,11 @@ impl DjiSdk {
                 code_name(f.code)
             ))
         };
-        let mut wanted = validate_overrides(o).map_err(|m| {
-            Error::InvalidInput(format!(
-                "{}: DJI measurement parameters: {m}",
-                file.display()
-            ))
+        let mut wanted = validate_overrides(o).map_err(|(option, m)| {
+            Error::bad_option(
+                option,
+                format!("{}: DJI measurement parameters: {m}", file.display()),
+            )
         })?;
         let size = i32::try_from(bytes.len()).map_err(|_| {
             Error::InvalidInput(format!(
@@ -450,7 +457,7 @@ impl DjiSdk {
             } else {
                 notes.push(format!(
                     "object distance {d} m: the laser rangefinder's (XMP LRFTargetDistance, \
-                     --distance auto)"
+                     scene distance auto)"
                 ));
             }
         }
@@ -464,8 +471,8 @@ impl DjiSdk {
             let out_of_range = |what: &str| {
                 Error::InvalidInput(format!(
                     "{}: DJI Thermal SDK refuses the measurement parameters ({what}); its \
-                     ranges for this file: distance {}..{} m, humidity {}..{} % (--humidity \
-                     {}..{} as a fraction), emissivity {}..{}, reflected temperature {}..{} °C",
+                     ranges for this file: distance {}..{} m, humidity {}..{} % \
+                     ({}..{} as a fraction), emissivity {}..{}, reflected temperature {}..{} °C",
                     file.display(),
                     range.distance_m[0],
                     range.distance_m[1],
@@ -543,7 +550,7 @@ pub fn dji_celsius(
             None,
             vec![format!(
                 "DJI R-JPEG: raw counts only; temperatures need DJI's Thermal SDK \
-                 (--dji-sdk DIR or {ENV_VAR}=DIR)"
+                 (the `dji_sdk` option or {ENV_VAR}=DIR)"
             )],
         ));
     };
@@ -587,19 +594,22 @@ pub fn dji_celsius(
 }
 
 /// The overrides in the SDK's order and units (distance m, humidity %, emissivity, °C); values
-/// that are no numbers are refused here (the SDK accepts NaN).
-fn validate_overrides(o: &Overrides) -> std::result::Result<[Option<f32>; 4], String> {
+/// that are no numbers are refused here (the SDK accepts NaN): Err names the field of
+/// [`Overrides`] and says why, naming it as `` `name` ``.
+fn validate_overrides(
+    o: &Overrides,
+) -> std::result::Result<[Option<f32>; 4], (&'static str, String)> {
     let mut out = [None; 4];
     let items = [
-        ("--distance", o.distance_m, 1.0),
-        ("--humidity", o.humidity, 100.0),
-        ("--emissivity", o.emissivity, 1.0),
-        ("--reflected-temp", o.reflected_temp_c, 1.0),
+        ("distance_m", o.distance_m, 1.0),
+        ("humidity", o.humidity, 100.0),
+        ("emissivity", o.emissivity, 1.0),
+        ("reflected_temp_c", o.reflected_temp_c, 1.0),
     ];
-    for (k, (flag, v, scale)) in items.into_iter().enumerate() {
+    for (k, (name, v, scale)) in items.into_iter().enumerate() {
         if let Some(v) = v {
             if !v.is_finite() {
-                return Err(format!("{flag} {v} is not a number"));
+                return Err((name, format!("`{name}` {v} is not a number")));
             }
             out[k] = Some((v * scale) as f32);
         }
@@ -643,7 +653,11 @@ mod tests {
             distance_m: Some(f64::NAN),
             ..Default::default()
         };
-        assert!(validate_overrides(&nan).unwrap_err().contains("--distance"));
+        let (option, why) = validate_overrides(&nan).unwrap_err();
+        assert_eq!(
+            (option, why.as_str()),
+            ("distance_m", "`distance_m` NaN is not a number")
+        );
         assert_eq!(code_name(-7), "DIRP_ERROR_RJPEG_PARSE");
     }
 
@@ -651,7 +665,7 @@ mod tests {
     fn a_folder_without_the_library_is_a_clear_error() {
         let dir = tempfile::tempdir().unwrap();
         let e = load(dir.path()).unwrap_err().to_string();
-        assert!(e.contains(LIB_NAME) && e.contains("--dji-sdk"), "{e}");
+        assert!(e.contains(LIB_NAME) && e.contains("`dji_sdk`"), "{e}");
         std::fs::write(dir.path().join(LIB_NAME), b"not a library").unwrap();
         let e = load(dir.path()).unwrap_err().to_string();
         assert!(e.contains("cannot load"), "{e}");

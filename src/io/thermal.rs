@@ -86,8 +86,8 @@ pub fn load_thermal_bytes_with(
         let mut notes = f.warnings.clone();
         if frames > 1 {
             notes.push(format!(
-                "FLIR sequence of {frames} frames: frame 0 is fused (`irfuse temps --frame N` \
-                 exports any frame)"
+                "FLIR sequence of {frames} frames: frame 0 is fused (the temperatures of any \
+                 frame can be exported by its index)"
             ));
         }
         let mut params = RadiometricParams::from_camera(&f.camera);

@@ -3,6 +3,7 @@
 //! records, is refused like one of another flight. The message says which it is, from the
 //! options the database recorded (`meta.options`), so that the user is not left guessing.
 
+use crate::Error;
 use serde_json::Value;
 
 /// The paths (`a.b.c`) where `stored` and `current` differ: keys only `current` has, keys only
@@ -65,23 +66,32 @@ fn list(v: &[String]) -> String {
 
 /// The refusal for a database at `path` whose fingerprint is not the flight's: `stored` is its
 /// `meta.options` and `version` its `meta.irfuse_version`, `current` the options of this run.
-pub fn explain(path: &str, stored: Option<&str>, version: Option<&str>, current: &str) -> String {
-    let hint = "use another --db, or --force to start it over (its results are discarded)";
+/// It is an [`Error::BadOption`] for `db` whose message names the options `db` and `force` as
+/// `` `name` `` and the recorded options that differ by their path (`` `a.b` ``), the error's
+/// literal text: they are the database's record, which a front end does not spell as options.
+pub fn explain(path: &str, stored: Option<&str>, version: Option<&str>, current: &str) -> Error {
+    let hint = "use another `db`, or `force` to start it over (its results are discarded)";
     let made_by = version.map_or_else(String::new, |v| format!(" (irfuse {v})"));
     let (Some(stored), Ok(current)) = (
         stored.and_then(|s| serde_json::from_str::<Value>(s).ok()),
         serde_json::from_str::<Value>(current),
     ) else {
-        return format!(
-            "{path}: this database holds another flight or was made with other options \
-             (it records no readable options){made_by}; {hint}"
+        return Error::bad_option(
+            "db",
+            format!(
+                "{path}: this database holds another flight or was made with other options \
+                 (it records no readable options){made_by}; {hint}"
+            ),
         );
     };
     let d = diff(&stored, &current);
     if d.added.is_empty() && d.removed.is_empty() && d.changed.is_empty() {
-        return format!(
-            "{path}: this database holds another flight (other frames, pairs or clock offset) \
-             with the same options; {hint}"
+        return Error::bad_option(
+            "db",
+            format!(
+                "{path}: this database holds another flight (other frames, pairs or clock \
+                 offset) with the same options; {hint}"
+            ),
         );
     }
     let mut parts = Vec::new();
@@ -104,9 +114,14 @@ pub fn explain(path: &str, stored: Option<&str>, version: Option<&str>, current:
             list(&d.changed)
         ));
     }
-    format!(
-        "{path}: this database cannot be resumed: {}; {hint}",
-        parts.join("; ")
+    let literal = [d.added, d.removed, d.changed].concat();
+    Error::bad_option_with_literals(
+        "db",
+        format!(
+            "{path}: this database cannot be resumed: {}; {hint}",
+            parts.join("; ")
+        ),
+        literal,
     )
 }
 
@@ -122,19 +137,35 @@ mod tests {
         assert_eq!(d.added, vec!["fuse.thermal", "x"]);
         assert_eq!(d.removed, vec!["old"]);
         assert_eq!(d.changed, vec!["fuse.register.t"]);
-        let m = explain(
+        let e = explain(
             "r.sqlite",
             Some(&s.to_string()),
             Some("0.1.0"),
             &c.to_string(),
         );
+        assert_eq!(e.exit_code(), 2);
+        let m = e.to_string();
         assert!(m.contains("earlier irfuse (irfuse 0.1.0)"), "{m}");
         assert!(
             m.contains("`fuse.thermal`") && m.contains("`fuse.register.t`"),
             "{m}"
         );
-        let same = explain("r", Some("{}"), None, "{}");
+        // A front end spells the options, not the recorded paths.
+        let spelt = e.message_with_options(|n| format!("--{n}"));
+        assert!(
+            spelt.contains("`fuse.thermal`, `x`") && spelt.contains("`old`"),
+            "{spelt}"
+        );
+        assert!(
+            spelt.ends_with(
+                "use another --db, or --force to start it over (its results are discarded)"
+            ),
+            "{spelt}"
+        );
+        let same = explain("r", Some("{}"), None, "{}").to_string();
         assert!(same.contains("another flight"), "{same}");
-        assert!(explain("r", None, None, "{}").contains("another flight"));
+        assert!(explain("r", None, None, "{}")
+            .to_string()
+            .contains("another flight"));
     }
 }

@@ -232,12 +232,12 @@ impl RunDb {
                 .map_err(e)?;
             if fp.as_deref() != Some(flight.fingerprint.as_str()) {
                 let current = flight.meta.iter().find(|m| m.0 == "options");
-                return Err(Error::InvalidInput(mismatch::explain(
+                return Err(mismatch::explain(
                     &path.display().to_string(),
                     db.meta("options")?.as_deref(),
                     db.meta("irfuse_version")?.as_deref(),
                     current.map_or("null", |m| m.1.as_str()),
-                )));
+                ));
             }
             return Ok(db);
         }
