@@ -1,6 +1,7 @@
 //! The crate's layout rules, checked on the source tree (README.md, "Layout"): at most 8 loose modules
 //! at the top of `src/` besides `lib.rs` and `main.rs`; no source file over 900 lines; no test
-//! file over 1000 lines; no import cycle between the library's top-level modules.
+//! file over 1000 lines; no import cycle between the library's top-level modules; no
+//! command-line flag (`--name`) in a string literal of the library outside test code.
 //!
 //! The import graph comes from the `crate::` paths in the library's code (comments stripped):
 //! `crate::a::b` and `crate::{a, b::c}` in a file under top-level module `m` are edges `m -> a`
@@ -270,4 +271,243 @@ fn the_checker_finds_refs_and_cycles() {
         cycles(&g),
         vec![vec!["x".to_string(), "y".into(), "z".into()]]
     );
+}
+
+/// The string literals of Rust source `text` that count as the library's own, with the line
+/// each starts on: comments, the strings of `#[ignore = ...]` attributes and the items behind a
+/// `#[cfg(test)]` attribute (a test module, a test helper) are left out. Normal, byte and raw
+/// strings are read with their escapes; a `'"'` is a char, `'a` a lifetime.
+fn string_literals(text: &str) -> Vec<(usize, String)> {
+    let c: Vec<char> = text.chars().collect();
+    let mut out = Vec::new();
+    let mut line = 1;
+    let mut i = 0;
+    // Depth of `{}`; `skip`: inside a `#[cfg(test)]` item, whose `}` brings the depth back to
+    // it; `skip_pending`: after the attribute, before the item's `{` (or `;`).
+    let mut depth = 0usize;
+    let mut skip: Option<usize> = None;
+    let mut skip_pending = false;
+    // Inside `#[...]`: its bracket depth and whether it is an `ignore` attribute.
+    let mut attr: Option<(usize, bool)> = None;
+    let starts = |i: usize, s: &str| s.chars().enumerate().all(|(k, x)| c.get(i + k) == Some(&x));
+    while i < c.len() {
+        let ch = c[i];
+        if ch == '\n' {
+            line += 1;
+            i += 1;
+            continue;
+        }
+        if starts(i, "//") {
+            while i < c.len() && c[i] != '\n' {
+                i += 1;
+            }
+            continue;
+        }
+        if starts(i, "/*") {
+            let mut nest = 0usize;
+            while i < c.len() {
+                if starts(i, "/*") {
+                    nest += 1;
+                    i += 2;
+                } else if starts(i, "*/") {
+                    nest -= 1;
+                    i += 2;
+                    if nest == 0 {
+                        break;
+                    }
+                } else {
+                    line += usize::from(c[i] == '\n');
+                    i += 1;
+                }
+            }
+            continue;
+        }
+        // A string: `"`, `b"`, `r"`, `r#"`, `br#"` (not part of an identifier).
+        let ident_before = i > 0 && (c[i - 1].is_alphanumeric() || c[i - 1] == '_');
+        let mut j = i;
+        if !ident_before && c[j] == 'b' {
+            j += 1;
+        }
+        let raw = !ident_before && c.get(j) == Some(&'r');
+        if raw {
+            j += 1;
+        }
+        let mut hashes = 0;
+        while raw && c.get(j) == Some(&'#') {
+            hashes += 1;
+            j += 1;
+        }
+        if c.get(j) == Some(&'"') && (j == i || !ident_before) {
+            let start_line = line;
+            let mut s = String::new();
+            j += 1;
+            while j < c.len() {
+                if raw {
+                    if c[j] == '"' && (1..=hashes).all(|k| c.get(j + k) == Some(&'#')) {
+                        j += 1 + hashes;
+                        break;
+                    }
+                } else if c[j] == '\\' {
+                    s.push(c[j]);
+                    if let Some(&n) = c.get(j + 1) {
+                        s.push(n);
+                        line += usize::from(n == '\n');
+                    }
+                    j += 2;
+                    continue;
+                } else if c[j] == '"' {
+                    j += 1;
+                    break;
+                }
+                line += usize::from(c[j] == '\n');
+                s.push(c[j]);
+                j += 1;
+            }
+            let in_ignore = attr.is_some_and(|(_, ignore)| ignore);
+            if skip.is_none() && !skip_pending && !in_ignore {
+                out.push((start_line, s));
+            }
+            i = j;
+            continue;
+        }
+        if ch == '\'' {
+            // A char literal ('x', '\n', '\u{..}', '"'), else a lifetime or label.
+            if c.get(i + 1) == Some(&'\\') {
+                let end = (i + 3..c.len()).find(|&k| c[k] == '\'').unwrap_or(c.len());
+                i = end + 1;
+            } else if c.get(i + 2) == Some(&'\'') {
+                i += 3;
+            } else {
+                i += 1;
+            }
+            continue;
+        }
+        if starts(i, "#[") || starts(i, "#![") {
+            let open = if c[i + 1] == '!' { i + 2 } else { i + 1 };
+            let body: String = c[open + 1..].iter().take(40).collect();
+            let body = body.trim_start();
+            if attr.is_none() {
+                if body.starts_with("cfg(test)]") && skip.is_none() {
+                    skip_pending = true;
+                }
+                attr = Some((0, body.starts_with("ignore")));
+            }
+            i = open;
+            continue;
+        }
+        match ch {
+            '[' => {
+                if let Some((d, _)) = &mut attr {
+                    *d += 1;
+                }
+            }
+            ']' => {
+                if let Some((d, ignore)) = attr {
+                    attr = (d > 1).then_some((d - 1, ignore));
+                }
+            }
+            '{' => {
+                if skip_pending && attr.is_none() {
+                    skip_pending = false;
+                    skip = Some(depth);
+                }
+                depth += 1;
+            }
+            '}' => {
+                depth = depth.saturating_sub(1);
+                if skip == Some(depth) {
+                    skip = None;
+                }
+            }
+            ';' if skip_pending && attr.is_none() => skip_pending = false,
+            _ => {}
+        }
+        i += 1;
+    }
+    out
+}
+
+/// Whether `s` holds a command-line flag: `--` followed by a letter.
+fn names_a_flag(s: &str) -> bool {
+    s.match_indices("--")
+        .any(|(k, _)| s[k + 2..].starts_with(|c: char| c.is_ascii_alphabetic()))
+}
+
+/// Library messages name options by their library name (`` `edge_strength` ``), never by a
+/// flag of the binary, which spells them itself (`irfuse::Error::message_with_options`): no
+/// string literal of the library (outside `src/main.rs`, `src/cli/` and test code) holds
+/// `--<letter>`.
+#[test]
+fn library_strings_name_no_command_line_flag() {
+    let src = root().join("src");
+    let mut files = Vec::new();
+    rust_files(&src, &mut files);
+    let mut found = Vec::new();
+    for f in &files {
+        let rel = f.strip_prefix(&src).unwrap();
+        if rel == Path::new("main.rs")
+            || rel.starts_with("cli")
+            || f.file_name().is_some_and(|n| n == "tests.rs")
+        {
+            continue;
+        }
+        let text = std::fs::read_to_string(f).unwrap();
+        for (line, s) in string_literals(&text) {
+            if names_a_flag(&s) {
+                found.push(format!("{}:{line}: {s:?}", f.display()));
+            }
+        }
+    }
+    assert!(files.len() > 20, "the source tree looks empty");
+    assert!(
+        found.is_empty(),
+        "library strings that name a command-line flag (name the option as `name`, an \
+         irfuse::Error::BadOption, and let the CLI spell it):\n{}",
+        found.join("\n")
+    );
+}
+
+#[test]
+fn the_flag_finder_reads_strings_and_leaves_test_code_out() {
+    let text = r####"
+// "--comment"
+/* "--block" /* "--nested" */ */
+fn f<'a>(x: &'a str) -> char {
+    let q = '"';
+    let s = "one --flag\
+             two";
+    let e = "escaped \" --quote";
+    let r = r#"raw "--raw""#;
+    let b = b"--bytes";
+    let n = "-- 1 -x --";
+    let fmt = format!("{x}--{x}");
+    '\''
+}
+#[ignore = "run with --ignored"]
+#[error("--attr {0}")]
+struct E;
+#[cfg(test)]
+fn helper() { let h = "--helper"; if true { "{" }; }
+#[cfg(test)]
+mod tests;
+const AFTER: &str = "--after";
+#[cfg(test)]
+mod tests {
+    const T: &str = "--test";
+}
+"####;
+    let found: Vec<(usize, String)> = string_literals(text)
+        .into_iter()
+        .filter(|(_, s)| names_a_flag(s))
+        .collect();
+    let expect = [
+        (6, "one --flag\\\n             two"),
+        (8, "escaped \\\" --quote"),
+        (9, "raw \"--raw\""),
+        (10, "--bytes"),
+        (16, "--attr {0}"),
+        (22, "--after"),
+    ];
+    let expect: Vec<(usize, String)> = expect.iter().map(|(l, s)| (*l, s.to_string())).collect();
+    assert_eq!(found, expect);
 }
