@@ -136,6 +136,25 @@ pub struct MethodArgs {
     /// scene with one object and little around it, where perspective is not pinned down).
     #[arg(long, default_value = "homography")]
     pub dense_model: irfuse::register::dense::Motion,
+    /// Plausibility of a dense result for a rigid rig: largest relative scale change from the
+    /// scale hint or the prior (docs/CROSSMODAL.md, "Never lie").
+    #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_BOUNDS.scale)]
+    pub max_scale_change: f64,
+    /// ... largest anisotropy (ratio of the map's two axis scales, minus 1).
+    #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_BOUNDS.anisotropy)]
+    pub max_anisotropy: f64,
+    /// ... largest variation of the local scale over the frame (perspective).
+    #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_BOUNDS.perspective)]
+    pub max_perspective: f64,
+    /// ... largest move from the prior (mean corner distance, share of the footprint).
+    #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_BOUNDS.prior_move)]
+    pub max_prior_move: f64,
+    /// Coarse starts that must reach the dense optimum (0 = off).
+    #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_MIN_AGREE)]
+    pub min_agree: usize,
+    /// z-score the second criterion (NMI of gradient magnitudes) must reach at the optimum.
+    #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_MIN_NMI_Z, allow_hyphen_values = true)]
+    pub min_nmi_z: f64,
     /// After a feature success, refine the homography densely (kept only when confident).
     #[arg(long)]
     pub dense_refine: bool,
@@ -296,6 +315,11 @@ pub struct EvalArgs {
     pub json: Option<PathBuf>,
     #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     pub backend: BackendChoice,
+    /// Start modes to run, comma-separated (`hint`: the pair's scale hint; `prior`: its prior
+    /// off by a few percent, no fallback; `search`: nothing): prints a table per mode, part and
+    /// subset (docs/CROSSMODAL.md). Without it, one summary as before.
+    #[arg(long)]
+    pub modes: Option<String>,
     #[command(flatten)]
     pub method: MethodArgs,
 }

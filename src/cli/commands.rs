@@ -89,6 +89,29 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
     o.dense.search = m.scale_hint.is_none();
     o.dense_refine = m.dense_refine;
     o.dense.model = m.dense_model;
+    o.dense.bounds = irfuse::register::dense::plausible::Bounds {
+        scale: m.max_scale_change,
+        anisotropy: m.max_anisotropy,
+        perspective: m.max_perspective,
+        prior_move: m.max_prior_move,
+    };
+    o.dense.min_agree = m.min_agree;
+    o.dense.min_nmi_z = m.min_nmi_z;
+    for (name, v) in [
+        ("--max-scale-change", m.max_scale_change),
+        ("--max-anisotropy", m.max_anisotropy),
+        ("--max-perspective", m.max_perspective),
+        ("--max-prior-move", m.max_prior_move),
+    ] {
+        if v.is_nan() || v < 0.0 {
+            return Err(Error::InvalidInput(format!(
+                "{name} {v} must be a number >= 0"
+            )));
+        }
+    }
+    if m.min_nmi_z.is_nan() {
+        return Err(Error::InvalidInput("--min-nmi-z must be a number".into()));
+    }
     if let Some(p) = &m.prior {
         o.prior = Some(load_prior(p)?);
     }

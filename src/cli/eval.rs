@@ -11,6 +11,9 @@ use std::path::Path;
 use std::time::Instant;
 
 pub(super) fn eval_register(a: &EvalArgs) -> Result<i32> {
+    if let Some(modes) = &a.modes {
+        return super::eval_modes::run(a, modes);
+    }
     let set = TruthSet::load(&a.truth)?;
     let base = a.truth.parent().unwrap_or(Path::new("."));
     let opts = register_options(&a.method)?;

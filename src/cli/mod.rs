@@ -13,6 +13,7 @@ mod dataset;
 mod db;
 mod demo;
 mod eval;
+mod eval_modes;
 mod fuse;
 mod hotspots;
 mod radiometry;

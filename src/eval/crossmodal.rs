@@ -180,6 +180,20 @@ pub fn make_pair(
     opts: &CrossModalOptions,
     rng: &mut SplitMix64,
 ) -> CrossModalPair {
+    let (correction, verified) = tno_correction(name.split('#').next().unwrap_or(name));
+    make_pair_with(name, ir, vi, &correction, verified, opts, rng)
+}
+
+/// [`make_pair`] with the pair's correction (visible px ← infrared px) given by the caller.
+pub fn make_pair_with(
+    name: &str,
+    ir: &Gray8,
+    vi: &Gray8,
+    correction: &Homography,
+    verified: bool,
+    opts: &CrossModalOptions,
+    rng: &mut SplitMix64,
+) -> CrossModalPair {
     let f = opts.shrink.0 + rng.next_f64() * (opts.shrink.1 - opts.shrink.0);
     let (sw, sh) = (ir.width as f64 / f, ir.height as f64 / f);
     let tw = ((opts.crop * sw).round() as usize).max(8);
@@ -195,7 +209,6 @@ pub fn make_pair(
     let a = Homography::new(f, 0.0, 0.5 * f - 0.5, 0.0, f, 0.5 * f - 0.5, 0.0, 0.0, 1.0);
     let ir_truth = a * c * g;
     let ir_truth = ir_truth / ir_truth[(2, 2)];
-    let (correction, verified) = tno_correction(name.split('#').next().unwrap_or(name));
     let truth = correction * ir_truth;
     let truth = truth / truth[(2, 2)];
     let blurred = crate::cpu::dense_field::blur(ir, (0.5 * f) as f32);
@@ -255,6 +268,10 @@ pub fn write_set(pairs: &[CrossModalPair], dir: &Path) -> Result<TruthSet> {
             dst: d,
             homography: crate::geometry::rows(&p.truth),
             scale_hint: Some(p.shrink),
+            subset: None,
+            part: None,
+            prior: None,
+            no_truth: false,
         });
     }
     let set = TruthSet { pairs: out };

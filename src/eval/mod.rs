@@ -5,6 +5,7 @@ pub mod crossmodal;
 pub mod nmi;
 #[cfg(feature = "synth")]
 pub mod synth;
+pub mod xmodal;
 
 use crate::geometry::{Homography, Point};
 use crate::image::{Gray8, Rgb8};
@@ -29,6 +30,20 @@ pub struct TruthPair {
     /// `eval-register` gives it to the dense registration as `--scale-hint` would.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scale_hint: Option<f64>,
+    /// The subset the pair belongs to (scene type: `tno`, `lowlight`, `wrong-scene`...), for
+    /// per-subset tables (`eval-register --modes`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub subset: Option<String>,
+    /// `tuning` or `heldout` (`docs/xmodal_split.txt`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub part: Option<String>,
+    /// A camera prior near the truth (for `--modes prior`): the truth off by a few percent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prior: Option<[[f64; 3]; 3]>,
+    /// No true alignment exists (thermal of one scene, visible of another): any claimed success
+    /// is a false one; `homography` is meaningless.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub no_truth: bool,
 }
 
 impl TruthSet {
@@ -242,6 +257,10 @@ pub fn write_synth_set(
             dst: dst_name,
             homography: crate::geometry::rows(&h),
             scale_hint: None,
+            subset: None,
+            part: None,
+            prior: None,
+            no_truth: false,
         });
     }
     let set = TruthSet { pairs };

@@ -19,10 +19,17 @@
 //!    optimum of generic structure does not. Below [`DenseOptions::min_confidence`], or with a
 //!    margin over the best null alignment below [`DenseOptions::min_margin`], the result is a
 //!    failure, returned as [`DenseFailure`] with the partial result.
+//! 4. **Never lie** (`plausible.rs`, `crosscheck.rs`): an optimum that passed is still refused
+//!    when it is not a map a rigid rig makes (scale far from the hint or the prior, stretched,
+//!    tilted, far from the prior), when too few independent starts reached it, or when a second
+//!    criterion that was not maximised (NMI of gradient magnitudes) does not stand out of its
+//!    null at it. Thresholds and their origin: `docs/CROSSMODAL.md`, "Never lie".
 //!
 //! Conventions: `src` is the thermal image, `dst` the visible one; H maps src pixels to dst
 //! pixels, pixel centres at integer coordinates, top-left centre (0, 0).
 pub mod confidence;
+pub mod crosscheck;
+pub mod plausible;
 pub mod refine;
 pub mod search;
 pub mod starts;
@@ -106,6 +113,13 @@ pub struct DenseOptions {
     pub ambiguity_margin: f64,
     /// Hops around the finest optimum, source px (0 = none): see [`starts::hops`].
     pub hop_px: f64,
+    /// What a rigid rig's map may look like (`plausible.rs`).
+    pub bounds: plausible::Bounds,
+    /// Coarse starts that must end within `distinct_px` of the optimum (capped by the number of
+    /// starts, so a single start is not refused for being alone). 0 = off.
+    pub min_agree: usize,
+    /// The second criterion's z-score over its null (`crosscheck.rs`) must reach this.
+    pub min_nmi_z: f64,
 }
 
 impl Default for DenseOptions {
@@ -133,6 +147,9 @@ impl Default for DenseOptions {
             fine_candidates: 3,
             ambiguity_margin: 0.01,
             hop_px: 5.0,
+            bounds: plausible::DEFAULT_BOUNDS,
+            min_agree: plausible::DEFAULT_MIN_AGREE,
+            min_nmi_z: plausible::DEFAULT_MIN_NMI_Z,
         }
     }
 }
@@ -150,6 +167,10 @@ pub struct DenseResult {
     pub confidence: f64,
     /// ρ* minus the best null alignment's ρ; compared with [`DenseOptions::min_margin`].
     pub margin: f64,
+    /// Coarse starts that ended within `distinct_px` of the optimum, and how many there were.
+    pub agree: (usize, usize),
+    /// The second criterion at the optimum (`crosscheck.rs`).
+    pub nmi_z: f64,
     /// Iterations summed over levels (of the winning candidate).
     pub iterations: usize,
     /// The finest level stopped on a small step rather than the iteration cap.
@@ -170,6 +191,12 @@ pub enum FailureKind {
     LowConfidence,
     /// Starts around the prior reach different optima that score alike.
     Ambiguous,
+    /// The optimum is not a map a rigid rig produces (scale far from the hint or the prior,
+    /// stretched, tilted, or far from the prior): `plausible.rs`.
+    Implausible,
+    /// The optimum passed ρ's tests but the independent evidence does not back it: too few
+    /// starts reached it, or the second criterion does not stand out (`crosscheck.rs`).
+    Unconfirmed,
     /// The backend could not run a similarity pass (a device error).
     Backend,
 }
@@ -230,6 +257,11 @@ pub(crate) fn local_scale(h: &Homography, p: (f64, f64)) -> Option<f64> {
     let d = (h[(1, 1)] - v * h[(2, 1)]) / w;
     let s = (a * d - b * c).abs().sqrt();
     (s.is_finite() && s > 0.0).then_some(s)
+}
+
+/// [`local_scale`] for callers outside the module (evaluation, plausibility reports).
+pub fn local_scale_at(h: &Homography, p: (f64, f64)) -> Option<f64> {
+    local_scale(h, p)
 }
 
 /// A source level of the given long side with its field.
@@ -520,6 +552,13 @@ pub fn register_dense_on(
     let initial_similarity = refine::similarity_at(engine, src, dst, &start, finest, opts)?;
     let judged = confidence::judge(engine, src, dst, &fine.homography, finest, opts)?;
     let ambiguous = rival.is_finite() && rival >= fine.similarity - opts.ambiguity_margin;
+    let reference = plausible::Reference {
+        scale: opts.scale_hint,
+        prior: init,
+    };
+    let implausible = plausible::implausible(&fine.homography, size, &reference, &opts.bounds);
+    let cross = crosscheck::cross_check(src, dst, &fine.homography, finest);
+    let need_agree = opts.min_agree.min(coarse_done.len());
 
     let result = DenseResult {
         homography: fine.homography,
@@ -527,12 +566,15 @@ pub fn register_dense_on(
         initial_similarity,
         confidence: judged.confidence,
         margin: judged.margin,
+        agree: (agree, coarse_done.len()),
+        nmi_z: cross.z,
         iterations,
         converged: fine.converged,
         note: format!(
             "dense: from {how}; {agree} of {} starts agree; ρ {:.3} → {:.3}; overlap {:.0}%; \
              null ρ mean {:.3} max {:.3}; confidence {:.2} (threshold {:.2}); \
-             margin {:.3} (threshold {:.3}){}",
+             margin {:.3} (threshold {:.3}); gradient-magnitude NMI {:.4} null max {:.4} z {:.2} \
+             (threshold {:.2}){}{}",
             coarse_done.len(),
             initial_similarity,
             fine.similarity,
@@ -543,11 +585,18 @@ pub fn register_dense_on(
             opts.min_confidence,
             judged.margin,
             opts.min_margin,
+            cross.nmi,
+            cross.null_max,
+            cross.z,
+            opts.min_nmi_z,
             if rival.is_finite() {
                 format!("; best distinct rival ρ {rival:.3}")
             } else {
                 String::new()
-            }
+            },
+            implausible
+                .as_ref()
+                .map_or(String::new(), |w| format!("; implausible: {w}"))
         ),
         ms: t0.elapsed().as_secs_f64() * 1e3,
     };
@@ -587,6 +636,34 @@ pub fn register_dense_on(
             reason: format!(
                 "dense optimum does not stand out (confidence {:.2} < {:.2})",
                 judged.confidence, opts.min_confidence
+            ),
+            partial: Some(Box::new(result)),
+        });
+    }
+    if let Some(why) = &implausible {
+        return Err(DenseFailure {
+            kind: FailureKind::Implausible,
+            reason: format!("the dense optimum is not a rigid rig's map: {why}"),
+            partial: Some(Box::new(result)),
+        });
+    }
+    if agree < need_agree {
+        return Err(DenseFailure {
+            kind: FailureKind::Unconfirmed,
+            reason: format!(
+                "only {agree} of {} starts reached the dense optimum (at least {need_agree} needed)",
+                coarse_done.len()
+            ),
+            partial: Some(Box::new(result)),
+        });
+    }
+    if cross.z.is_nan() || cross.z < opts.min_nmi_z {
+        return Err(DenseFailure {
+            kind: FailureKind::Unconfirmed,
+            reason: format!(
+                "the second criterion (NMI of gradient magnitudes) does not back the dense \
+                 optimum (z {:.2} < {:.2})",
+                cross.z, opts.min_nmi_z
             ),
             partial: Some(Box::new(result)),
         });

@@ -1,0 +1,579 @@
+//! The cross-modal evaluation set across scene types: every registered infrared/visible source
+//! in `../shared/data/ivf/` (TNO, MSRS day and night, M3FD) made into thermal-camera pairs as
+//! [`crate::eval::crossmodal`] does (infrared shrunk 1.5–3×, moved, exact truth by composing the
+//! warp with the source pair's verified correction), plus pairs derived from them that probe
+//! the ways a registration can claim a wrong answer:
+//!
+//! - `lowlight`: the visible frame of a day scene darkened to a fifth and given sensor noise
+//!   (a night street's dark, noisy frame with the geometry still known);
+//! - `low-texture`: the thermal frame cut from the quarter of the infrared image with the least
+//!   gradient energy;
+//! - `wrong-scene`: the thermal frame of one scene with the visible frame of another (no truth:
+//!   any claimed success is a false one);
+//! - `repeated`: TNO 21 (a facade with a row of repeated elements) gets its own subset.
+//!
+//! Each scene belongs to the tuning part or to the held-out part, by the table in
+//! `docs/xmodal_split.txt` (fixed before any result on the set was looked at). Derived pairs
+//! inherit their scene's part; a wrong-scene pair uses two scenes of the same part.
+//!
+//! Every pair also carries a camera prior: its truth off by 3% in scale and 3% of the footprint
+//! in x and y (signs drawn per pair), the `--modes prior` start.
+use crate::eval::crossmodal::{make_pair_with, tno_correction, CrossModalOptions, CrossModalPair};
+use crate::eval::{TruthPair, TruthSet};
+use crate::geometry::Homography;
+use crate::image::Gray8;
+use crate::rng::SplitMix64;
+use crate::{Error, Result};
+use std::path::Path;
+
+/// The split table (scene → part), compiled in so the set cannot drift from the committed file.
+pub const SPLIT: &str = include_str!("../../docs/xmodal_split.txt");
+
+/// Where the verified corrections of the MSRS and M3FD pairs are kept (read at run time, so
+/// that re-verifying a pair does not rebuild the crate).
+pub const EXTRA_TRUTH_FILE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/xmodal_truth.txt");
+
+/// One verified correction: scene id, visible px ← infrared px, whether it is verified.
+pub type Correction = (String, Homography, bool);
+
+/// Parses the corrections file: `scene yes|no h11 h12 h13 h21 h22 h23 h31 h32 h33` a line
+/// (`#` comments). The corrections come from `examples/tno_truth.rs` run on the pairs
+/// (`docs/CROSSMODAL.md`, "Evaluation set"): criterion A (NMI of detrended intensities) and
+/// criterion B (NMI of gradient magnitudes) within 1.5 visible px.
+pub fn parse_corrections(text: &str) -> Result<Vec<Correction>> {
+    let mut out = Vec::new();
+    for (i, l) in text.lines().enumerate() {
+        let l = l.trim();
+        if l.is_empty() || l.starts_with('#') {
+            continue;
+        }
+        let f: Vec<&str> = l.split_whitespace().collect();
+        let bad = || Error::InvalidInput(format!("corrections line {}: {l:?}", i + 1));
+        if f.len() != 11 {
+            return Err(bad());
+        }
+        let v: Vec<f64> = f[2..]
+            .iter()
+            .map(|x| x.parse::<f64>().map_err(|_| bad()))
+            .collect::<Result<_>>()?;
+        out.push((
+            f[0].to_string(),
+            Homography::from_row_slice(&v),
+            f[1] == "yes",
+        ));
+    }
+    Ok(out)
+}
+
+/// [`parse_corrections`] of [`EXTRA_TRUTH_FILE`].
+pub fn extra_corrections() -> Result<Vec<Correction>> {
+    let p = Path::new(EXTRA_TRUTH_FILE);
+    parse_corrections(&std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?)
+}
+
+/// A registered infrared/visible scene.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// `source/name`, as in the split table.
+    pub id: String,
+    /// Base subset: `tno`, `tno-unverified`, `repeated`, `msrs-day`, `msrs-night`, `m3fd`.
+    pub subset: String,
+    pub part: String,
+    pub ir: Gray8,
+    pub vi: Gray8,
+    /// visible px ← infrared px.
+    pub correction: Homography,
+    pub verified: bool,
+    /// A daylight scene (the low-light variant is made from these).
+    pub day: bool,
+}
+
+/// The part of each scene in [`SPLIT`].
+pub fn split_table() -> Vec<(String, String)> {
+    SPLIT
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .filter_map(|l| {
+            let mut it = l.split_whitespace();
+            Some((it.next()?.to_string(), it.next()?.to_string()))
+        })
+        .collect()
+}
+
+fn part_of(table: &[(String, String)], id: &str) -> Result<String> {
+    table
+        .iter()
+        .find(|(s, _)| s == id)
+        .map(|(_, p)| p.clone())
+        .ok_or_else(|| Error::InvalidInput(format!("scene {id} is not in docs/xmodal_split.txt")))
+}
+
+fn load_gray(p: &Path) -> Result<Gray8> {
+    Ok(crate::cpu::gray::gray_of(&crate::io::read::load_rgb(p)?))
+}
+
+fn extra_correction(extra: &[Correction], id: &str) -> (Homography, bool) {
+    extra
+        .iter()
+        .find(|(n, ..)| n == id)
+        .map_or((Homography::identity(), false), |(_, h, ok)| (*h, *ok))
+}
+
+/// Loads every scene under `ivf` (`tno/{ir,vi}/NN.png`, `msrs/{ir,vi}_NAME.png`,
+/// `m3fd/{ir,vi}_NAME.png`), sorted by id. MSRS and M3FD scenes without a verified correction
+/// in `extra` keep the published registration (off by several px: data/README.md) and an
+/// `-unverified` subset.
+pub fn load_scenes(ivf: &Path, extra: &[Correction]) -> Result<Vec<Scene>> {
+    let table = split_table();
+    let mut out = Vec::new();
+    for (name, ir, vi) in crate::eval::crossmodal::load_registered(&ivf.join("tno"))? {
+        let id = format!("tno/{name}");
+        let (correction, verified) = tno_correction(&name);
+        let subset = match (name.as_str(), verified) {
+            ("21", _) => "repeated",
+            (_, true) => "tno",
+            (_, false) => "tno-unverified",
+        };
+        out.push(Scene {
+            part: part_of(&table, &id)?,
+            id,
+            subset: subset.into(),
+            ir,
+            vi,
+            correction,
+            verified,
+            // TNO mixes day and night scenes and does not label them: none is darkened again.
+            day: false,
+        });
+    }
+    for source in ["msrs", "m3fd"] {
+        let dir = ivf.join(source);
+        let mut names: Vec<String> = std::fs::read_dir(&dir)
+            .map_err(|e| Error::io(&dir, e))?
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter_map(|n| {
+                n.strip_prefix("ir_")
+                    .and_then(|r| r.strip_suffix(".png"))
+                    .map(str::to_string)
+            })
+            .collect();
+        names.sort();
+        for name in names {
+            let id = format!("{source}/{name}");
+            let (correction, verified) = extra_correction(extra, &id);
+            let ir = load_gray(&dir.join(format!("ir_{name}.png")))?;
+            let vi = load_gray(&dir.join(format!("vi_{name}.png")))?;
+            let night = source == "msrs" && name.ends_with('N');
+            let base = match (source, night) {
+                ("msrs", true) => "msrs-night",
+                ("msrs", false) => "msrs-day",
+                _ => source,
+            };
+            out.push(Scene {
+                part: part_of(&table, &id)?,
+                // Unverified: their own pairs are reported apart (truth uncertain by 10-20 px),
+                // and they still serve as the other scene of wrong-scene pairs.
+                subset: if verified {
+                    base.to_string()
+                } else {
+                    format!("{base}-unverified")
+                },
+                id,
+                ir,
+                vi,
+                correction,
+                verified,
+                day: !night,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// One pair of the set.
+#[derive(Clone, Debug)]
+pub struct XPair {
+    pub pair: CrossModalPair,
+    pub subset: String,
+    pub part: String,
+    /// The truth off by a few percent (the `prior` start).
+    pub prior: Homography,
+    /// No true alignment exists (wrong scene).
+    pub no_truth: bool,
+}
+
+/// The visible frame of a night street: a fifth of the light, then read noise (σ 2.5 levels).
+pub fn lowlight(vi: &Gray8, rng: &mut SplitMix64) -> Gray8 {
+    let mut out = vi.clone();
+    for v in out.data.iter_mut() {
+        let x = 0.2 * *v as f64 + 2.5 * rng.gaussian();
+        *v = x.round().clamp(0.0, 255.0) as u8;
+    }
+    out
+}
+
+/// The quarter-size window (half width, half height) of `img` with the least gradient energy,
+/// among a 3×3 grid of positions: its top-left corner.
+pub fn flattest_window(img: &Gray8) -> (usize, usize) {
+    let (w, h) = (img.width, img.height);
+    let (ww, wh) = (w / 2, h / 2);
+    let energy = |x0: usize, y0: usize| -> f64 {
+        let mut e = 0.0;
+        for y in y0.max(1)..(y0 + wh).min(h - 1) {
+            for x in x0.max(1)..(x0 + ww).min(w - 1) {
+                let gx = img.get(x + 1, y) as f64 - img.get(x - 1, y) as f64;
+                let gy = img.get(x, y + 1) as f64 - img.get(x, y - 1) as f64;
+                e += gx.abs() + gy.abs();
+            }
+        }
+        e
+    };
+    let mut best = (0, 0, f64::INFINITY);
+    for j in 0..3 {
+        for i in 0..3 {
+            let (x0, y0) = (i * (w - ww) / 2, j * (h - wh) / 2);
+            let e = energy(x0, y0);
+            if e < best.2 {
+                best = (x0, y0, e);
+            }
+        }
+    }
+    (best.0, best.1)
+}
+
+fn crop(img: &Gray8, x0: usize, y0: usize, w: usize, h: usize) -> Gray8 {
+    let mut out = Gray8::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            out.data[y * w + x] = img.get(x0 + x, y0 + y);
+        }
+    }
+    out
+}
+
+/// `truth` off by ±`frac` in scale about the footprint's centre and ±`frac` of the footprint's
+/// long side in x and in y, signs from `rng`.
+pub fn perturbed_prior(
+    truth: &Homography,
+    src: (usize, usize),
+    frac: f64,
+    rng: &mut SplitMix64,
+) -> Homography {
+    let mut sign = || if rng.next_f64() < 0.5 { -1.0 } else { 1.0 };
+    let c = ((src.0 as f64 - 1.0) / 2.0, (src.1 as f64 - 1.0) / 2.0);
+    let w = truth[(2, 0)] * c.0 + truth[(2, 1)] * c.1 + truth[(2, 2)];
+    let hc = (
+        (truth[(0, 0)] * c.0 + truth[(0, 1)] * c.1 + truth[(0, 2)]) / w,
+        (truth[(1, 0)] * c.0 + truth[(1, 1)] * c.1 + truth[(1, 2)]) / w,
+    );
+    let s = crate::register::dense::local_scale_at(truth, c).unwrap_or(1.0);
+    let long = s * src.0.max(src.1) as f64;
+    let k = 1.0 + sign() * frac;
+    let (tx, ty) = (sign() * frac * long, sign() * frac * long);
+    let m = Homography::new(
+        k,
+        0.0,
+        hc.0 * (1.0 - k) + tx,
+        0.0,
+        k,
+        hc.1 * (1.0 - k) + ty,
+        0.0,
+        0.0,
+        1.0,
+    );
+    let p = m * truth;
+    p / p[(2, 2)]
+}
+
+/// The whole set: `opts.draws` draws of every scene and its derived pairs, one seeded stream.
+pub fn make_xmodal_set(scenes: &[Scene], opts: &CrossModalOptions) -> Vec<XPair> {
+    let mut rng = SplitMix64::new(opts.seed);
+    let mut out = Vec::new();
+    for d in 0..opts.draws.max(1) {
+        for (k, sc) in scenes.iter().enumerate() {
+            let label = |kind: &str| format!("{}{kind}#{d}", sc.id);
+            let mut push = |pair: CrossModalPair, subset: &str, no_truth: bool, rng: &mut _| {
+                let prior = perturbed_prior(
+                    &pair.truth,
+                    (pair.thermal.width, pair.thermal.height),
+                    0.03,
+                    rng,
+                );
+                out.push(XPair {
+                    pair,
+                    subset: subset.to_string(),
+                    part: sc.part.clone(),
+                    prior,
+                    no_truth,
+                });
+            };
+            let base = make_pair_with(
+                &label(""),
+                &sc.ir,
+                &sc.vi,
+                &sc.correction,
+                sc.verified,
+                opts,
+                &mut rng,
+            );
+            push(base, &sc.subset, false, &mut rng);
+            // The next scene of the same part from another source or scene (cyclically): its
+            // visible frame, with no truth. Unverified scenes serve too: nothing is measured.
+            let other = (1..scenes.len())
+                .map(|j| &scenes[(k + j) % scenes.len()])
+                .find(|o| o.part == sc.part && o.id != sc.id);
+            if let Some(o) = other {
+                let mut p = make_pair_with(
+                    &label("~wrongscene"),
+                    &sc.ir,
+                    &sc.vi,
+                    &sc.correction,
+                    sc.verified,
+                    opts,
+                    &mut rng,
+                );
+                // The hint a rig would give: the same pixel-density ratio on the other frame.
+                p.shrink *=
+                    o.vi.width.max(o.vi.height) as f64 / sc.vi.width.max(sc.vi.height) as f64;
+                p.visible = o.vi.clone();
+                p.name = format!("{}~wrongscene~{}#{d}", sc.id, o.id);
+                push(p, "wrong-scene", true, &mut rng);
+            }
+            if !sc.verified {
+                continue;
+            }
+            // Every verified scene, night ones too: darker and noisier is still harder.
+            {
+                let dark = lowlight(&sc.vi, &mut rng);
+                let p = make_pair_with(
+                    &label("~lowlight"),
+                    &sc.ir,
+                    &dark,
+                    &sc.correction,
+                    true,
+                    opts,
+                    &mut rng,
+                );
+                push(p, "lowlight", false, &mut rng);
+            }
+            let (x0, y0) = flattest_window(&sc.ir);
+            let (ww, wh) = (sc.ir.width / 2, sc.ir.height / 2);
+            let ir_crop = crop(&sc.ir, x0, y0, ww, wh);
+            let shift = Homography::new(1.0, 0.0, x0 as f64, 0.0, 1.0, y0 as f64, 0.0, 0.0, 1.0);
+            let lt_opts = CrossModalOptions {
+                // The crop is half the frame: shrink less, or the thermal frame has no pixels.
+                shrink: (1.0, 1.5),
+                ..opts.clone()
+            };
+            let p = make_pair_with(
+                &label("~lowtexture"),
+                &ir_crop,
+                &sc.vi,
+                &(sc.correction * shift),
+                true,
+                &lt_opts,
+                &mut rng,
+            );
+            push(p, "low-texture", false, &mut rng);
+        }
+    }
+    out
+}
+
+/// Writes the set as `NNNN_thermal.png`, `NNNN_visible.png` and `TRUTH.json` (the format of
+/// `irfuse eval-register`, with subset, part, prior and no-truth per pair).
+pub fn write_xmodal_set(pairs: &[XPair], dir: &Path) -> Result<TruthSet> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let mut out = Vec::with_capacity(pairs.len());
+    for (i, x) in pairs.iter().enumerate() {
+        let p = &x.pair;
+        let (s, d) = (format!("{i:04}_thermal.png"), format!("{i:04}_visible.png"));
+        crate::io::write::write_gray_atomic(&dir.join(&s), &p.thermal)?;
+        crate::io::write::write_gray_atomic(&dir.join(&d), &p.visible)?;
+        out.push(TruthPair {
+            src: s,
+            dst: d,
+            homography: crate::geometry::rows(&p.truth),
+            scale_hint: Some(p.shrink),
+            subset: Some(x.subset.clone()),
+            part: Some(x.part.clone()),
+            prior: Some(crate::geometry::rows(&x.prior)),
+            no_truth: x.no_truth,
+        });
+    }
+    let set = TruthSet { pairs: out };
+    let json = serde_json::to_string_pretty(&set).map_err(|e| Error::Processing(e.to_string()))?;
+    crate::io::write::write_bytes_atomic(&dir.join("TRUTH.json"), json.as_bytes())?;
+    Ok(set)
+}
+
+/// One row of the per-subset table: shares of all pairs of the row.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Row {
+    pub mode: String,
+    pub part: String,
+    pub subset: String,
+    pub pairs: usize,
+    pub within: [f64; 4],
+    pub median_px: Option<f64>,
+    pub false_success: f64,
+    pub claimed: f64,
+}
+
+/// A scored pair: claimed success and error (∞ for a claimed wrong-scene pair).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Scored {
+    pub mode: String,
+    pub part: String,
+    pub subset: String,
+    pub name: String,
+    pub claimed: bool,
+    pub error_px: Option<f64>,
+    pub ms: f64,
+}
+
+/// Thresholds of the table's columns (thermal px) and of a false success.
+pub const WITHIN_PX: [f64; 4] = [1.0, 2.0, 3.0, 5.0];
+pub const FALSE_SUCCESS_PX: f64 = 6.0;
+
+/// Subsets with a truth that the accuracy target counts (wrong-scene has none; the unverified
+/// pairs' truth is uncertain by several px).
+pub fn counts_for_accuracy(subset: &str) -> bool {
+    !(subset == "wrong-scene" || subset.ends_with("-unverified"))
+}
+
+/// Rows per (mode, part, subset), then per (mode, part) over the subsets that count for
+/// accuracy (`subset` = "ALL-with-truth").
+pub fn table(scored: &[Scored]) -> Vec<Row> {
+    let mut keys: Vec<(String, String, String)> = scored
+        .iter()
+        .map(|s| (s.mode.clone(), s.part.clone(), s.subset.clone()))
+        .collect();
+    let mut groups: Vec<(String, String)> = scored
+        .iter()
+        .map(|s| (s.mode.clone(), s.part.clone()))
+        .collect();
+    keys.sort();
+    keys.dedup();
+    groups.sort();
+    groups.dedup();
+    let row = |mode: &str, part: &str, subset: &str, set: Vec<&Scored>| {
+        let n = set.len().max(1) as f64;
+        let claimed: Vec<f64> = set
+            .iter()
+            .filter(|s| s.claimed)
+            .map(|s| s.error_px.unwrap_or(f64::INFINITY))
+            .collect();
+        let mut sorted = claimed.clone();
+        sorted.sort_by(f64::total_cmp);
+        Row {
+            mode: mode.into(),
+            part: part.into(),
+            subset: subset.into(),
+            pairs: set.len(),
+            within: WITHIN_PX.map(|t| claimed.iter().filter(|&&e| e <= t).count() as f64 / n),
+            median_px: (!sorted.is_empty()).then(|| sorted[sorted.len() / 2]),
+            false_success: claimed.iter().filter(|&&e| e > FALSE_SUCCESS_PX).count() as f64 / n,
+            claimed: claimed.len() as f64 / n,
+        }
+    };
+    let mut out = Vec::new();
+    for (m, p) in &groups {
+        for (km, kp, ks) in keys.iter().filter(|(a, b, _)| a == m && b == p) {
+            let set = scored
+                .iter()
+                .filter(|s| &s.mode == km && &s.part == kp && &s.subset == ks)
+                .collect();
+            out.push(row(m, p, ks, set));
+        }
+        let set = scored
+            .iter()
+            .filter(|s| &s.mode == m && &s.part == p && counts_for_accuracy(&s.subset))
+            .collect();
+        out.push(row(m, p, "ALL-with-truth", set));
+    }
+    out
+}
+
+/// The table as text, one row a line.
+pub fn format_table(rows: &[Row]) -> String {
+    let mut s = format!(
+        "{:<7} {:<8} {:<15} {:>5} {:>6} {:>6} {:>6} {:>6} {:>8} {:>8} {:>8}\n",
+        "mode", "part", "subset", "pairs", "@1", "@2", "@3", "@5", "median", "false", "claimed"
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "{:<7} {:<8} {:<15} {:>5} {:>5.0}% {:>5.0}% {:>5.0}% {:>5.0}% {:>8} {:>7.1}% {:>7.0}%\n",
+            r.mode,
+            r.part,
+            r.subset,
+            r.pairs,
+            100.0 * r.within[0],
+            100.0 * r.within[1],
+            100.0 * r.within[2],
+            100.0 * r.within[3],
+            r.median_px.map_or("-".to_string(), |m| format!("{m:.2}")),
+            100.0 * r.false_success,
+            100.0 * r.claimed
+        ));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_source_scene_has_a_part_and_parts_are_tuning_or_heldout() {
+        let t = split_table();
+        assert!(t.len() >= 32);
+        assert!(t.iter().all(|(_, p)| p == "tuning" || p == "heldout"));
+        assert!(t
+            .iter()
+            .any(|(s, p)| s.starts_with("msrs/") && p == "heldout"));
+    }
+
+    #[test]
+    fn the_table_counts_a_claimed_wrong_scene_as_a_false_success() {
+        let s = |subset: &str, claimed, e: Option<f64>| Scored {
+            mode: "hint".into(),
+            part: "tuning".into(),
+            subset: subset.into(),
+            name: "x".into(),
+            claimed,
+            error_px: e,
+            ms: 1.0,
+        };
+        let rows = table(&[
+            s("tno", true, Some(0.5)),
+            s("tno", true, Some(2.5)),
+            s("tno", false, Some(0.1)),
+            s("wrong-scene", true, Some(f64::INFINITY)),
+        ]);
+        let tno = rows.iter().find(|r| r.subset == "tno").unwrap();
+        assert_eq!(tno.pairs, 3);
+        assert!((tno.within[0] - 1.0 / 3.0).abs() < 1e-12);
+        assert!((tno.within[2] - 2.0 / 3.0).abs() < 1e-12);
+        assert_eq!(tno.false_success, 0.0);
+        let w = rows.iter().find(|r| r.subset == "wrong-scene").unwrap();
+        assert_eq!(w.false_success, 1.0);
+        let all = rows.iter().find(|r| r.subset == "ALL-with-truth").unwrap();
+        assert_eq!(all.pairs, 3);
+    }
+
+    #[test]
+    fn the_prior_is_off_by_the_stated_amount() {
+        let truth = Homography::new(2.0, 0.0, 10.0, 0.0, 2.0, 5.0, 0.0, 0.0, 1.0);
+        let mut rng = SplitMix64::new(1);
+        let p = perturbed_prior(&truth, (101, 81), 0.03, &mut rng);
+        let s = crate::register::dense::local_scale_at(&p, (50.0, 40.0)).unwrap();
+        assert!((s / 2.0 - 1.0).abs() - 0.03 < 1e-9);
+        // The centre moves by 3% of the 202-px footprint (2 × 101) in x and y: 6.06 px each.
+        let c = crate::geometry::transfer(&p, &crate::geometry::Point::new(50.0, 40.0)).unwrap();
+        assert!(((c.x - 110.0).abs() - 6.06).abs() < 1e-6, "{c:?}");
+        assert!(((c.y - 85.0).abs() - 6.06).abs() < 1e-6, "{c:?}");
+    }
+}

@@ -1,0 +1,235 @@
+//! Is a dense optimum a map a rigid thermal/visible rig can produce?
+//!
+//! The two cameras of a rig are fixed to each other: between their frames the map is close to a
+//! similarity whose scale the caller usually knows (focal lengths and pixel pitches: the scale
+//! hint; or a calibration prior). An 8-parameter optimum can fit chance structure by stretching
+//! one axis or tilting the frame: on night frames an optimum with scales 1.47 and 1.62 on the two
+//! axes was accepted where the truth was a 2.0 similarity. Such maps are judged here, before
+//! any score: their scale against the hint or the prior, their anisotropy (the Jacobian's
+//! singular values at the frame centre), their perspective (the local scale at the corners
+//! against the centre's), and how far they moved from the prior. The bounds are
+//! [`super::DenseOptions`] fields; `docs/CROSSMODAL.md` states where their defaults come from.
+use super::local_scale;
+use crate::geometry::Homography;
+
+/// What a result is judged against.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reference {
+    /// The expected scale (dst px per src px at the source centre), when known.
+    pub scale: Option<f64>,
+    /// The prior the registration started from, when there was one.
+    pub prior: Option<Homography>,
+}
+
+/// The measured shape of a map.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Shape {
+    /// Local scale at the source centre.
+    pub scale: f64,
+    /// σ_max / σ_min − 1 of the Jacobian at the centre.
+    pub anisotropy: f64,
+    /// max over the corners of |local scale / centre scale − 1|.
+    pub perspective: f64,
+}
+
+/// The Jacobian of `h` at `p`: (a, b; c, d).
+fn jacobian(h: &Homography, p: (f64, f64)) -> Option<[f64; 4]> {
+    let (x, y) = p;
+    let w = h[(2, 0)] * x + h[(2, 1)] * y + h[(2, 2)];
+    if !w.is_finite() || w.abs() <= 1e-12 {
+        return None;
+    }
+    let u = (h[(0, 0)] * x + h[(0, 1)] * y + h[(0, 2)]) / w;
+    let v = (h[(1, 0)] * x + h[(1, 1)] * y + h[(1, 2)]) / w;
+    Some([
+        (h[(0, 0)] - u * h[(2, 0)]) / w,
+        (h[(0, 1)] - u * h[(2, 1)]) / w,
+        (h[(1, 0)] - v * h[(2, 0)]) / w,
+        (h[(1, 1)] - v * h[(2, 1)]) / w,
+    ])
+}
+
+/// The shape of `h` over a `src` frame; None for a degenerate map.
+pub fn shape(h: &Homography, src: (usize, usize)) -> Option<Shape> {
+    let (w, ht) = (src.0 as f64 - 1.0, src.1 as f64 - 1.0);
+    let c = (w / 2.0, ht / 2.0);
+    let [a, b, cc, d] = jacobian(h, c)?;
+    // Singular values of a 2×2 matrix from its Frobenius norm and determinant.
+    let f = a * a + b * b + cc * cc + d * d;
+    let det = (a * d - b * cc).abs();
+    let disc = (f * f - 4.0 * det * det).max(0.0).sqrt();
+    let (s1, s2) = (
+        ((f + disc) / 2.0).sqrt(),
+        ((f - disc) / 2.0).max(0.0).sqrt(),
+    );
+    if !(s2 > 0.0 && s1.is_finite()) {
+        return None;
+    }
+    let scale = local_scale(h, c)?;
+    let mut perspective: f64 = 0.0;
+    for p in [(0.0, 0.0), (w, 0.0), (w, ht), (0.0, ht)] {
+        perspective = perspective.max((local_scale(h, p)? / scale - 1.0).abs());
+    }
+    Some(Shape {
+        scale,
+        anisotropy: s1 / s2 - 1.0,
+        perspective,
+    })
+}
+
+/// The bounds (see the module doc).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Bounds {
+    /// |scale / expected − 1| at most this.
+    pub scale: f64,
+    pub anisotropy: f64,
+    pub perspective: f64,
+    /// Mean corner distance from the prior, as a share of the footprint's long side.
+    pub prior_move: f64,
+}
+
+/// Default of [`super::DenseOptions::min_agree`]: off. On the evaluation set's tuning part
+/// correct claims had 0 of 9 starts agreeing as often as 9 of 9 (the hops move the optimum
+/// after the count), so the count does not separate them from false ones (docs/CROSSMODAL.md).
+pub const DEFAULT_MIN_AGREE: usize = 0;
+
+/// Default of [`super::DenseOptions::min_nmi_z`], fixed on the evaluation set's tuning part
+/// (docs/CROSSMODAL.md, "Never lie"): the one false claim there read 6.1, correct claims 2.0–27.
+pub const DEFAULT_MIN_NMI_Z: f64 = 8.0;
+
+/// The default bounds: head-room over the worst of the true maps of the evaluation set's tuning
+/// part (scale 4.0% from the hint, anisotropy 12.2%, perspective 15.3% — the evaluation's random
+/// warp, corners ±4%, is harsher than a rig —, prior 4.6% of the footprint off the truth;
+/// `examples/xmodal_set.rs` prints them). The night-street optimum this guards against was 23%
+/// off in scale.
+pub const DEFAULT_BOUNDS: Bounds = Bounds {
+    scale: 0.15,
+    anisotropy: 0.15,
+    perspective: 0.25,
+    prior_move: 0.10,
+};
+
+/// Why `h` is not a rig's map, or None when it is within the bounds.
+pub fn implausible(
+    h: &Homography,
+    src: (usize, usize),
+    reference: &Reference,
+    bounds: &Bounds,
+) -> Option<String> {
+    let Some(sh) = shape(h, src) else {
+        return Some("the map is degenerate".into());
+    };
+    let expected = reference.scale.or_else(|| {
+        reference
+            .prior
+            .and_then(|p| local_scale(&p, ((src.0 as f64 - 1.0) / 2.0, (src.1 as f64 - 1.0) / 2.0)))
+    });
+    if let Some(e) = expected {
+        let dev = sh.scale / e - 1.0;
+        if dev.abs() > bounds.scale {
+            return Some(format!(
+                "scale {:.3} is {:+.1}% from the expected {e:.3} (bound ±{:.0}%)",
+                sh.scale,
+                100.0 * dev,
+                100.0 * bounds.scale
+            ));
+        }
+    }
+    if sh.anisotropy > bounds.anisotropy {
+        return Some(format!(
+            "anisotropy {:.1}% (bound {:.0}%)",
+            100.0 * sh.anisotropy,
+            100.0 * bounds.anisotropy
+        ));
+    }
+    if sh.perspective > bounds.perspective {
+        return Some(format!(
+            "perspective: local scale varies by {:.1}% over the frame (bound {:.0}%)",
+            100.0 * sh.perspective,
+            100.0 * bounds.perspective
+        ));
+    }
+    if let Some(p) = &reference.prior {
+        let d = crate::geometry::corner_error(h, p, src, crate::geometry::ErrorUnit::Dst);
+        let long = sh.scale * src.0.max(src.1) as f64;
+        if d.is_nan() || d > bounds.prior_move * long {
+            return Some(format!(
+                "moved {d:.1} px from the prior ({:.1}% of the footprint; bound {:.0}%)",
+                100.0 * d / long,
+                100.0 * bounds.prior_move
+            ));
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const B: Bounds = Bounds {
+        scale: 0.15,
+        anisotropy: 0.12,
+        perspective: 0.15,
+        prior_move: 0.1,
+    };
+
+    #[test]
+    fn a_similarity_has_no_anisotropy_or_perspective() {
+        let (s, c) = (2.0 * 0.1f64.sin(), 2.0 * 0.1f64.cos());
+        let h = Homography::new(c, -s, 30.0, s, c, 12.0, 0.0, 0.0, 1.0);
+        let sh = shape(&h, (100, 80)).unwrap();
+        assert!((sh.scale - 2.0).abs() < 1e-9);
+        assert!(sh.anisotropy.abs() < 1e-9 && sh.perspective.abs() < 1e-9);
+        let r = Reference {
+            scale: Some(2.0),
+            prior: None,
+        };
+        assert_eq!(implausible(&h, (100, 80), &r, &B), None);
+    }
+
+    #[test]
+    fn the_night_street_optimum_is_rejected() {
+        // Scales 1.47 and 1.62 on the axes where the hint says 2.0.
+        let h = Homography::new(1.47, 0.0, 30.0, 0.0, 1.62, 12.0, 0.0, 0.0, 1.0);
+        let r = Reference {
+            scale: Some(2.0),
+            prior: None,
+        };
+        let why = implausible(&h, (100, 80), &r, &B).unwrap();
+        assert!(why.contains("scale"), "{why}");
+        // Without a hint the scale is free, but the stretch is still more than a rig does.
+        let free = Reference {
+            scale: None,
+            prior: None,
+        };
+        let h = Homography::new(1.4, 0.0, 30.0, 0.0, 1.62, 12.0, 0.0, 0.0, 1.0);
+        assert!(implausible(&h, (100, 80), &free, &B)
+            .unwrap()
+            .contains("anisotropy"));
+        // A strong keystone.
+        let k = Homography::new(2.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.004, 0.0, 1.0);
+        // (Its Jacobian at the centre is anisotropic too: either bound may name it.)
+        let why = implausible(&k, (100, 80), &free, &B).unwrap();
+        assert!(
+            why.contains("perspective") || why.contains("anisotropy"),
+            "{why}"
+        );
+        let only_perspective = Bounds {
+            anisotropy: f64::INFINITY,
+            ..B
+        };
+        assert!(implausible(&k, (100, 80), &free, &only_perspective)
+            .is_some_and(|w| w.contains("perspective")));
+        // Far from the prior.
+        let p = Homography::new(2.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 1.0);
+        let moved = Homography::new(2.0, 0.0, 40.0, 0.0, 2.0, 0.0, 0.0, 0.0, 1.0);
+        let r = Reference {
+            scale: None,
+            prior: Some(p),
+        };
+        assert!(implausible(&moved, (100, 80), &r, &B)
+            .unwrap()
+            .contains("prior"));
+    }
+}

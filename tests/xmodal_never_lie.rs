@@ -1,0 +1,108 @@
+//! The dense registration must not claim a wrong alignment: on the evaluation set's wrong-scene
+//! pairs (every fourth one, both parts, one draw) and its low-light and low-texture pairs (every
+//! second one; `src/eval/xmodal.rs`), from the scale hint and from the prior off by 3%, with the default
+//! options, false successes (claimed, > 6 thermal px) stay within 1%, i.e. none on these few
+//! dozen registrations.
+use irfuse::eval::crossmodal::CrossModalOptions;
+use irfuse::eval::xmodal::{load_scenes, make_xmodal_set, XPair, FALSE_SUCCESS_PX};
+use irfuse::eval::{corner_error, ErrorUnit};
+use irfuse::register::dense::{register_dense, DenseOptions};
+use std::path::Path;
+
+const IVF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/ivf");
+
+fn set(subsets: &[&str]) -> Vec<XPair> {
+    let scenes = load_scenes(
+        Path::new(IVF),
+        &irfuse::eval::xmodal::extra_corrections().expect("docs/xmodal_truth.txt"),
+    )
+    .expect("ivf data missing");
+    make_xmodal_set(&scenes, &CrossModalOptions::default())
+        .into_iter()
+        .filter(|p| subsets.contains(&p.subset.as_str()))
+        .collect()
+}
+
+/// Runs both start modes; returns (pairs × modes, false successes, claimed, lines).
+fn run(pairs: &[XPair]) -> (usize, usize, usize, Vec<String>) {
+    let (mut n, mut false_success, mut claimed) = (0, 0, 0);
+    let mut lines = Vec::new();
+    for p in pairs {
+        let x = &p.pair;
+        for mode in ["hint", "prior"] {
+            let (init, opts) = match mode {
+                "hint" => (
+                    None,
+                    DenseOptions {
+                        search: false,
+                        scale_hint: Some(x.shrink),
+                        ..DenseOptions::default()
+                    },
+                ),
+                _ => (
+                    Some(p.prior),
+                    DenseOptions {
+                        search: false,
+                        ..DenseOptions::default()
+                    },
+                ),
+            };
+            n += 1;
+            if let Ok(r) = register_dense(&x.thermal, &x.visible, init.as_ref(), &opts) {
+                claimed += 1;
+                let e = if p.no_truth {
+                    f64::INFINITY
+                } else {
+                    corner_error(
+                        &r.homography,
+                        &x.truth,
+                        (x.thermal.width, x.thermal.height),
+                        ErrorUnit::Src,
+                    )
+                };
+                if e > FALSE_SUCCESS_PX {
+                    false_success += 1;
+                    lines.push(format!(
+                        "{} {mode}: claimed at {e:.1} px: {}",
+                        x.name, r.note
+                    ));
+                }
+            }
+        }
+    }
+    (n, false_success, claimed, lines)
+}
+
+#[test]
+fn wrong_scene_pairs_are_never_claimed() {
+    // Every fourth one (a spread over both parts): the bound is the same and CI time is not.
+    let pairs: Vec<XPair> = set(&["wrong-scene"]).into_iter().step_by(4).collect();
+    assert!(
+        pairs.len() >= 8,
+        "too few wrong-scene pairs: {}",
+        pairs.len()
+    );
+    let (n, fs, _, lines) = run(&pairs);
+    assert!(
+        fs as f64 <= 0.01 * n as f64,
+        "{fs} of {n} wrong-scene registrations claimed:\n{}",
+        lines.join("\n")
+    );
+}
+
+#[test]
+fn night_and_low_light_pairs_claim_no_wrong_alignment() {
+    // Every second one of each subset (CI time).
+    let pairs: Vec<XPair> = set(&["lowlight", "low-texture"])
+        .into_iter()
+        .step_by(2)
+        .collect();
+    assert!(pairs.len() >= 6, "too few night pairs: {}", pairs.len());
+    let (n, fs, claimed, lines) = run(&pairs);
+    assert!(
+        fs as f64 <= 0.01 * n as f64,
+        "{fs} of {n} night / low-light / low-texture registrations are false successes \
+         ({claimed} claimed):\n{}",
+        lines.join("\n")
+    );
+}
