@@ -62,6 +62,9 @@ fn batch(f: &RigFlight, out: &Path, extra: &[&str]) -> Output {
         .arg(out)
         .args(["--backend", "cpu", "--offset-ms", "0", "--jobs", "2"])
         .args(["--thumb-width", "0", "--scale-hint", "1.8"])
+        // This rig's thermal frame sits 8.5% of its footprint off the RGB frame's centre (the
+        // spec's `offset`), beyond the 7% a scale hint alone is trusted with: its owner says so.
+        .args(["--max-hint-move", "0.15"])
         .args(extra)
         .output()
         .expect("run irfuse");

@@ -149,10 +149,14 @@ pub struct MethodArgs {
     /// ... largest move from the prior (mean corner distance, share of the footprint).
     #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_BOUNDS.prior_move)]
     pub max_prior_move: f64,
+    /// ... without a prior, largest move of the frame centre from the scale hint's centred start
+    /// (share of the footprint; 1 or more turns it off for a rig whose frames are not centred).
+    #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_BOUNDS.hint_move)]
+    pub max_hint_move: f64,
     /// Coarse starts that must reach the dense optimum (0 = off).
     #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_MIN_AGREE)]
     pub min_agree: usize,
-    /// z-score the second criterion (NMI of gradient magnitudes) must reach at the optimum.
+    /// z-score the second criterion (NMI of gradient magnitudes) must reach at the optimum (0 = off).
     #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_MIN_NMI_Z, allow_hyphen_values = true)]
     pub min_nmi_z: f64,
     /// After a feature success, refine the homography densely (kept only when confident).

@@ -94,6 +94,7 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
         anisotropy: m.max_anisotropy,
         perspective: m.max_perspective,
         prior_move: m.max_prior_move,
+        hint_move: m.max_hint_move,
     };
     o.dense.min_agree = m.min_agree;
     o.dense.min_nmi_z = m.min_nmi_z;
@@ -102,6 +103,7 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
         ("--max-anisotropy", m.max_anisotropy),
         ("--max-perspective", m.max_perspective),
         ("--max-prior-move", m.max_prior_move),
+        ("--max-hint-move", m.max_hint_move),
     ] {
         if v.is_nan() || v < 0.0 {
             return Err(Error::InvalidInput(format!(

@@ -118,7 +118,8 @@ pub struct DenseOptions {
     /// Coarse starts that must end within `distinct_px` of the optimum (capped by the number of
     /// starts, so a single start is not refused for being alone). 0 = off.
     pub min_agree: usize,
-    /// The second criterion's z-score over its null (`crosscheck.rs`) must reach this.
+    /// The second criterion's z-score over its null (`crosscheck.rs`) must reach this (0 = off:
+    /// measured and reported only).
     pub min_nmi_z: f64,
 }
 
@@ -555,6 +556,16 @@ pub fn register_dense_on(
     let reference = plausible::Reference {
         scale: opts.scale_hint,
         prior: init,
+        // Only an explicit hint says where the rig puts the frame (the centred start without
+        // one is a guess from the frame sizes).
+        hint_start: match (init, opts.search, opts.scale_hint) {
+            (None, false, Some(s)) => Some(centred_scaling(
+                (src.width, src.height),
+                (dst.width, dst.height),
+                s,
+            )),
+            _ => None,
+        },
     };
     let implausible = plausible::implausible(&fine.homography, size, &reference, &opts.bounds);
     let cross = crosscheck::cross_check(src, dst, &fine.homography, finest);
@@ -574,7 +585,7 @@ pub fn register_dense_on(
             "dense: from {how}; {agree} of {} starts agree; ρ {:.3} → {:.3}; overlap {:.0}%; \
              null ρ mean {:.3} max {:.3}; confidence {:.2} (threshold {:.2}); \
              margin {:.3} (threshold {:.3}); gradient-magnitude NMI {:.4} null max {:.4} z {:.2} \
-             (threshold {:.2}){}{}",
+             ({}){}{}",
             coarse_done.len(),
             initial_similarity,
             fine.similarity,
@@ -588,7 +599,11 @@ pub fn register_dense_on(
             cross.nmi,
             cross.null_max,
             cross.z,
-            opts.min_nmi_z,
+            if opts.min_nmi_z > 0.0 {
+                format!("threshold {:.2}", opts.min_nmi_z)
+            } else {
+                "reported, not a gate".to_string()
+            },
             if rival.is_finite() {
                 format!("; best distinct rival ρ {rival:.3}")
             } else {
@@ -657,7 +672,7 @@ pub fn register_dense_on(
             partial: Some(Box::new(result)),
         });
     }
-    if cross.z.is_nan() || cross.z < opts.min_nmi_z {
+    if opts.min_nmi_z > 0.0 && (cross.z.is_nan() || cross.z < opts.min_nmi_z) {
         return Err(DenseFailure {
             kind: FailureKind::Unconfirmed,
             reason: format!(

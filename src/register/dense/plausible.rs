@@ -19,6 +19,10 @@ pub struct Reference {
     pub scale: Option<f64>,
     /// The prior the registration started from, when there was one.
     pub prior: Option<Homography>,
+    /// Without a prior, the centred scaling by the caller's scale hint the registration started
+    /// from: a rig's two optical axes are nearly parallel and close together, so the source
+    /// centre lands near the destination centre.
+    pub hint_start: Option<Homography>,
 }
 
 /// The measured shape of a map.
@@ -86,6 +90,9 @@ pub struct Bounds {
     pub perspective: f64,
     /// Mean corner distance from the prior, as a share of the footprint's long side.
     pub prior_move: f64,
+    /// Without a prior, from a scale hint: distance of the mapped source centre from where the
+    /// centred scaling puts it, as a share of the footprint's long side.
+    pub hint_move: f64,
 }
 
 /// Default of [`super::DenseOptions::min_agree`]: off. On the evaluation set's tuning part
@@ -93,20 +100,25 @@ pub struct Bounds {
 /// after the count), so the count does not separate them from false ones (docs/CROSSMODAL.md).
 pub const DEFAULT_MIN_AGREE: usize = 0;
 
-/// Default of [`super::DenseOptions::min_nmi_z`], fixed on the evaluation set's tuning part
-/// (docs/CROSSMODAL.md, "Never lie"): the one false claim there read 6.1, correct claims 2.0–27.
-pub const DEFAULT_MIN_NMI_Z: f64 = 8.0;
+/// Default of [`super::DenseOptions::min_nmi_z`]: off (0). The z-score is measured and
+/// reported, but it does not separate: on the evaluation set's tuning part the false claims
+/// read 6.1 and 6.6 and correct claims 2.0–27, a third of them below 8
+/// (docs/CROSSMODAL.md, "Never lie").
+pub const DEFAULT_MIN_NMI_Z: f64 = 0.0;
 
 /// The default bounds: head-room over the worst of the true maps of the evaluation set's tuning
 /// part (scale 4.0% from the hint, anisotropy 12.2%, perspective 15.3% — the evaluation's random
-/// warp, corners ±4%, is harsher than a rig —, prior 4.6% of the footprint off the truth;
-/// `examples/xmodal_set.rs` prints them). The night-street optimum this guards against was 23%
-/// off in scale.
+/// warp, corners ±4%, is harsher than a rig —, prior 4.6% of the footprint off the truth, centre
+/// 3.3% of the footprint from the hint's centred scaling; `examples/xmodal_set.rs` prints them).
+/// The night-street optimum this guards against was 23% off in scale; the similar-scene claims
+/// of the tuning part (one trench's thermal frame on another trench's visible frame) moved the
+/// centre 8.6% of the footprint from the hint's.
 pub const DEFAULT_BOUNDS: Bounds = Bounds {
     scale: 0.15,
     anisotropy: 0.15,
     perspective: 0.25,
     prior_move: 0.10,
+    hint_move: 0.07,
 };
 
 /// Why `h` is not a rig's map, or None when it is within the bounds.
@@ -159,8 +171,35 @@ pub fn implausible(
                 100.0 * bounds.prior_move
             ));
         }
+    } else if let Some(start) = &reference.hint_start {
+        let c = ((src.0 as f64 - 1.0) / 2.0, (src.1 as f64 - 1.0) / 2.0);
+        let d = match (apply(h, c), apply(start, c)) {
+            (Some(a), Some(b)) => (a.0 - b.0).hypot(a.1 - b.1),
+            _ => f64::NAN,
+        };
+        let long = sh.scale * src.0.max(src.1) as f64;
+        if d.is_nan() || d > bounds.hint_move * long {
+            return Some(format!(
+                "the frame centre moved {d:.1} px from the scale hint's centred start ({:.1}% \
+                 of the footprint; bound {:.0}%)",
+                100.0 * d / long,
+                100.0 * bounds.hint_move
+            ));
+        }
     }
     None
+}
+
+/// `h` applied to `p`; None where the point maps to infinity.
+fn apply(h: &Homography, p: (f64, f64)) -> Option<(f64, f64)> {
+    let w = h[(2, 0)] * p.0 + h[(2, 1)] * p.1 + h[(2, 2)];
+    if !w.is_finite() || w.abs() <= 1e-12 {
+        return None;
+    }
+    Some((
+        (h[(0, 0)] * p.0 + h[(0, 1)] * p.1 + h[(0, 2)]) / w,
+        (h[(1, 0)] * p.0 + h[(1, 1)] * p.1 + h[(1, 2)]) / w,
+    ))
 }
 
 #[cfg(test)]
@@ -172,6 +211,7 @@ mod tests {
         anisotropy: 0.12,
         perspective: 0.15,
         prior_move: 0.1,
+        hint_move: 0.07,
     };
 
     #[test]
@@ -184,6 +224,7 @@ mod tests {
         let r = Reference {
             scale: Some(2.0),
             prior: None,
+            hint_start: None,
         };
         assert_eq!(implausible(&h, (100, 80), &r, &B), None);
     }
@@ -195,6 +236,7 @@ mod tests {
         let r = Reference {
             scale: Some(2.0),
             prior: None,
+            hint_start: None,
         };
         let why = implausible(&h, (100, 80), &r, &B).unwrap();
         assert!(why.contains("scale"), "{why}");
@@ -202,6 +244,7 @@ mod tests {
         let free = Reference {
             scale: None,
             prior: None,
+            hint_start: None,
         };
         let h = Homography::new(1.4, 0.0, 30.0, 0.0, 1.62, 12.0, 0.0, 0.0, 1.0);
         assert!(implausible(&h, (100, 80), &free, &B)
@@ -227,9 +270,57 @@ mod tests {
         let r = Reference {
             scale: None,
             prior: Some(p),
+            hint_start: None,
         };
         assert!(implausible(&moved, (100, 80), &r, &B)
             .unwrap()
             .contains("prior"));
+    }
+
+    #[test]
+    fn a_claim_far_from_the_hints_centred_start_is_rejected() {
+        // A 100×80 source onto a 400×320 destination by the hint 2.0: the centred scaling puts
+        // the source centre (49.5, 39.5) on the destination centre (199.5, 159.5).
+        let start = crate::register::dense::centred_scaling((100, 80), (400, 320), 2.0);
+        let r = Reference {
+            scale: Some(2.0),
+            prior: None,
+            hint_start: Some(start),
+        };
+        // The footprint's long side is 200 px: 10 px (5%) is within the 7% bound, 20 px not.
+        let near = Homography::new(
+            2.0,
+            0.0,
+            start[(0, 2)] + 10.0,
+            0.0,
+            2.0,
+            start[(1, 2)],
+            0.0,
+            0.0,
+            1.0,
+        );
+        assert_eq!(implausible(&near, (100, 80), &r, &B), None);
+        let far = Homography::new(
+            2.0,
+            0.0,
+            start[(0, 2)],
+            0.0,
+            2.0,
+            start[(1, 2)] + 20.0,
+            0.0,
+            0.0,
+            1.0,
+        );
+        let why = implausible(&far, (100, 80), &r, &B).unwrap();
+        assert!(
+            why.contains("centre moved 20.0 px") && why.contains("10.0%"),
+            "{why}"
+        );
+        // A prior takes precedence: the hint's centre is not judged then.
+        let with_prior = Reference {
+            prior: Some(far),
+            ..r
+        };
+        assert_eq!(implausible(&far, (100, 80), &with_prior, &B), None);
     }
 }
