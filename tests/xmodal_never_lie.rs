@@ -1,6 +1,7 @@
 //! The dense registration must not claim a wrong alignment: on the evaluation set's wrong-scene
 //! pairs (every fourth one, both parts, one draw) and its low-light and low-texture pairs (every
-//! second one; `src/eval/xmodal.rs`), from the scale hint and from the prior off by 3%, with the default
+//! second one; `src/eval/xmodal.rs`), from the scale hint and from the prior off by 3% (and the
+//! wrong-scene pairs from a global search too), with the default
 //! options, false successes (claimed, > 6 thermal px) stay within 1%, i.e. none on these few
 //! dozen registrations.
 use irfuse::eval::crossmodal::CrossModalOptions;
@@ -23,13 +24,13 @@ fn set(subsets: &[&str]) -> Vec<XPair> {
         .collect()
 }
 
-/// Runs both start modes; returns (pairs × modes, false successes, claimed, lines).
-fn run(pairs: &[XPair]) -> (usize, usize, usize, Vec<String>) {
+/// Runs the given start modes; returns (pairs × modes, false successes, claimed, lines).
+fn run(pairs: &[XPair], modes: &[&str]) -> (usize, usize, usize, Vec<String>) {
     let (mut n, mut false_success, mut claimed) = (0, 0, 0);
     let mut lines = Vec::new();
     for p in pairs {
         let x = &p.pair;
-        for mode in ["hint", "prior"] {
+        for &mode in modes {
             let (init, opts) = match mode {
                 "hint" => (
                     None,
@@ -39,10 +40,18 @@ fn run(pairs: &[XPair]) -> (usize, usize, usize, Vec<String>) {
                         ..DenseOptions::default()
                     },
                 ),
-                _ => (
+                "prior" => (
                     Some(p.prior),
                     DenseOptions {
                         search: false,
+                        ..DenseOptions::default()
+                    },
+                ),
+                // Nothing known of the rig: the global search.
+                _ => (
+                    None,
+                    DenseOptions {
+                        search: true,
                         ..DenseOptions::default()
                     },
                 ),
@@ -82,7 +91,7 @@ fn wrong_scene_pairs_are_never_claimed() {
         "too few wrong-scene pairs: {}",
         pairs.len()
     );
-    let (n, fs, _, lines) = run(&pairs);
+    let (n, fs, _, lines) = run(&pairs, &["hint", "prior", "search"]);
     assert!(
         fs as f64 <= 0.01 * n as f64,
         "{fs} of {n} wrong-scene registrations claimed:\n{}",
@@ -98,7 +107,7 @@ fn night_and_low_light_pairs_claim_no_wrong_alignment() {
         .step_by(2)
         .collect();
     assert!(pairs.len() >= 6, "too few night pairs: {}", pairs.len());
-    let (n, fs, claimed, lines) = run(&pairs);
+    let (n, fs, claimed, lines) = run(&pairs, &["hint", "prior"]);
     assert!(
         fs as f64 <= 0.01 * n as f64,
         "{fs} of {n} night / low-light / low-texture registrations are false successes \

@@ -159,6 +159,9 @@ pub struct MethodArgs {
     /// z-score the second criterion (NMI of gradient magnitudes) must reach at the optimum (0 = off).
     #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_MIN_NMI_Z, allow_hyphen_values = true)]
     pub min_nmi_z: f64,
+    /// ... the same after a global search (no scale hint, no prior; 0 = off).
+    #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_MIN_NMI_Z_SEARCH, allow_hyphen_values = true)]
+    pub min_nmi_z_search: f64,
     /// After a feature success, refine the homography densely (kept only when confident).
     #[arg(long)]
     pub dense_refine: bool,

@@ -98,6 +98,7 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
     };
     o.dense.min_agree = m.min_agree;
     o.dense.min_nmi_z = m.min_nmi_z;
+    o.dense.min_nmi_z_search = m.min_nmi_z_search;
     for (name, v) in [
         ("--max-scale-change", m.max_scale_change),
         ("--max-anisotropy", m.max_anisotropy),
@@ -111,8 +112,10 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
             )));
         }
     }
-    if m.min_nmi_z.is_nan() {
-        return Err(Error::InvalidInput("--min-nmi-z must be a number".into()));
+    if m.min_nmi_z.is_nan() || m.min_nmi_z_search.is_nan() {
+        return Err(Error::InvalidInput(
+            "--min-nmi-z and --min-nmi-z-search must be numbers".into(),
+        ));
     }
     if let Some(p) = &m.prior {
         o.prior = Some(load_prior(p)?);

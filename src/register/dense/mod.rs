@@ -121,6 +121,9 @@ pub struct DenseOptions {
     /// The second criterion's z-score over its null (`crosscheck.rs`) must reach this (0 = off:
     /// measured and reported only).
     pub min_nmi_z: f64,
+    /// The same, after a global search (no hint, no prior: nothing of the rig is known, so no
+    /// plausibility bound places the optimum and the second criterion must back it). 0 = off.
+    pub min_nmi_z_search: f64,
 }
 
 impl Default for DenseOptions {
@@ -151,6 +154,7 @@ impl Default for DenseOptions {
             bounds: plausible::DEFAULT_BOUNDS,
             min_agree: plausible::DEFAULT_MIN_AGREE,
             min_nmi_z: plausible::DEFAULT_MIN_NMI_Z,
+            min_nmi_z_search: plausible::DEFAULT_MIN_NMI_Z_SEARCH,
         }
     }
 }
@@ -570,6 +574,12 @@ pub fn register_dense_on(
     let implausible = plausible::implausible(&fine.homography, size, &reference, &opts.bounds);
     let cross = crosscheck::cross_check(src, dst, &fine.homography, finest);
     let need_agree = opts.min_agree.min(coarse_done.len());
+    let searched = init.is_none() && opts.search;
+    let min_nmi_z = if searched {
+        opts.min_nmi_z.max(opts.min_nmi_z_search)
+    } else {
+        opts.min_nmi_z
+    };
 
     let result = DenseResult {
         homography: fine.homography,
@@ -599,8 +609,8 @@ pub fn register_dense_on(
             cross.nmi,
             cross.null_max,
             cross.z,
-            if opts.min_nmi_z > 0.0 {
-                format!("threshold {:.2}", opts.min_nmi_z)
+            if min_nmi_z > 0.0 {
+                format!("threshold {min_nmi_z:.2}")
             } else {
                 "reported, not a gate".to_string()
             },
@@ -672,13 +682,13 @@ pub fn register_dense_on(
             partial: Some(Box::new(result)),
         });
     }
-    if opts.min_nmi_z > 0.0 && (cross.z.is_nan() || cross.z < opts.min_nmi_z) {
+    if min_nmi_z > 0.0 && (cross.z.is_nan() || cross.z < min_nmi_z) {
         return Err(DenseFailure {
             kind: FailureKind::Unconfirmed,
             reason: format!(
                 "the second criterion (NMI of gradient magnitudes) does not back the dense \
                  optimum (z {:.2} < {:.2})",
-                cross.z, opts.min_nmi_z
+                cross.z, min_nmi_z
             ),
             partial: Some(Box::new(result)),
         });

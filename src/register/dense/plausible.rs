@@ -106,6 +106,13 @@ pub const DEFAULT_MIN_AGREE: usize = 0;
 /// (docs/CROSSMODAL.md, "Never lie").
 pub const DEFAULT_MIN_NMI_Z: f64 = 0.0;
 
+/// Default of [`super::DenseOptions::min_nmi_z_search`]: after a global search the second
+/// criterion must reach z 8. On the tuning part's global-search run the one false claim (the
+/// trench pair) read 6.5 and 29 of the 30 correct claims 9.2–27.5 (one low-texture crop 4.2);
+/// 8 is the threshold first tried for every mode, kept here where nothing else judges the
+/// optimum's place (docs/CROSSMODAL.md, "Never lie").
+pub const DEFAULT_MIN_NMI_Z_SEARCH: f64 = 8.0;
+
 /// The default bounds: head-room over the worst of the true maps of the evaluation set's tuning
 /// part (scale 4.0% from the hint, anisotropy 12.2%, perspective 15.3% — the evaluation's random
 /// warp, corners ±4%, is harsher than a rig —, prior 4.6% of the footprint off the truth, centre
