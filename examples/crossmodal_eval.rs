@@ -78,12 +78,9 @@ fn main() -> irfuse::Result<()> {
                 },
             ) {
                 Ok(r) => {
-                    let e = irfuse::eval::corner_error(
-                        &r.homography,
-                        &id,
-                        (ir.width, ir.height),
-                        ErrorUnit::Src,
-                    );
+                    let e = r
+                        .homography
+                        .corner_error(&id, (ir.width, ir.height), ErrorUnit::Src);
                     println!("raw {name} err-vs-identity {e:.2} px  {}", r.note);
                 }
                 Err(f) => println!("raw {name} {}", f.reason),
@@ -163,8 +160,7 @@ fn main() -> irfuse::Result<()> {
                             let rf = irfuse::register::dense::refine::refine_level(
                                 &cpu, &p.thermal, dst, &p.truth, 256, &o,
                             )?;
-                            let ef = irfuse::eval::corner_error(
-                                &rf.homography,
+                            let ef = rf.homography.corner_error(
                                 &p.truth,
                                 (p.thermal.width, p.thermal.height),
                                 ErrorUnit::Src,

@@ -32,7 +32,7 @@ fn pairs(root: &Path) -> Vec<(String, PathBuf, Option<PathBuf>, Option<Prior>)> 
                 let rows: [[f64; 3]; 3] =
                     serde_json::from_value(v["homography"].clone()).expect("homography");
                 Prior {
-                    homography: irfuse::eval::to_matrix(&rows),
+                    homography: irfuse::geometry::Homography::from_rows(&rows),
                     source: format!("{name} truth"),
                 }
             });

@@ -5,7 +5,7 @@
 use irfuse::compose::render::{score, score_from, WarpedThermal};
 use irfuse::cpu::gray::gray_of;
 use irfuse::cpu::warp::warp_bilinear;
-use irfuse::pipeline::{inverse_f32, ComposeOptions};
+use irfuse::pipeline::ComposeOptions;
 use std::path::Path;
 use std::time::Instant;
 
@@ -88,7 +88,7 @@ fn main() {
             .compose(&display, &rgb, &reg.homography, &copts)
             .expect("compose")
     });
-    let h_inv = inverse_f32(&reg.homography).expect("invertible");
+    let h_inv = reg.homography.inverse_f32().expect("invertible");
     let (wd, valid) = time("  metrics: warp display", reps, || {
         warp_bilinear(&display, &h_inv, rgb.width, rgb.height)
     });

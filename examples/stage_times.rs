@@ -49,7 +49,7 @@ fn main() {
     });
     let pl = irfuse::Pipeline::new(irfuse::BackendChoice::Cpu).unwrap();
     let reg = pl.register(&p.thermal, &g, &Default::default()).unwrap();
-    let inv = irfuse::pipeline::inverse_f32(&reg.homography).unwrap();
+    let inv = reg.homography.inverse_f32().unwrap();
     let (w, v) = time("warp 1920x1080", || {
         cpu::warp::warp_bilinear(&p.thermal, &inv, 1920, 1080)
     });

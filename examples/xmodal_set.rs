@@ -49,12 +49,9 @@ fn main() -> irfuse::Result<()> {
                 sc = sc.max((s.scale / x.shrink - 1.0).abs());
                 an = an.max(s.anisotropy);
                 pe = pe.max(s.perspective);
-                let d = irfuse::eval::corner_error(
-                    &x.truth,
-                    &p.prior,
-                    size,
-                    irfuse::eval::ErrorUnit::Dst,
-                );
+                let d = x
+                    .truth
+                    .corner_error(&p.prior, size, irfuse::eval::ErrorUnit::Dst);
                 mv = mv.max(d / (s.scale * size.0.max(size.1) as f64));
             }
         }

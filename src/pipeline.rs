@@ -3,8 +3,8 @@
 use crate::backend::{self, Backend, BackendChoice};
 use crate::features::matching::{match_descriptors, match_guided, Guide, Match, MatchOptions};
 use crate::features::{DetectorOptions, Features, Keypoint};
+use crate::geometry::ErrorUnit;
 use crate::geometry::{self, Homography, Point, RansacConfig};
-use crate::geometry::{corner_error, ErrorUnit};
 use crate::image::{Gray8, Rgb8};
 use crate::register::dense::{self, DenseOptions};
 use crate::report::{
@@ -262,12 +262,9 @@ impl Pipeline {
             dst_scale,
         );
         if let (Ok(est), Some(prior)) = (&outcome, &opts.prior) {
-            let gap = corner_error(
-                &est.h,
-                &prior.homography,
-                (src.width, src.height),
-                ErrorUnit::Dst,
-            );
+            let gap =
+                est.h
+                    .corner_error(&prior.homography, (src.width, src.height), ErrorUnit::Dst);
             if gap > opts.prior_tolerance_px * dst_scale {
                 outcome = Err((
                     format!(
@@ -305,8 +302,7 @@ impl Pipeline {
                     reg.note = Some(format!(
                         "features agree with the {} prior to {:.1} px",
                         prior.source,
-                        corner_error(
-                            &reg.homography,
+                        reg.homography.corner_error(
                             &prior.homography,
                             (src.width, src.height),
                             ErrorUnit::Dst
@@ -451,7 +447,8 @@ impl Pipeline {
         h: &Homography,
         opts: &ComposeOptions,
     ) -> Result<(crate::backend::Composite, OverlayReport)> {
-        let h_inv = inverse_f32(h)
+        let h_inv = h
+            .inverse_f32()
             .ok_or_else(|| Error::Processing("the homography is not invertible".into()))?;
         crate::compose::overlay::weighted(
             self.backend(),
@@ -471,7 +468,7 @@ impl Pipeline {
         opts: serde_json::Value,
     ) -> Report {
         Report {
-            homography: geometry::rows(&reg.homography),
+            homography: reg.homography.rows(),
             registration: match failed {
                 Some(_) => RegistrationPath::Failed,
                 None => reg.path,
@@ -513,7 +510,7 @@ fn dense_report(
     DenseReport {
         start: start.clone(),
         accepted,
-        homography: geometry::rows(&r.homography),
+        homography: r.homography.rows(),
         similarity: r.similarity,
         initial_similarity: r.initial_similarity,
         confidence: r.confidence,
@@ -621,8 +618,6 @@ fn estimate(
         errors: ErrorStats { rms, median },
     })
 }
-
-pub use crate::geometry::{inverse_f32, to_f32};
 
 /// The backend factory: resolves the user's choice (and `IRFUSE_BACKEND` when the choice is `auto`).
 pub fn select_backend(choice: BackendChoice) -> Result<Box<dyn Backend>> {

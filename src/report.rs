@@ -237,8 +237,6 @@ impl Report {
     }
 }
 
-pub use crate::geometry::rows as matrix_rows;
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,6 +3,7 @@
 mod common;
 
 use irfuse::eval::synth::{write_flight, FlightSpec, FlightTruth, SynthTimes};
+use irfuse::geometry::Homography;
 use rusqlite::Connection;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -81,9 +82,8 @@ fn count(db: &Path, sql: &str) -> i64 {
 }
 
 fn corner_error(h: &[[f64; 3]; 3], truth: &[[f64; 3]; 3], size: (usize, usize)) -> f64 {
-    irfuse::eval::corner_error(
-        &irfuse::eval::to_matrix(h),
-        &irfuse::eval::to_matrix(truth),
+    Homography::from_rows(h).corner_error(
+        &Homography::from_rows(truth),
         size,
         irfuse::eval::ErrorUnit::Dst,
     )

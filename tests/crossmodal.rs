@@ -3,7 +3,7 @@
 //! `src/eval/crossmodal.rs` for the generation and the truth correction, `docs/CROSSMODAL.md` for
 //! the numbers.
 use irfuse::eval::crossmodal::{load_registered, make_set, CrossModalOptions, CrossModalPair};
-use irfuse::eval::{corner_error, ErrorUnit};
+use irfuse::eval::ErrorUnit;
 use irfuse::register::dense::{register_dense, DenseOptions};
 use std::path::Path;
 use std::process::Command;
@@ -50,7 +50,7 @@ fn dense_from_prior_meets_the_crossmodal_targets() {
         let size = (p.thermal.width, p.thermal.height);
         match register_dense(&p.thermal, &p.visible, None, &hint_opts(p)) {
             Ok(r) => {
-                let e = corner_error(&r.homography, &p.truth, size, ErrorUnit::Src);
+                let e = r.homography.corner_error(&p.truth, size, ErrorUnit::Src);
                 good += usize::from(e <= 3.0);
                 false_success += usize::from(e > 6.0);
                 lines.push(format!(
@@ -170,7 +170,7 @@ fn fuse_registers_a_crossmodal_pair_densely() {
         .collect();
     let h = irfuse::geometry::Homography::from_row_slice(&h);
     let size = (p.thermal.width, p.thermal.height);
-    let e = corner_error(&h, &p.truth, size, ErrorUnit::Src);
+    let e = h.corner_error(&p.truth, size, ErrorUnit::Src);
     assert!(e <= 3.0, "error {e} thermal px");
 }
 

@@ -783,9 +783,8 @@ fn a_generated_pair_registers_with_the_known_homography() {
         )
         .map_err(|f| f.reason)
         .unwrap();
-    let truth = irfuse::eval::to_matrix(&t.homography);
-    let e = irfuse::eval::corner_error(
-        &reg.homography,
+    let truth = irfuse::geometry::Homography::from_rows(&t.homography);
+    let e = reg.homography.corner_error(
         &truth,
         (thermal.gray.width, thermal.gray.height),
         irfuse::eval::ErrorUnit::Dst,

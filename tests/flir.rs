@@ -67,7 +67,7 @@ fn mug_file_has_visible_image_and_pip() {
     assert!(f.warnings.is_empty(), "{:?}", f.warnings);
     let h = f.alignment_homography((240, 320), (480, 640));
     // thermal centre pixel lands on the visible centre shifted by the offsets
-    let c = h * nalgebra::Vector3::new(119.5, 159.5, 1.0);
+    let c = h.matrix() * nalgebra::Vector3::new(119.5, 159.5, 1.0);
     assert!(
         (c.x - 253.5).abs() < 1e-9 && (c.y - 305.5).abs() < 1e-9,
         "{c:?}"

@@ -2,7 +2,7 @@
 //! to ±20% of the size, rotation up to ±20°, gain, gamma and noise).
 mod common;
 
-use irfuse::eval::{corner_error, random_homography, synth_pair, ErrorUnit, SynthOptions};
+use irfuse::eval::{random_homography, synth_pair, ErrorUnit, SynthOptions};
 use irfuse::pipeline::{Pipeline, RegisterOptions};
 use irfuse::rng::SplitMix64;
 use irfuse::BackendChoice;
@@ -29,7 +29,9 @@ fn same_modality_registration_is_within_3px_on_90_percent() {
             total += 1;
             match pipeline.register(&s, &d, &ropts) {
                 Ok(reg) => {
-                    let e = corner_error(&reg.homography, &h, (s.width, s.height), ErrorUnit::Dst);
+                    let e = reg
+                        .homography
+                        .corner_error(&h, (s.width, s.height), ErrorUnit::Dst);
                     if e <= 3.0 {
                         good += 1;
                     } else if e > 6.0 {
@@ -135,7 +137,11 @@ fn structure_features_survive_a_contrast_flip() {
         d.data.iter_mut().for_each(|v| *v = 255 - *v);
         total += 1;
         let within = |o: &RegisterOptions| match pipeline.register(&s, &d, o) {
-            Ok(r) => corner_error(&r.homography, &h, (s.width, s.height), ErrorUnit::Dst) <= 3.0,
+            Ok(r) => {
+                r.homography
+                    .corner_error(&h, (s.width, s.height), ErrorUnit::Dst)
+                    <= 3.0
+            }
             Err(_) => false,
         };
         let (a, b) = (within(&structure), within(&gray));

@@ -5,6 +5,7 @@
 mod common;
 
 use common::rig_flight::{write_rig_flight, RigFlight, RigFlightSpec};
+use irfuse::geometry::Homography;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -78,15 +79,14 @@ fn batch(f: &RigFlight, out: &Path, extra: &[&str]) -> Output {
 
 /// Per pair: (status, registration, error in thermal px when a homography was recorded).
 fn outcomes(db: &Path, f: &RigFlight) -> Vec<(String, String, Option<f64>)> {
-    let truth = irfuse::eval::to_matrix(&f.truth);
+    let truth = Homography::from_rows(&f.truth);
     let db = irfuse::rundb::RunDb::open(db).expect("run database");
     db.pairs()
         .unwrap()
         .into_iter()
         .map(|p| {
             let err = p.h.map(|h| {
-                irfuse::eval::corner_error(
-                    &irfuse::eval::to_matrix(&h),
+                Homography::from_rows(&h).corner_error(
                     &truth,
                     f.thermal_size,
                     irfuse::eval::ErrorUnit::Src,
@@ -119,7 +119,7 @@ fn score(rows: &[(String, String, Option<f64>)]) -> (usize, usize, usize) {
 
 /// The pairs' own registrations (before the rig pass), from `rig_pairs`.
 fn own_outcomes(db: &Path, f: &RigFlight) -> Vec<(String, String, Option<f64>)> {
-    let truth = irfuse::eval::to_matrix(&f.truth);
+    let truth = Homography::from_rows(&f.truth);
     let c = rusqlite::Connection::open(db).unwrap();
     let mut st = c
         .prepare(
@@ -132,8 +132,7 @@ fn own_outcomes(db: &Path, f: &RigFlight) -> Vec<(String, String, Option<f64>)> 
         let err = h
             .and_then(|h| serde_json::from_str::<[[f64; 3]; 3]>(&h).ok())
             .map(|h| {
-                irfuse::eval::corner_error(
-                    &irfuse::eval::to_matrix(&h),
+                Homography::from_rows(&h).corner_error(
                     &truth,
                     f.thermal_size,
                     irfuse::eval::ErrorUnit::Src,

@@ -9,12 +9,8 @@ const SIZE: (usize, usize) = (160, 120);
 /// A rig of scale 2 at distance `d`: the RGB camera 0.1 m beside the thermal one, 1000 px
 /// focal length, so the parallax shift is 100/d RGB px.
 fn rig_at(d: Option<f64>) -> Homography {
-    let mut h = Homography::identity();
-    h[(0, 0)] = 2.0;
-    h[(1, 1)] = 2.0;
-    h[(0, 2)] = 20.0 + d.map_or(0.0, |d| 100.0 / d);
-    h[(1, 2)] = 10.0;
-    h
+    let tx = 20.0 + d.map_or(0.0, |d| 100.0 / d);
+    Homography::new(2.0, 0.0, tx, 0.0, 2.0, 10.0, 0.0, 0.0, 1.0)
 }
 
 /// `h` with its corners moved by up to `px` RGB px (seeded).
@@ -45,10 +41,10 @@ fn outliers_are_rejected_and_the_spread_is_the_inliers() {
     // Seven wrong claims, scattered (a third of them more than the inliers' share would allow
     // a mean to survive): 20-80 px away.
     for k in 0..7 {
-        let mut h = rig_at(None);
+        let mut h = rig_at(None).matrix();
         h[(0, 2)] += 40.0 + 20.0 * k as f64 * if k % 2 == 0 { 1.0 } else { -1.0 };
         h[(1, 1)] *= 1.0 + 0.05 * k as f64;
-        s.push(sample(10 + k, h, None));
+        s.push(sample(10 + k, Homography::from_matrix(h), None));
     }
     let m = consensus(&s, SIZE, &ConsensusOptions::default()).unwrap();
     assert_eq!((m.inliers, m.samples), (10, 17));
@@ -69,9 +65,9 @@ fn too_few_agreeing_pairs_make_no_model() {
     // Three that agree among twelve scattered: below the share of 30%.
     s.push(sample(2, rig_at(None), None));
     for k in 0..9 {
-        let mut h = rig_at(None);
+        let mut h = rig_at(None).matrix();
         h[(1, 2)] += 15.0 * (k + 1) as f64;
-        s.push(sample(3 + k, h, None));
+        s.push(sample(3 + k, Homography::from_matrix(h), None));
     }
     let e = consensus(&s, SIZE, &ConsensusOptions::default()).unwrap_err();
     assert!(e.to_string().contains("fewer than"), "{e}");
@@ -86,9 +82,9 @@ fn h_of_d_is_fitted_when_the_distance_varies() {
         s.push(sample(i, jitter(&rig_at(Some(d)), 0.5, &mut r), Some(d)));
     }
     // Two wrong claims.
-    let mut h = rig_at(Some(8.0));
+    let mut h = rig_at(Some(8.0)).matrix();
     h[(1, 2)] += 30.0;
-    s.push(sample(20, h, Some(8.0)));
+    s.push(sample(20, Homography::from_matrix(h), Some(8.0)));
     s.push(sample(21, rig_at(Some(30.0)), Some(9.0)));
     let m = consensus(&s, SIZE, &ConsensusOptions::default()).unwrap();
     assert!(m.corners_c1.is_some());
@@ -96,12 +92,9 @@ fn h_of_d_is_fitted_when_the_distance_varies() {
     for d in [5.0, 10.0, 27.0] {
         let e = m.distance_px(&rig_at(Some(d)), Some(d));
         assert!(e < 0.5, "H({d}) is {e} thermal px off");
-        let e2 = irfuse::geometry::corner_error(
-            &m.at(Some(d)),
-            &rig_at(Some(d)),
-            SIZE,
-            irfuse::geometry::ErrorUnit::Src,
-        );
+        let e2 =
+            m.at(Some(d))
+                .corner_error(&rig_at(Some(d)), SIZE, irfuse::geometry::ErrorUnit::Src);
         assert!(e2 < 0.5, "at({d}) is {e2} thermal px off");
     }
     // One H cannot fit these: 20 px of parallax (10 thermal px) between 5 and 27 m.

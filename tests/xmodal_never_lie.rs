@@ -5,7 +5,7 @@
 //! dozen registrations.
 use irfuse::eval::crossmodal::CrossModalOptions;
 use irfuse::eval::xmodal::{load_scenes, make_xmodal_set, XPair, FALSE_SUCCESS_PX};
-use irfuse::eval::{corner_error, ErrorUnit};
+use irfuse::eval::ErrorUnit;
 use irfuse::register::dense::{register_dense, DenseOptions};
 use std::path::Path;
 
@@ -53,8 +53,7 @@ fn run(pairs: &[XPair]) -> (usize, usize, usize, Vec<String>) {
                 let e = if p.no_truth {
                     f64::INFINITY
                 } else {
-                    corner_error(
-                        &r.homography,
+                    r.homography.corner_error(
                         &x.truth,
                         (x.thermal.width, x.thermal.height),
                         ErrorUnit::Src,

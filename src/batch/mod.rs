@@ -415,7 +415,7 @@ fn finalise(
         let rows = result.h;
         return (result, rows);
     };
-    let ref_h = crate::eval::to_matrix(&ref_rows);
+    let ref_h = crate::geometry::Homography::from_rows(&ref_rows);
     let prior = Prior {
         homography: ref_h,
         source: format!("temporal prior (pair {ref_id})"),

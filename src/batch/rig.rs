@@ -12,7 +12,7 @@ use super::worker;
 use super::BatchOptions;
 use crate::flight::{FrameLoc, Pair};
 use crate::fuse::{FuseJob, LoadedPair};
-use crate::geometry::{self, Homography};
+use crate::geometry::Homography;
 use crate::pipeline::{Pipeline, Prior, RegisterOptions};
 use crate::register::rig::{consensus, ConsensusOptions, RigModel, RigSample};
 use crate::rundb::rig::{OwnRegistration, RigModelRow, RigPairRow};
@@ -215,7 +215,7 @@ fn check_pair(
     let h_rig = model.at(d);
     let own_gap = own
         .h
-        .map(|h| model.distance_px(&geometry::from_rows(&h), d));
+        .map(|h| model.distance_px(&Homography::from_rows(&h), d));
     let disagreed = confident(own) && own_gap.is_some_and(|g| g > ro.window_px);
     let mut row = RigPairRow {
         own: own.clone(),
@@ -326,7 +326,7 @@ pub(super) fn apply(
                 .filter_map(|r| {
                     Some(RigSample {
                         id: r.id.clone(),
-                        h: geometry::from_rows(&r.h?),
+                        h: Homography::from_rows(&r.h?),
                         distance_m: r.distance_m,
                     })
                 })
@@ -364,7 +364,7 @@ pub(super) fn apply(
     for (p, own) in todo {
         let gap = own
             .h
-            .map(|h| model.distance_px(&geometry::from_rows(&h), own.distance_m));
+            .map(|h| model.distance_px(&Homography::from_rows(&h), own.distance_m));
         let agrees = confident(own) && gap.is_some_and(|g| g <= ro.window_px);
         // A pair a previous rig pass replaced is processed again unless it agreed then too.
         let untouched = redone.contains(p.id.as_str())

@@ -5,12 +5,12 @@
 //! a failed registration is retried with that pair's H as the prior (guided matching, and the
 //! prior itself as the fallback unless `--fallback none`), and a sudden jump is re-registered
 //! with the prior as guide and flagged.
-use crate::eval::{corner_error, ErrorUnit};
+use crate::eval::ErrorUnit;
 use crate::geometry::Homography;
 
 /// Mean distance (RGB px) between where `a` and `b` put the corners of the thermal frame.
 pub fn jump_px(a: &Homography, b: &Homography, thermal_size: (usize, usize)) -> f64 {
-    corner_error(a, b, thermal_size, ErrorUnit::Dst)
+    a.corner_error(b, thermal_size, ErrorUnit::Dst)
 }
 
 /// The default jump threshold: 5% of the RGB frame's diagonal.
@@ -25,9 +25,7 @@ mod tests {
     #[test]
     fn a_translation_jumps_by_its_length() {
         let a = Homography::identity();
-        let mut b = Homography::identity();
-        b[(0, 2)] = 3.0;
-        b[(1, 2)] = 4.0;
+        let b = Homography::new(1.0, 0.0, 3.0, 0.0, 1.0, 4.0, 0.0, 0.0, 1.0);
         assert!((jump_px(&a, &b, (640, 512)) - 5.0).abs() < 1e-9);
         assert_eq!(jump_px(&a, &a, (640, 512)), 0.0);
     }

@@ -29,11 +29,7 @@ pub fn prior_homography(rig: &Rig, distance_m: f64) -> Homography {
     let k_th_inv = inverse_k(&rig.thermal.camera);
     let h = k_rgb * (r + t * n.transpose() / distance_m) * k_th_inv;
     let s = h[(2, 2)];
-    if s.abs() > 1e-300 {
-        h / s
-    } else {
-        h
-    }
+    Homography::from_matrix(if s.abs() > 1e-300 { h / s } else { h })
 }
 
 /// [`prior_homography`] with the distance checked: Err for d ≤ 0 or non-finite.
@@ -45,7 +41,7 @@ pub fn prior_homography_checked(rig: &Rig, distance_m: f64) -> crate::Result<Hom
         ));
     }
     let h = prior_homography(rig, distance_m);
-    if h.iter().all(|v| v.is_finite()) {
+    if h.matrix().iter().all(|v| v.is_finite()) {
         Ok(h)
     } else {
         Err(crate::Error::Processing(
@@ -132,7 +128,7 @@ mod tests {
                     assert!((back - xt).norm() < 1e-9);
                     let pt = th.undistort_point(&th.project_camera(&xt).unwrap());
                     let pr = rgb.undistort_point(&rgb.project_camera(&xr).unwrap());
-                    let q = h * nalgebra::Vector3::new(pt.x, pt.y, 1.0);
+                    let q = h.matrix() * nalgebra::Vector3::new(pt.x, pt.y, 1.0);
                     let q = Point2::new(q.x / q.z, q.y / q.z);
                     worst = worst.max((q - pr).norm());
                 }
@@ -152,6 +148,6 @@ mod tests {
         let (r, _) = rig.thermal_to_rgb();
         let inf = rig.rgb.camera.k() * r * rig.thermal.camera.k().try_inverse().unwrap();
         let inf = inf / inf[(2, 2)];
-        assert!((far - inf).norm() < 1e-6);
+        assert!((far.matrix() - inf).norm() < 1e-6);
     }
 }

@@ -219,7 +219,7 @@ mod tests {
             .iter()
             .map(|p| {
                 let dst: Vec<_> = obj.iter().map(|x| cam.project(p, x).unwrap()).collect();
-                crate::geometry::dlt(&src, &dst).unwrap()
+                crate::geometry::dlt(&src, &dst).unwrap().matrix()
             })
             .collect();
         let c = intrinsics_from_homographies(&hs, (640, 480)).unwrap();

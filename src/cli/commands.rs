@@ -5,7 +5,7 @@ use super::{batch::batch, db::db};
 use super::{
     bench::bench, demo::demo, eval::eval_register, fuse::fuse, register::register, synth::synth,
 };
-use irfuse::eval::{self};
+use irfuse::geometry::Homography;
 
 use irfuse::image::Rgb8;
 use irfuse::io::write;
@@ -146,8 +146,8 @@ pub(super) fn load_prior(path: &Path) -> Result<Prior> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let p: P = serde_json::from_str(&text)
         .map_err(|e| Error::InvalidInput(format!("{}: not a prior file: {e}", path.display())))?;
-    let h = eval::to_matrix(&p.homography);
-    if !h.iter().all(|v| v.is_finite()) || h.determinant().abs() < 1e-12 {
+    let h = Homography::from_rows(&p.homography);
+    if !h.matrix().iter().all(|v| v.is_finite()) || h.matrix().determinant().abs() < 1e-12 {
         return Err(Error::InvalidInput(format!(
             "{}: the prior homography is singular or not finite",
             path.display()

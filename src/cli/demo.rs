@@ -2,6 +2,7 @@
 use super::args::*;
 use super::fuse::fuse;
 use irfuse::eval::{self};
+use irfuse::geometry::Homography;
 use irfuse::{Error, Result};
 use std::path::{Path, PathBuf};
 
@@ -44,9 +45,8 @@ fn demo_truth_error(dir: &Path, report: &Path) -> Option<f64> {
     let got: [[f64; 3]; 3] = serde_json::from_value(get(&r, "homography")?).ok()?;
     let size: (usize, usize) =
         serde_json::from_value(r.get("inputs")?.get("src_size")?.clone()).ok()?;
-    Some(eval::corner_error(
-        &eval::to_matrix(&got),
-        &eval::to_matrix(&truth),
+    Some(Homography::from_rows(&got).corner_error(
+        &Homography::from_rows(&truth),
         size,
         eval::ErrorUnit::Src,
     ))

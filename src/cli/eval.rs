@@ -3,6 +3,7 @@ use super::args::*;
 use super::commands::*;
 use irfuse::eval::{self, PairScore, TruthSet};
 use irfuse::fuse::split;
+use irfuse::geometry::Homography;
 use irfuse::image::Gray8;
 use irfuse::io::{read, write};
 use irfuse::pipeline::Pipeline;
@@ -27,7 +28,7 @@ pub(super) fn eval_register(a: &EvalArgs) -> Result<i32> {
             )?))
         };
         let (src, dst) = (load(&p.src)?, load(&p.dst)?);
-        let truth = eval::to_matrix(&p.homography);
+        let truth = Homography::from_rows(&p.homography);
         let pair_opts = match (p.scale_hint, a.method.scale_hint) {
             (Some(s), None) if s.is_finite() && s > 0.0 => {
                 let mut o = opts.clone();
@@ -39,8 +40,10 @@ pub(super) fn eval_register(a: &EvalArgs) -> Result<i32> {
         };
         let (reg, failed) = split(pipeline.register(&src, &dst, &pair_opts));
         let ms = t.elapsed().as_secs_f64() * 1e3;
-        let error = (!reg.matches.is_empty() || failed.is_none())
-            .then(|| eval::corner_error(&reg.homography, &truth, (src.width, src.height), a.unit));
+        let error = (!reg.matches.is_empty() || failed.is_none()).then(|| {
+            reg.homography
+                .corner_error(&truth, (src.width, src.height), a.unit)
+        });
         scores.push(PairScore {
             src: p.src.clone(),
             dst: p.dst.clone(),

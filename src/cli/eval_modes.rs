@@ -3,8 +3,9 @@
 use super::args::EvalArgs;
 use super::commands::register_options;
 use irfuse::eval::xmodal::{format_table, table, Scored};
-use irfuse::eval::{self, TruthSet};
+use irfuse::eval::TruthSet;
 use irfuse::fuse::split;
+use irfuse::geometry::Homography;
 use irfuse::image::Gray8;
 use irfuse::io::{read, write};
 use irfuse::pipeline::{Pipeline, Prior};
@@ -38,7 +39,7 @@ pub(super) fn run(a: &EvalArgs, modes: &str) -> Result<i32> {
             )?))
         };
         let (src, dst) = (load(&p.src)?, load(&p.dst)?);
-        let truth = eval::to_matrix(&p.homography);
+        let truth = Homography::from_rows(&p.homography);
         for &mode in &modes {
             let mut o = opts.clone();
             o.prior = None;
@@ -52,7 +53,7 @@ pub(super) fn run(a: &EvalArgs, modes: &str) -> Result<i32> {
                 "prior" => {
                     let Some(h) = &p.prior else { continue };
                     o.prior = Some(Prior {
-                        homography: eval::to_matrix(h),
+                        homography: Homography::from_rows(h),
                         source: "evaluation".into(),
                     });
                     o.dense.scale_hint = None;
@@ -70,12 +71,10 @@ pub(super) fn run(a: &EvalArgs, modes: &str) -> Result<i32> {
             let error = if p.no_truth {
                 claimed.then_some(f64::INFINITY)
             } else {
-                Some(eval::corner_error(
-                    &reg.homography,
-                    &truth,
-                    (src.width, src.height),
-                    a.unit,
-                ))
+                Some(
+                    reg.homography
+                        .corner_error(&truth, (src.width, src.height), a.unit),
+                )
             };
             let s = Scored {
                 mode: mode.into(),

@@ -45,7 +45,9 @@ pub(super) fn register(a: &RegisterArgs) -> Result<i32> {
     if failed.is_none() {
         if let Some(w) = &a.warped {
             let t = Instant::now();
-            let inv = irfuse::pipeline::inverse_f32(&reg.homography)
+            let inv = reg
+                .homography
+                .inverse_f32()
                 .ok_or_else(|| Error::Processing("singular homography".into()))?;
             let (warped, _) = irfuse::cpu::warp::warp_bilinear(&sg, &inv, dg.width, dg.height);
             write::write_gray_atomic(w, &warped)?;

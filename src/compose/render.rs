@@ -15,7 +15,6 @@ use super::{ComposeOptions, OverlayReport};
 use crate::backend::Backend;
 use crate::cpu::gray::gray_chunk;
 use crate::cpu::warp::{warp_bilinear, warp_values, RowWarper};
-use crate::geometry::inverse_f32;
 use crate::geometry::Homography;
 use crate::image::{Gray8, Rgb8};
 use crate::metrics::FusionMetrics;
@@ -341,7 +340,8 @@ pub fn render_on_frame(
     let display = span::render(values, &span);
     crate::io::stagelog::record("span", t_span.elapsed().as_secs_f64() * 1e3);
     let t_compose = Instant::now();
-    let h_inv = inverse_f32(h)
+    let h_inv = h
+        .inverse_f32()
         .ok_or_else(|| Error::Processing("the homography is not invertible".into()))?;
     let lut = opts.palette.lut();
     let (w, hh) = (rgb.width, rgb.height);

@@ -71,8 +71,8 @@ impl PairContext {
             .get("homography")
             .and_then(|h| serde_json::from_value(h.clone()).ok())
             .ok_or_else(|| bad("no 3×3 \"homography\" (not an irfuse report?)"))?;
-        let h = crate::eval::to_matrix(&rows);
-        if !h.iter().all(|x| x.is_finite()) || h.determinant().abs() < 1e-15 {
+        let h = Homography::from_rows(&rows);
+        if !h.matrix().iter().all(|x| x.is_finite()) || h.matrix().determinant().abs() < 1e-15 {
             return Err(bad("the homography is singular or not finite"));
         }
         let registration = v
@@ -145,7 +145,7 @@ impl PairContext {
         let ht = self.h * t;
         match (from, to) {
             (Frame::Thermal, Frame::Rgb) => ht,
-            (Frame::Rgb, Frame::Thermal) => ht.try_inverse().unwrap_or(Homography::identity()),
+            (Frame::Rgb, Frame::Thermal) => ht.inverse().unwrap_or(Homography::identity()),
             _ => Homography::identity(),
         }
     }

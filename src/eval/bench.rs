@@ -30,7 +30,7 @@ pub fn generated_pair(
         ..Default::default()
     };
     // Thermal px -> RGB px: a scale-up to the RGB frame, then a small random motion.
-    let s = nalgebra::Matrix3::new(
+    let s = crate::geometry::Homography::new(
         rgb_size.0 as f64 / thermal_size.0 as f64,
         0.0,
         0.0,
@@ -43,7 +43,8 @@ pub fn generated_pair(
     );
     let h = random_homography(rgb_size, &opts, &mut rng) * s;
     // Sample the RGB frame at the thermal pixels: H maps thermal -> RGB, so warp with H itself.
-    let fwd = crate::geometry::to_f32(&h)
+    let fwd = h
+        .to_f32()
         .ok_or_else(|| Error::Processing("non-finite bench homography".into()))?;
     let (thermal, _) = crate::cpu::warp::warp_bilinear(&gray, &fwd, thermal_size.0, thermal_size.1);
     Ok(BenchPair { thermal, rgb })

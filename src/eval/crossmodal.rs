@@ -266,7 +266,7 @@ pub fn write_set(pairs: &[CrossModalPair], dir: &Path) -> Result<TruthSet> {
         out.push(TruthPair {
             src: s,
             dst: d,
-            homography: crate::geometry::rows(&p.truth),
+            homography: p.truth.rows(),
             scale_hint: Some(p.shrink),
             subset: None,
             part: None,
@@ -290,8 +290,7 @@ pub fn score(
     ms: f64,
 ) -> PairScore {
     let error_px = est.map(|h| {
-        crate::geometry::corner_error(
-            h,
+        h.corner_error(
             &pair.truth,
             (pair.thermal.width, pair.thermal.height),
             crate::geometry::ErrorUnit::Src,

@@ -58,7 +58,7 @@ impl TruthSet {
     }
 }
 
-pub use crate::geometry::{corner_error, from_rows as to_matrix, ErrorUnit};
+pub use crate::geometry::ErrorUnit;
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct PairScore {
@@ -196,7 +196,8 @@ pub fn synth_pair(
     opts: &SynthOptions,
     rng: &mut SplitMix64,
 ) -> Result<Rgb8> {
-    let inv = crate::geometry::inverse_f32(h)
+    let inv = h
+        .inverse_f32()
         .ok_or_else(|| Error::Processing("singular synthetic homography".into()))?;
     let (w, hh) = (img.width, img.height);
     let mut out = Rgb8::new(w, hh);
@@ -255,7 +256,7 @@ pub fn write_synth_set(
         pairs.push(TruthPair {
             src: src_name,
             dst: dst_name,
-            homography: crate::geometry::rows(&h),
+            homography: h.rows(),
             scale_hint: None,
             subset: None,
             part: None,

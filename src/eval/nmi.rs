@@ -196,7 +196,7 @@ impl Level {
     /// frame: a block's own optimum shows how far the scene departs from one homography there.
     pub fn nmi_in(&self, h: &Homography, region: [f64; 4]) -> f64 {
         let s = to_level(self.factor);
-        let Some(si) = s.try_inverse() else {
+        let Some(si) = s.inverse() else {
             return 0.0;
         };
         let hl = s * h * si;
@@ -374,7 +374,7 @@ impl CornerModel {
             id
         });
         let hn = Homography::new(p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], 1.0);
-        let ti = t.try_inverse().unwrap_or_else(Homography::identity);
+        let ti = t.inverse().unwrap_or_else(Homography::identity);
         let h = ti * hn * t;
         h / h[(2, 2)]
     }
@@ -581,7 +581,7 @@ mod tests {
         };
         let q_true = [1.3, -0.7, 0.8, 0.0, 0.0, 0.0, 0.0, 0.0];
         let ht = model.homography(&q_true);
-        let hi = ht.try_inverse().unwrap();
+        let hi = ht.inverse().unwrap();
         // moving(H·p) = 255 − fixed(p).
         let mut moving = PlaneF::new(w, h);
         for y in 0..h {

@@ -395,11 +395,11 @@ pub fn write_xmodal_set(pairs: &[XPair], dir: &Path) -> Result<TruthSet> {
         out.push(TruthPair {
             src: s,
             dst: d,
-            homography: crate::geometry::rows(&p.truth),
+            homography: p.truth.rows(),
             scale_hint: Some(p.shrink),
             subset: Some(x.subset.clone()),
             part: Some(x.part.clone()),
-            prior: Some(crate::geometry::rows(&x.prior)),
+            prior: Some(x.prior.rows()),
             no_truth: x.no_truth,
         });
     }

@@ -2,7 +2,7 @@
 //!
 //! Convention: H maps SRC pixels to DST pixels, q ≃ H·p with p = (x, y, 1)ᵀ, and is scaled so
 //! that h33 = 1 whenever h33 is not negligibly small (then it has unit Frobenius norm instead).
-use super::{Homography, Point};
+use super::Point;
 use nalgebra::{Matrix3, SMatrix, SymmetricEigen};
 
 /// Maps `p` by `h` (formula 13). Returns None when the point maps to (or numerically near)
@@ -43,22 +43,6 @@ pub fn reprojection_errors(h: &Homography, src: &[Point], dst: &[Point]) -> Vec<
             None => f64::INFINITY,
         })
         .collect()
-}
-
-/// Scales `h` so that h33 = 1, or to unit Frobenius norm when h33 is negligible (the source
-/// origin then maps to infinity and dividing by h33 would blow up).
-pub fn normalize_homography(h: &Homography) -> Option<Homography> {
-    let norm = h.norm();
-    if !norm.is_finite() || norm == 0.0 {
-        return None;
-    }
-    let h33 = h[(2, 2)];
-    let out = if h33.abs() > 1e-10 * norm {
-        h / h33
-    } else {
-        h / norm
-    };
-    out.iter().all(|v| v.is_finite()).then_some(out)
 }
 
 /// Hartley normalisation: p' = s·(p − c) with c the centroid and s chosen so the mean distance
@@ -209,7 +193,7 @@ pub(crate) fn dlt_selected(
     if hn.determinant().abs() < 1e-9 {
         return None;
     }
-    normalize_homography(&(td.inverse_matrix() * hn * ts.matrix()))
+    Homography::from_matrix(td.inverse_matrix() * hn * ts.matrix()).normalized()
 }
 
 /// Thresholds for [`check_plausible_with`].
@@ -290,7 +274,7 @@ pub fn check_plausible_with(
     if src_size.0 == 0 || src_size.1 == 0 || dst_size.0 == 0 || dst_size.1 == 0 {
         return Err(Implausible::EmptyImage);
     }
-    if !h.iter().all(|v| v.is_finite()) {
+    if !h.matrix().iter().all(|v| v.is_finite()) {
         return Err(Implausible::NonFinite);
     }
     let (sw, sh) = (src_size.0 as f64, src_size.1 as f64);
@@ -354,7 +338,7 @@ pub fn check_plausible_with(
         Matrix3::new(s, 0.0, -s * w / 2.0, 0.0, s, -s * hgt / 2.0, 0.0, 0.0, 1.0)
     };
     let s_src_inv = norm(sw, sh).try_inverse().ok_or(Implausible::NonFinite)?;
-    let hn = norm(dw, dh) * h * s_src_inv;
+    let hn = norm(dw, dh) * h.matrix() * s_src_inv;
     let sv = hn.singular_values();
     let (smax, smin) = (sv.max(), sv.min());
     let condition = smax / smin;
@@ -432,45 +416,230 @@ fn clip_to_rect(poly: &[(f64, f64)], lo: (f64, f64), hi: (f64, f64)) -> Vec<(f64
     out
 }
 
-// The forms of a homography the stages and reports take (f32 for the warp, rows for JSON), and
-// the corner error that measures one against another.
+/// A projective map of the plane, q ≃ H·p, normalised so that h33 = 1 where possible. It owns
+/// the forms the stages and reports take (f32 for the warp, rows for JSON), inversion,
+/// composition and the corner error that measures one map against another.
+///
+/// Entries read as `h[(row, col)]`; other matrix algebra goes through [`Homography::matrix`]
+/// and [`Homography::from_matrix`]. `*` composes, `/ s` and unary `-` rescale the matrix (the
+/// map stays the same); serde uses the reports' row form.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Homography(Matrix3<f64>);
 
-/// H⁻¹ in f32, scaled so its last element is 1 where possible (the warp stage's input).
-pub fn inverse_f32(h: &Homography) -> Option<[f32; 9]> {
-    to_f32(&h.try_inverse()?)
-}
-
-/// `h` in f32, row-major, scaled so its last element is 1 where possible; None if not finite.
-pub fn to_f32(h: &Homography) -> Option<[f32; 9]> {
-    let s = if h[(2, 2)].abs() > 1e-12 {
-        h[(2, 2)]
-    } else {
-        h.norm()
-    };
-    let mut out = [0f32; 9];
-    for (i, v) in out.iter_mut().enumerate() {
-        *v = (h[(i / 3, i % 3)] / s) as f32;
+impl Homography {
+    /// The map with these entries, row by row (the argument order of `Matrix3::new`).
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn new(
+        h11: f64,
+        h12: f64,
+        h13: f64,
+        h21: f64,
+        h22: f64,
+        h23: f64,
+        h31: f64,
+        h32: f64,
+        h33: f64,
+    ) -> Self {
+        Homography(Matrix3::new(h11, h12, h13, h21, h22, h23, h31, h32, h33))
     }
-    out.iter().all(|v| v.is_finite()).then_some(out)
-}
 
-/// The rows of `h` (the reports' form of a homography).
-pub fn rows(h: &Homography) -> [[f64; 3]; 3] {
-    let mut out = [[0.0; 3]; 3];
-    for (r, row) in out.iter_mut().enumerate() {
-        for (c, v) in row.iter_mut().enumerate() {
-            *v = h[(r, c)];
+    #[inline]
+    pub fn identity() -> Self {
+        Homography(Matrix3::identity())
+    }
+
+    #[inline]
+    pub fn from_matrix(m: Matrix3<f64>) -> Self {
+        Homography(m)
+    }
+
+    #[inline]
+    pub fn matrix(&self) -> Matrix3<f64> {
+        self.0
+    }
+
+    /// The homography of row-major rows (the reports' and truth files' form).
+    pub fn from_rows(rows: &[[f64; 3]; 3]) -> Self {
+        Homography::new(
+            rows[0][0], rows[0][1], rows[0][2], rows[1][0], rows[1][1], rows[1][2], rows[2][0],
+            rows[2][1], rows[2][2],
+        )
+    }
+
+    /// The homography of nine row-major entries. Panics unless `v` holds exactly nine.
+    pub fn from_row_slice(v: &[f64]) -> Self {
+        Homography(Matrix3::from_row_slice(v))
+    }
+
+    /// The rows (the reports' form of a homography).
+    pub fn rows(&self) -> [[f64; 3]; 3] {
+        let mut out = [[0.0; 3]; 3];
+        for (r, row) in out.iter_mut().enumerate() {
+            for (c, v) in row.iter_mut().enumerate() {
+                *v = self.0[(r, c)];
+            }
         }
+        out
     }
-    out
+
+    /// Row-major f32, scaled so the last element is 1 where possible; None if not finite.
+    pub fn to_f32(&self) -> Option<[f32; 9]> {
+        let h = &self.0;
+        let s = if h[(2, 2)].abs() > 1e-12 {
+            h[(2, 2)]
+        } else {
+            h.norm()
+        };
+        let mut out = [0f32; 9];
+        for (i, v) in out.iter_mut().enumerate() {
+            *v = (h[(i / 3, i % 3)] / s) as f32;
+        }
+        out.iter().all(|v| v.is_finite()).then_some(out)
+    }
+
+    /// H⁻¹ (not rescaled); None when singular.
+    #[inline]
+    pub fn inverse(&self) -> Option<Homography> {
+        self.0.try_inverse().map(Homography)
+    }
+
+    /// H⁻¹ in f32, scaled so its last element is 1 where possible (the warp stage's input).
+    pub fn inverse_f32(&self) -> Option<[f32; 9]> {
+        self.inverse()?.to_f32()
+    }
+
+    /// Scaled so that h33 = 1, or to unit Frobenius norm when h33 is negligible (the source
+    /// origin then maps to infinity and dividing by h33 would blow up).
+    pub fn normalized(&self) -> Option<Homography> {
+        let h = &self.0;
+        let norm = h.norm();
+        if !norm.is_finite() || norm == 0.0 {
+            return None;
+        }
+        let h33 = h[(2, 2)];
+        let out = if h33.abs() > 1e-10 * norm {
+            h / h33
+        } else {
+            h / norm
+        };
+        out.iter().all(|v| v.is_finite()).then_some(Homography(out))
+    }
+
+    /// Maps `p` (see [`transfer`]).
+    pub fn apply(&self, p: (f64, f64)) -> Option<(f64, f64)> {
+        transfer(self, &Point::new(p.0, p.1)).map(|q| (q.x, q.y))
+    }
+
+    /// Mean corner error of `self` against `truth` for a `src_size` source image. In `Dst`
+    /// units: the distance between the corners' images. In `Src` units: the corners' images
+    /// under `self`, mapped back by `truth⁻¹`, against the corners themselves.
+    pub fn corner_error(
+        &self,
+        truth: &Homography,
+        src_size: (usize, usize),
+        unit: ErrorUnit,
+    ) -> f64 {
+        let (w, h) = (src_size.0 as f64 - 1.0, src_size.1 as f64 - 1.0);
+        let corners = [
+            Point::new(0.0, 0.0),
+            Point::new(w, 0.0),
+            Point::new(w, h),
+            Point::new(0.0, h),
+        ];
+        let inv = truth.inverse();
+        let mut sum = 0.0;
+        for c in &corners {
+            let (Some(pe), Some(pt)) = (transfer(self, c), transfer(truth, c)) else {
+                return f64::INFINITY;
+            };
+            sum += match unit {
+                ErrorUnit::Dst => (pe - pt).norm(),
+                ErrorUnit::Src => match inv.as_ref().and_then(|i| transfer(i, &pe)) {
+                    Some(back) => (back - c).norm(),
+                    None => return f64::INFINITY,
+                },
+            };
+        }
+        sum / 4.0
+    }
 }
 
-/// The homography of row-major rows (the reports' and truth files' form).
-pub fn from_rows(rows: &[[f64; 3]; 3]) -> Homography {
-    Homography::new(
-        rows[0][0], rows[0][1], rows[0][2], rows[1][0], rows[1][1], rows[1][2], rows[2][0],
-        rows[2][1], rows[2][2],
-    )
+impl std::ops::Index<(usize, usize)> for Homography {
+    type Output = f64;
+    #[inline]
+    fn index(&self, rc: (usize, usize)) -> &f64 {
+        &self.0[rc]
+    }
+}
+
+impl std::ops::Mul for Homography {
+    type Output = Homography;
+    #[inline]
+    fn mul(self, rhs: Homography) -> Homography {
+        Homography(self.0 * rhs.0)
+    }
+}
+
+impl std::ops::Mul<&Homography> for Homography {
+    type Output = Homography;
+    #[inline]
+    fn mul(self, rhs: &Homography) -> Homography {
+        Homography(self.0 * rhs.0)
+    }
+}
+
+impl std::ops::Mul<Homography> for &Homography {
+    type Output = Homography;
+    #[inline]
+    fn mul(self, rhs: Homography) -> Homography {
+        Homography(self.0 * rhs.0)
+    }
+}
+
+impl std::ops::Mul<&Homography> for &Homography {
+    type Output = Homography;
+    #[inline]
+    fn mul(self, rhs: &Homography) -> Homography {
+        Homography(self.0 * rhs.0)
+    }
+}
+
+/// The same map with the matrix scaled by 1/`s` (e.g. `h / h[(2, 2)]` to make h33 = 1).
+impl std::ops::Div<f64> for Homography {
+    type Output = Homography;
+    #[inline]
+    fn div(self, s: f64) -> Homography {
+        Homography(self.0 / s)
+    }
+}
+
+/// The same map with the matrix's sign flipped.
+impl std::ops::Neg for Homography {
+    type Output = Homography;
+    #[inline]
+    fn neg(self) -> Homography {
+        Homography(-self.0)
+    }
+}
+
+impl std::fmt::Display for Homography {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        std::fmt::Display::fmt(&self.0, f)
+    }
+}
+
+/// The reports' form: rows, `[[h11, h12, h13], [h21, h22, h23], [h31, h32, h33]]`.
+impl serde::Serialize for Homography {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.rows().serialize(s)
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Homography {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        <[[f64; 3]; 3]>::deserialize(d).map(|r| Homography::from_rows(&r))
+    }
 }
 
 /// In which image's pixels errors are measured.
@@ -485,46 +654,13 @@ pub enum ErrorUnit {
     Src,
 }
 
-/// Mean corner error of `est` against `truth` for a `src_size` source image. In `Dst` units: the
-/// distance between the corners' images. In `Src` units: the corners' images under `est`, mapped
-/// back by `truth⁻¹`, against the corners themselves.
-pub fn corner_error(
-    est: &Homography,
-    truth: &Homography,
-    src_size: (usize, usize),
-    unit: ErrorUnit,
-) -> f64 {
-    let (w, h) = (src_size.0 as f64 - 1.0, src_size.1 as f64 - 1.0);
-    let corners = [
-        Point::new(0.0, 0.0),
-        Point::new(w, 0.0),
-        Point::new(w, h),
-        Point::new(0.0, h),
-    ];
-    let inv = truth.try_inverse();
-    let mut sum = 0.0;
-    for c in &corners {
-        let (Some(pe), Some(pt)) = (transfer(est, c), transfer(truth, c)) else {
-            return f64::INFINITY;
-        };
-        sum += match unit {
-            ErrorUnit::Dst => (pe - pt).norm(),
-            ErrorUnit::Src => match inv.as_ref().and_then(|i| transfer(i, &pe)) {
-                Some(back) => (back - c).norm(),
-                None => return f64::INFINITY,
-            },
-        };
-    }
-    sum / 4.0
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn sample_h() -> Homography {
         // A mild perspective map of a 640×512 frame into a 1920×1080 frame.
-        Matrix3::new(2.1, 0.08, 250.0, -0.05, 1.95, 60.0, 2.0e-5, -3.0e-5, 1.0)
+        Homography::new(2.1, 0.08, 250.0, -0.05, 1.95, 60.0, 2.0e-5, -3.0e-5, 1.0)
     }
 
     fn grid_points(n: usize) -> Vec<Point> {
@@ -543,7 +679,7 @@ mod tests {
     }
 
     fn rel_diff(a: &Homography, b: &Homography) -> f64 {
-        (a - b).norm() / b.norm()
+        (a.matrix() - b.matrix()).norm() / b.matrix().norm()
     }
 
     #[test]
@@ -605,7 +741,7 @@ mod tests {
 
     #[test]
     fn transfer_at_infinity_is_none() {
-        let h = Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, -5.0);
+        let h = Homography::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, -5.0);
         assert!(transfer(&h, &Point::new(5.0, 3.0)).is_none());
         assert!(transfer(&h, &Point::new(f64::NAN, 3.0)).is_none());
         assert!(transfer(&h, &Point::new(6.0, 3.0)).is_some());
@@ -633,7 +769,7 @@ mod tests {
     #[test]
     fn plausibility_rejects_flips() {
         // Mirror in x, shifted back into the frame.
-        let h = Matrix3::new(-1.0, 0.0, 639.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        let h = Homography::new(-1.0, 0.0, 639.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
         assert_eq!(
             check_plausible(&h, (640, 512), (640, 512)),
             Err(Implausible::Flipped)
@@ -643,11 +779,10 @@ mod tests {
     #[test]
     fn plausibility_rejects_singular_and_non_finite() {
         // Rank 2: everything lands on the line y = x.
-        let h = Matrix3::new(1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+        let h = Homography::new(1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
         let r = check_plausible(&h, (640, 512), (640, 512));
         assert!(r.is_err(), "{r:?}");
-        let mut h = Homography::identity();
-        h[(0, 1)] = f64::NAN;
+        let h = Homography::new(1.0, f64::NAN, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
         assert_eq!(
             check_plausible(&h, (640, 512), (640, 512)),
             Err(Implausible::NonFinite)
@@ -661,13 +796,13 @@ mod tests {
     #[test]
     fn plausibility_rejects_huge_perspective() {
         // Horizon x = 320 runs through the middle of the source image.
-        let h = Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0 / 320.0, 0.0, 1.0);
+        let h = Homography::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0 / 320.0, 0.0, 1.0);
         assert!(matches!(
             check_plausible(&h, (640, 512), (640, 512)),
             Err(Implausible::BehindHorizon { .. })
         ));
         // Horizon just outside the image: no crossing, but w varies by ~60×.
-        let h = Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0 / 650.0, 0.0, 1.0);
+        let h = Homography::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0 / 650.0, 0.0, 1.0);
         assert!(matches!(
             check_plausible(&h, (640, 512), (640, 512)),
             Err(Implausible::Perspective { .. })
@@ -676,26 +811,28 @@ mod tests {
 
     #[test]
     fn plausibility_rejects_extreme_scale_and_no_overlap() {
-        let tiny = Matrix3::new(0.01, 0.0, 10.0, 0.0, 0.01, 10.0, 0.0, 0.0, 1.0);
+        let tiny = Homography::new(0.01, 0.0, 10.0, 0.0, 0.01, 10.0, 0.0, 0.0, 1.0);
         assert!(matches!(
             check_plausible(&tiny, (640, 512), (1920, 1080)),
             Err(Implausible::AreaScale { .. })
         ));
-        let away = Matrix3::new(1.0, 0.0, 5000.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        let away = Homography::new(1.0, 0.0, 5000.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
         assert!(matches!(
             check_plausible(&away, (640, 512), (1920, 1080)),
             Err(Implausible::NoOverlap { .. })
         ));
         // A strongly anisotropic squash to a sliver is ill-conditioned even if the area is ok.
-        let squash = Matrix3::new(40.0, 0.0, 0.0, 0.0, 0.002, 100.0, 0.0, 0.0, 1.0);
+        let squash = Homography::new(40.0, 0.0, 0.0, 0.0, 0.002, 100.0, 0.0, 0.0, 1.0);
         assert!(check_plausible(&squash, (640, 512), (1920, 1080)).is_err());
     }
 
     #[test]
     fn normalize_handles_zero_h33() {
-        let h = Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0);
-        let n = normalize_homography(&h).unwrap();
-        assert!((n.norm() - 1.0).abs() < 1e-12);
-        assert!(normalize_homography(&Matrix3::zeros()).is_none());
+        let h = Homography::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0);
+        let n = h.normalized().unwrap();
+        assert!((n.matrix().norm() - 1.0).abs() < 1e-12);
+        assert!(Homography::from_matrix(Matrix3::zeros())
+            .normalized()
+            .is_none());
     }
 }

@@ -7,13 +7,10 @@ pub mod refine;
 
 /// A 2-D point in pixel coordinates (centre of the top-left pixel is (0, 0)).
 pub type Point = nalgebra::Point2<f64>;
-/// A projective map of the plane, normalised so that h33 = 1 where possible.
-pub type Homography = nalgebra::Matrix3<f64>;
 
 pub use homography::{
-    check_plausible, check_plausible_with, corner_error, dlt, from_rows, inverse_f32,
-    normalize_homography, reprojection_errors, rows, to_f32, transfer, ErrorUnit, Implausible,
-    PlausibilityLimits,
+    check_plausible, check_plausible_with, dlt, reprojection_errors, transfer, ErrorUnit,
+    Homography, Implausible, PlausibilityLimits,
 };
 pub use lm::{Damping, LmConfig, LmReport, Problem, Termination};
 pub use ransac::{ransac_homography, RansacConfig, RansacResult, SplitMix64};

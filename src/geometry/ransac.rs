@@ -14,7 +14,7 @@
 //! well conditioned, and since the normalisation is a similarity the pixel threshold maps to a
 //! normalised one exactly. Determinism: a fixed-seed integer RNG, no threads, no hashing, and
 //! plain IEEE arithmetic, so the same input gives the same output on every machine.
-use super::homography::{dlt_selected, normalize_homography, Normalizer};
+use super::homography::{dlt_selected, Normalizer};
 use super::{Homography, Point};
 use nalgebra::Matrix3;
 
@@ -114,7 +114,9 @@ fn four_point(s: &[Point; 4], d: &[Point; 4]) -> Option<Homography> {
     if w0 < 0.0 {
         h = -h;
     }
-    h.iter().all(|v| v.is_finite()).then_some(h)
+    h.iter()
+        .all(|v| v.is_finite())
+        .then_some(Homography::from_matrix(h))
 }
 
 /// Squared transfer error, capped at `t2`. Points on the far side of the horizon (w ≤ 0, given
@@ -139,7 +141,7 @@ fn capped_err2(h: &[f64; 9], s: &Point, d: &Point, t2: f64) -> f64 {
 /// running cost exceeds `bail`, since the hypothesis can then no longer win.
 fn msac(h: &Homography, s: &[Point], d: &[Point], t2: f64, bail: f64) -> (f64, usize) {
     // Column-major copy so the inner loop indexes a plain array.
-    let hv: [f64; 9] = h.as_slice().try_into().unwrap_or([f64::NAN; 9]);
+    let hv: [f64; 9] = h.matrix().as_slice().try_into().unwrap_or([f64::NAN; 9]);
     const LANES: usize = 4;
     // Independent accumulators per lane: a single running sum would serialise the loop on
     // floating-point addition order and block vectorisation.
@@ -170,7 +172,7 @@ fn msac(h: &Homography, s: &[Point], d: &[Point], t2: f64, bail: f64) -> (f64, u
 }
 
 fn inlier_mask(h: &Homography, s: &[Point], d: &[Point], t2: f64, mask: &mut [bool]) -> usize {
-    let hv: [f64; 9] = h.as_slice().try_into().unwrap_or([f64::NAN; 9]);
+    let hv: [f64; 9] = h.matrix().as_slice().try_into().unwrap_or([f64::NAN; 9]);
     let mut count = 0;
     for ((p, q), m) in s.iter().zip(d).zip(mask.iter_mut()) {
         *m = capped_err2(&hv, p, q, t2) < t2;
@@ -322,7 +324,8 @@ pub fn ransac_homography(src: &[Point], dst: &[Point], cfg: &RansacConfig) -> Op
     if count < cfg.min_inliers.max(4) {
         return None;
     }
-    let homography = normalize_homography(&(td.inverse_matrix() * best.h * ts.matrix()))?;
+    let homography = Homography::from_matrix(td.inverse_matrix() * best.h.matrix() * ts.matrix())
+        .normalized()?;
     let mut inliers = vec![false; src.len()];
     for (k, &i) in valid.iter().enumerate() {
         inliers[i] = mask[k];
@@ -343,7 +346,7 @@ pub(crate) mod tests {
     use crate::geometry::homography::transfer;
 
     pub(crate) fn true_h() -> Homography {
-        Matrix3::new(2.1, 0.08, 250.0, -0.05, 1.95, 60.0, 2.0e-5, -3.0e-5, 1.0)
+        Homography::new(2.1, 0.08, 250.0, -0.05, 1.95, 60.0, 2.0e-5, -3.0e-5, 1.0)
     }
 
     pub(crate) fn gaussian(rng: &mut SplitMix64) -> f64 {
@@ -400,7 +403,7 @@ pub(crate) mod tests {
         let r = ransac_homography(&src, &dst, &RansacConfig::default()).unwrap();
         assert_eq!(r.inlier_count, 50);
         let h = true_h();
-        assert!((r.homography - h).norm() / h.norm() < 1e-8);
+        assert!((r.homography.matrix() - h.matrix()).norm() / h.matrix().norm() < 1e-8);
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! The fit runs in Hartley-normalised coordinates (a similarity on each side, so the objective
 //! is the pixel objective times a constant): in pixels, JᵀJ mixes entries of order x² ≈ 10⁷ with
 //! entries of order 1, which would make the Cholesky solve needlessly fragile.
-use super::homography::{normalize_homography, reprojection_errors, Normalizer};
+use super::homography::{reprojection_errors, Normalizer};
 use super::lm::{self, LmConfig, LmReport, Problem};
 use super::{Homography, Point};
 use nalgebra::{DMatrix, Matrix3};
@@ -87,7 +87,7 @@ pub fn refine_homography_with(
     let sel = |i: usize| i < n && inliers[i] && finite(&src[i]) && finite(&dst[i]);
     let (ps, qs): (Vec<Point>, Vec<Point>) =
         (0..n).filter(|&i| sel(i)).map(|i| (src[i], dst[i])).unzip();
-    if ps.len() < 4 || !h.iter().all(|v| v.is_finite()) {
+    if ps.len() < 4 || !h.matrix().iter().all(|v| v.is_finite()) {
         return (*h, None);
     }
     let (Some(ts), Some(td)) = (
@@ -96,7 +96,7 @@ pub fn refine_homography_with(
     ) else {
         return (*h, None);
     };
-    let hn = td.matrix() * h * ts.inverse_matrix();
+    let hn = td.matrix() * h.matrix() * ts.inverse_matrix();
     // h33 = 1 in the normalised frame means the inliers' centroid maps to a finite point,
     // which any usable H satisfies; otherwise do not try.
     let h33 = hn[(2, 2)].abs();
@@ -123,7 +123,8 @@ pub fn refine_homography_with(
         return (*h, Some(report));
     }
     let Some(refined) =
-        normalize_homography(&(td.inverse_matrix() * h_of(&report.theta) * ts.matrix()))
+        Homography::from_matrix(td.inverse_matrix() * h_of(&report.theta) * ts.matrix())
+            .normalized()
     else {
         return (*h, Some(report));
     };
@@ -152,7 +153,7 @@ mod tests {
             src: src.iter().map(|p| ts.apply_point(p)).collect(),
             dst: dst.iter().map(|q| td.apply_point(q)).collect(),
         };
-        let hn = td.matrix() * true_h() * ts.inverse_matrix();
+        let hn = td.matrix() * true_h().matrix() * ts.inverse_matrix();
         let hn = hn / hn[(2, 2)];
         let theta: Vec<f64> = [
             (0, 0),
@@ -195,10 +196,11 @@ mod tests {
     #[test]
     fn refinement_recovers_from_perturbed_start() {
         let (src, dst, _) = synthetic(200, 0.0, 0.0, 4);
-        let mut h0 = true_h();
+        let mut h0 = true_h().matrix();
         h0[(0, 2)] += 8.0;
         h0[(1, 1)] *= 1.02;
         h0[(2, 0)] += 1e-5;
+        let h0 = Homography::from_matrix(h0);
         let all = vec![true; src.len()];
         let refined = refine_homography(&h0, &src, &dst, &all);
         assert!(corner_error(&refined, &true_h()) < 1e-6);
@@ -210,9 +212,9 @@ mod tests {
         let (src, dst, _) = synthetic(10, 0.0, 0.0, 1);
         assert_eq!(refine_homography(&h, &src, &dst, &[true, true, true]), h);
         assert_eq!(refine_homography(&h, &src, &dst, &[]), h);
-        let nan_h = Homography::from_element(f64::NAN);
+        let nan_h = Homography::from_matrix(Matrix3::from_element(f64::NAN));
         let out = refine_homography(&nan_h, &src, &dst, &[true; 10]);
-        assert!(out.iter().all(|v| v.is_nan()));
+        assert!(out.matrix().iter().all(|v| v.is_nan()));
         let mut bad_src = src.clone();
         for p in bad_src.iter_mut().take(8) {
             *p = Point::new(f64::NAN, 0.0);

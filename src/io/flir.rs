@@ -26,7 +26,7 @@
 use std::io::Cursor;
 use std::path::Path;
 
-use nalgebra::Matrix3;
+use crate::geometry::Homography;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
@@ -749,7 +749,7 @@ impl FlirFile {
         &self,
         thermal_size: (usize, usize),
         visible_size: (usize, usize),
-    ) -> Matrix3<f64> {
+    ) -> Homography {
         let (r, ox, oy) = match &self.pip {
             Some(p) => (p.real2ir, p.offset_x as f64, p.offset_y as f64),
             None => (1.0, 0.0, 0.0),
@@ -765,7 +765,7 @@ pub fn pip_homography(
     offset_y: f64,
     thermal_size: (usize, usize),
     visible_size: (usize, usize),
-) -> Matrix3<f64> {
+) -> Homography {
     let (wt, ht) = (thermal_size.0 as f64, thermal_size.1 as f64);
     let (wv, hv) = (visible_size.0 as f64, visible_size.1 as f64);
     let s = if wt > 0.0 && real2ir > 0.0 {
@@ -775,7 +775,7 @@ pub fn pip_homography(
     };
     let tx = 0.5 * s + (wv - s * wt) / 2.0 + offset_x - 0.5;
     let ty = 0.5 * s + (hv - s * ht) / 2.0 + offset_y - 0.5;
-    Matrix3::new(s, 0.0, tx, 0.0, s, ty, 0.0, 0.0, 1.0)
+    Homography::new(s, 0.0, tx, 0.0, s, ty, 0.0, 0.0, 1.0)
 }
 
 // The radiometric constants of a FLIR record; here rather than in `crate::radiometry` so that the
@@ -819,11 +819,11 @@ mod tests {
     #[test]
     fn pip_homography_maps_centre_to_shifted_centre() {
         let h = pip_homography(1.404, 14.0, -14.0, (240, 320), (480, 640));
-        let c = h * nalgebra::Vector3::new(119.5, 159.5, 1.0);
+        let c = h.matrix() * nalgebra::Vector3::new(119.5, 159.5, 1.0);
         assert!((c.x - (239.5 + 14.0)).abs() < 1e-9 && (c.y - (319.5 - 14.0)).abs() < 1e-9);
         // Edges: the thermal frame spans W_vis / Real2IR visible pixels.
-        let l = h * nalgebra::Vector3::new(-0.5, 0.0, 1.0);
-        let r = h * nalgebra::Vector3::new(239.5, 0.0, 1.0);
+        let l = h.matrix() * nalgebra::Vector3::new(-0.5, 0.0, 1.0);
+        let r = h.matrix() * nalgebra::Vector3::new(239.5, 0.0, 1.0);
         assert!(((r.x - l.x) - 480.0 / 1.404).abs() < 1e-9);
     }
 

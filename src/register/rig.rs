@@ -145,10 +145,10 @@ impl RigModel {
     pub fn at(&self, d: Option<f64>) -> Homography {
         let size = (self.thermal_size[0], self.thermal_size[1]);
         if self.corners_c1.is_none() || d.is_none() {
-            return geometry::from_rows(&self.homography);
+            return Homography::from_rows(&self.homography);
         }
         homography_of(&self.corners_at(d), size)
-            .unwrap_or_else(|| geometry::from_rows(&self.homography))
+            .unwrap_or_else(|| Homography::from_rows(&self.homography))
     }
 
     /// RGB px per thermal px at distance `d`.
@@ -182,8 +182,8 @@ impl RigModel {
         {
             return bad("a value is not finite");
         }
-        let h = geometry::from_rows(&self.homography);
-        if h.try_inverse().is_none() {
+        let h = Homography::from_rows(&self.homography);
+        if h.inverse().is_none() {
             return bad("the homography is singular");
         }
         if self.corners_c1.is_some() && !self.reference_distance_m.is_some_and(|d| d > 0.0) {
@@ -349,7 +349,7 @@ pub fn consensus(
     })?;
     Ok(RigModel {
         thermal_size: [thermal_size.0, thermal_size.1],
-        homography: geometry::rows(&h),
+        homography: h.rows(),
         corners_c0: model.0,
         corners_c1: model.1,
         distance_range_m: range,

@@ -255,12 +255,9 @@ fn report_close_to_cpu() {
             // The cross-modal pairs go through the dense path (a global search here, no hint):
             // float reductions in another order, so the optimum agrees to a tolerance.
             let size = (thermal.width, thermal.height);
-            let e = irfuse::eval::corner_error(
-                &gr.homography,
-                &c.homography,
-                size,
-                irfuse::eval::ErrorUnit::Src,
-            );
+            let e = gr
+                .homography
+                .corner_error(&c.homography, size, irfuse::eval::ErrorUnit::Src);
             assert!(e < 0.01, "{pair}: dense H {e} px apart");
         } else {
             assert_eq!(c.homography, gr.homography, "{pair}: H");

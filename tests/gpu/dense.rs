@@ -362,12 +362,9 @@ fn dense_registration_matches_cpu() {
     let gpu =
         irfuse::register::dense::register_dense_on(g, &p.thermal, &p.visible, None, &opts).unwrap();
     let size = (p.thermal.width, p.thermal.height);
-    let e = irfuse::eval::corner_error(
-        &gpu.homography,
-        &cpu.homography,
-        size,
-        irfuse::eval::ErrorUnit::Src,
-    );
+    let e = gpu
+        .homography
+        .corner_error(&cpu.homography, size, irfuse::eval::ErrorUnit::Src);
     assert!(
         e < 0.01,
         "GPU and CPU optima {e} px apart:\n{}\n{}",

@@ -295,7 +295,7 @@ pub(super) fn initial_guess(
         let h = crate::geometry::dlt(&src, i).ok_or_else(|| {
             Error::InvalidInput(format!("view {n:?}: degenerate target-to-image homography"))
         })?;
-        hs.push(h);
+        hs.push(h.matrix());
     }
     let mut cam = zhang::intrinsics_from_homographies(&hs, size).ok_or_else(|| {
         Error::Processing("closed-form intrinsics failed (views too similar?)".into())

@@ -40,7 +40,7 @@ pub use crate::cpu::{dense_field as field, dense_terms as terms};
 pub use field::structure_image;
 
 use crate::features::pyramid::{working_image, LevelMap};
-use crate::geometry::{normalize_homography, Homography};
+use crate::geometry::Homography;
 use crate::image::Gray8;
 use std::time::Instant;
 
@@ -340,8 +340,9 @@ fn validate(
     match init {
         None => Ok(None),
         Some(h) => {
-            let n = normalize_homography(h)
-                .filter(|n| n.determinant().abs() > 1e-12)
+            let n = h
+                .normalized()
+                .filter(|n| n.matrix().determinant().abs() > 1e-12)
                 .ok_or_else(|| {
                     fail(
                         FailureKind::InvalidInput,
@@ -489,9 +490,8 @@ pub fn register_dense_on(
     // Stable: equal scores keep the order of the starts (the prior first).
     coarse_done.sort_by(|a, b| b.0.similarity.total_cmp(&a.0.similarity));
     let size = (src.width, src.height);
-    let apart = |a: &Homography, b: &Homography| {
-        crate::geometry::corner_error(a, b, size, crate::geometry::ErrorUnit::Src)
-    };
+    let apart =
+        |a: &Homography, b: &Homography| a.corner_error(b, size, crate::geometry::ErrorUnit::Src);
     let mut picked: Vec<&(refine::Refined, Homography, usize)> = Vec::new();
     for c in &coarse_done {
         if picked.len() >= opts.fine_candidates.max(1) {
@@ -725,12 +725,12 @@ mod tests {
                 .kind,
             FailureKind::InvalidInput
         );
-        let nan = Homography::from_element(f64::NAN);
+        let nan = Homography::from_matrix(nalgebra::Matrix3::from_element(f64::NAN));
         assert_eq!(
             register_dense(&ok, &ok, Some(&nan), &o).unwrap_err().kind,
             FailureKind::InvalidInput
         );
-        let zero = Homography::zeros();
+        let zero = Homography::from_matrix(nalgebra::Matrix3::zeros());
         assert!(register_dense(&ok, &ok, Some(&zero), &o).is_err());
         let bad_hint = DenseOptions {
             scale_hint: Some(f64::NAN),
@@ -773,12 +773,9 @@ mod tests {
         };
         let r = register_dense(&src, &big, Some(&init), &opts).unwrap();
         let truth = Homography::new(1.0, 0.0, 13.0, 0.0, 1.0, 8.0, 0.0, 0.0, 1.0);
-        let e = crate::geometry::corner_error(
-            &r.homography,
-            &truth,
-            (w, h),
-            crate::geometry::ErrorUnit::Src,
-        );
+        let e = r
+            .homography
+            .corner_error(&truth, (w, h), crate::geometry::ErrorUnit::Src);
         assert!(e < 0.5, "error {e}: {}", r.note);
         assert!(r.similarity > r.initial_similarity);
     }
@@ -803,12 +800,9 @@ mod tests {
         let r = register_dense(&src, &big, Some(&init), &opts).unwrap();
         assert_eq!((r.homography[(2, 0)], r.homography[(2, 1)]), (0.0, 0.0));
         let truth = Homography::new(1.0, 0.0, 12.0, 0.0, 1.0, 9.0, 0.0, 0.0, 1.0);
-        let e = crate::geometry::corner_error(
-            &r.homography,
-            &truth,
-            (w, h),
-            crate::geometry::ErrorUnit::Src,
-        );
+        let e = r
+            .homography
+            .corner_error(&truth, (w, h), crate::geometry::ErrorUnit::Src);
         assert!(e < 0.5, "error {e}: {}", r.note);
     }
 }

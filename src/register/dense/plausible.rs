@@ -162,7 +162,7 @@ pub fn implausible(
         ));
     }
     if let Some(p) = &reference.prior {
-        let d = crate::geometry::corner_error(h, p, src, crate::geometry::ErrorUnit::Dst);
+        let d = h.corner_error(p, src, crate::geometry::ErrorUnit::Dst);
         let long = sh.scale * src.0.max(src.1) as f64;
         if d.is_nan() || d > bounds.prior_move * long {
             return Some(format!(

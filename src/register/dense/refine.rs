@@ -10,7 +10,7 @@ use super::terms::{Eval, Frame, Photometric, Sums, NP};
 use super::{dst_level, local_scale, map_matrix, src_level, DenseOptions, DstLevel, SrcLevel};
 use super::{DenseFailure, FailureKind};
 use crate::backend::Backend;
-use crate::geometry::{normalize_homography, Homography};
+use crate::geometry::Homography;
 use crate::image::Gray8;
 use nalgebra::{SMatrix, SVector};
 
@@ -109,9 +109,9 @@ impl LevelPair {
 
     /// H (original px) → normalised parameters, m8 = 1; None if not representable.
     pub fn to_params(&self, h: &Homography) -> Option<[f64; 9]> {
-        let dd_inv = self.dd.try_inverse()?;
-        let ns_inv = self.ns.try_inverse()?;
-        let m = normalize_homography(&(self.nd * dd_inv * h * self.ds * ns_inv))?;
+        let dd_inv = self.dd.inverse()?;
+        let ns_inv = self.ns.inverse()?;
+        let m = (self.nd * dd_inv * h * self.ds * ns_inv).normalized()?;
         if m[(2, 2)] <= 0.0 || (m[(2, 2)] - 1.0).abs() > 1e-9 {
             return None;
         }
@@ -124,9 +124,9 @@ impl LevelPair {
 
     pub fn to_homography(&self, p: &[f64; 9]) -> Option<Homography> {
         let m = Homography::from_row_slice(p);
-        let nd_inv = self.nd.try_inverse()?;
-        let ds_inv = self.ds.try_inverse()?;
-        normalize_homography(&(self.dd * nd_inv * m * self.ns * ds_inv))
+        let nd_inv = self.nd.inverse()?;
+        let ds_inv = self.ds.inverse()?;
+        (self.dd * nd_inv * m * self.ns * ds_inv).normalized()
     }
 
     pub fn sums(

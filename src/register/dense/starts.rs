@@ -84,7 +84,7 @@ pub fn hops(src: (usize, usize), h: &Homography, px: f64) -> Vec<Homography> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::eval::{corner_error, ErrorUnit};
+    use crate::eval::ErrorUnit;
 
     #[test]
     fn starts_are_the_prior_and_eight_moves_of_the_stated_size() {
@@ -93,10 +93,10 @@ mod tests {
         assert_eq!(s.len(), 9);
         assert_eq!(s[0], h);
         // A 3% translation of a 200-px footprint: 6 dst px at every corner.
-        let e = corner_error(&s[1], &h, (100, 80), ErrorUnit::Dst);
+        let e = s[1].corner_error(&h, (100, 80), ErrorUnit::Dst);
         assert!((e - 6.0).abs() < 1e-9, "{e}");
         for o in &s[1..] {
-            let e = corner_error(o, &h, (100, 80), ErrorUnit::Dst);
+            let e = o.corner_error(&h, (100, 80), ErrorUnit::Dst);
             assert!(e > 1.0 && e < 10.0, "{e}");
         }
         assert_eq!(around((100, 80), &h, 0.0, 2.0).len(), 1);
