@@ -1,5 +1,8 @@
 //! Writes a generated flight (for the batch benchmark): `synth_flight DIR CAPTURES [TxH:RxH]`.
-use irfuse::eval::synth::{write_flight, FlightSpec};
+#[path = "../tests/common/synth.rs"]
+mod synth;
+
+use synth::{write_flight, FlightSpec};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

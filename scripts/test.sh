@@ -29,7 +29,7 @@ if [ ! -d ../shared/data ]; then
   echo "test.sh: warning: ../shared/data not found; tests that read it will fail" >&2
 fi
 
-# The CPU-only build (without the default features gpu, batch, synth) must keep compiling: a type
+# The CPU-only build (without the default features gpu and batch) must keep compiling: a type
 # check of the library and the command line, about a minute or two on a cold cache.
 cargo check --no-default-features --lib --bins
 

@@ -2,7 +2,7 @@
 //! report in a real browser, and memory that does not grow with the flight.
 mod common;
 
-use irfuse::eval::synth::{write_flight, FlightSpec, FlightTruth, SynthTimes};
+use common::synth::{write_flight, FlightSpec, FlightTruth, SynthTimes};
 use irfuse::geometry::Homography;
 use rusqlite::Connection;
 use std::collections::BTreeMap;

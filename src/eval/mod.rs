@@ -3,8 +3,6 @@
 pub mod bench;
 pub mod crossmodal;
 pub mod nmi;
-#[cfg(feature = "synth")]
-pub mod synth;
 pub mod xmodal;
 
 use crate::geometry::{Homography, Point};

@@ -19,12 +19,13 @@ use std::process::{Child, ChildStdout, Command, Stdio};
 use std::thread::JoinHandle;
 
 pub(crate) const FFPROBE: &str = "ffprobe";
-pub(crate) const FFMPEG: &str = "ffmpeg";
+/// The FFmpeg program that decodes (and, in the tests, writes) videos, looked up on `PATH`.
+pub const FFMPEG: &str = "ffmpeg";
 
 /// The option that keeps every frame with its own timestamp: `-fps_mode passthrough` from
 /// FFmpeg 5.1 (where `-vsync` became deprecated), `-vsync passthrough` before. A version string
-/// that does not parse is a git build, i.e. recent.
-pub(crate) fn passthrough_option() -> &'static str {
+/// that does not parse is a git build, i.e. recent. Asks the installed `ffmpeg` once per process.
+pub fn passthrough_option() -> &'static str {
     static OPT: std::sync::OnceLock<&'static str> = std::sync::OnceLock::new();
     OPT.get_or_init(|| {
         let out = Command::new(FFMPEG)

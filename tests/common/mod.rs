@@ -21,3 +21,4 @@ pub fn bin() -> PathBuf {
 }
 
 pub mod rig_flight;
+pub mod synth;

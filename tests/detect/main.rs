@@ -5,7 +5,7 @@
 #[path = "../common/mod.rs"]
 mod common;
 
-use irfuse::eval::synth::{write_flight, FlightSpec, SynthTimes};
+use common::synth::{write_flight, FlightSpec, SynthTimes};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

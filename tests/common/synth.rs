@@ -1,12 +1,15 @@
 //! Generated flights for tests: a thermal and an RGB camera triggered together over a moving
 //! textured scene, on clocks a known offset apart, with dropped and duplicated frames, written
 //! as folders of frames (times in CSVs, file names or EXIF) or as videos (times as presentation
-//! timestamps), together with the pairing a correct synchronisation must produce.
-use crate::flight::times::civil_from_days;
-use crate::image::{Gray8, Rgb8};
-use crate::io::write::{write_bytes_atomic, write_gray_atomic, write_image_atomic};
-use crate::rng::SplitMix64;
-use crate::{Error, Result};
+//! timestamps), together with the pairing a correct synchronisation must produce. Test data,
+//! not library code: the tests include it as `common::synth`, `examples/synth_flight.rs` by path.
+#![allow(dead_code)]
+use irfuse::flight::times::civil_from_days;
+use irfuse::flight::video::{passthrough_option, FFMPEG};
+use irfuse::image::{Gray8, Rgb8};
+use irfuse::io::write::{write_bytes_atomic, write_gray_atomic, write_image_atomic};
+use irfuse::rng::SplitMix64;
+use irfuse::{Error, Result};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -478,26 +481,26 @@ fn write_video(
         ));
         frames.push(Written {
             shot: plan[k].shot,
-            name: crate::flight::video_frame_name(&video, n),
+            name: irfuse::flight::video_frame_name(&video, n),
             t: ms[n] as f64 / 1000.0,
         });
     }
     let list_path = tmp.join("list.ffconcat");
     std::fs::write(&list_path, list).map_err(|e| Error::io(&list_path, e))?;
     let part = dir.join(format!(".{stem}.mkv.part"));
-    let out = Command::new(crate::flight::video::FFMPEG)
+    let out = Command::new(FFMPEG)
         .args([
             "-v", "error", "-nostdin", "-y", "-f", "concat", "-safe", "0", "-i",
         ])
         .arg(&list_path)
-        .args([crate::flight::video::passthrough_option(), "passthrough"])
+        .args([passthrough_option(), "passthrough"])
         .args(["-c:v", "ffv1", "-pix_fmt"])
         .arg(if gray { "gray" } else { "bgr0" })
         .args(["-f", "matroska"])
         .arg(&part)
         .stdin(Stdio::null())
         .output()
-        .map_err(|e| crate::flight::video::spawn_error(crate::flight::video::FFMPEG, e))?;
+        .map_err(|e| Error::Processing(format!("cannot run `{FFMPEG}`: {e}")))?;
     let _ = std::fs::remove_dir_all(&tmp);
     if !out.status.success() {
         let _ = std::fs::remove_file(&part);
