@@ -180,7 +180,7 @@ pub fn implausible(
         }
     } else if let Some(start) = &reference.hint_start {
         let c = ((src.0 as f64 - 1.0) / 2.0, (src.1 as f64 - 1.0) / 2.0);
-        let d = match (apply(h, c), apply(start, c)) {
+        let d = match (h.apply(c), start.apply(c)) {
             (Some(a), Some(b)) => (a.0 - b.0).hypot(a.1 - b.1),
             _ => f64::NAN,
         };
@@ -195,18 +195,6 @@ pub fn implausible(
         }
     }
     None
-}
-
-/// `h` applied to `p`; None where the point maps to infinity.
-fn apply(h: &Homography, p: (f64, f64)) -> Option<(f64, f64)> {
-    let w = h[(2, 0)] * p.0 + h[(2, 1)] * p.1 + h[(2, 2)];
-    if !w.is_finite() || w.abs() <= 1e-12 {
-        return None;
-    }
-    Some((
-        (h[(0, 0)] * p.0 + h[(0, 1)] * p.1 + h[(0, 2)]) / w,
-        (h[(1, 0)] * p.0 + h[(1, 1)] * p.1 + h[(1, 2)]) / w,
-    ))
 }
 
 #[cfg(test)]
