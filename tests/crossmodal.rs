@@ -45,11 +45,14 @@ fn dense_from_prior_meets_the_crossmodal_targets() {
     // 9 pairs have a verified truth (docs/CROSSMODAL.md, "Truth"); fewer means the table lost some.
     assert!(set.len() >= 18, "too few verified pairs: {}", set.len());
     let (mut good, mut false_success) = (0usize, 0usize);
+    let (mut hops_fine, mut hops_tried) = (0usize, 0usize);
     let mut lines = Vec::new();
     for p in &set {
         let size = (p.thermal.width, p.thermal.height);
         match register_dense(&p.thermal, &p.visible, None, &hint_opts(p)) {
             Ok(r) => {
+                let (f, t) = hop_counts(&r.note);
+                (hops_fine, hops_tried) = (hops_fine + f, hops_tried + t);
                 let e = r.homography.corner_error(&p.truth, size, ErrorUnit::Src);
                 good += usize::from(e <= 3.0);
                 false_success += usize::from(e > 6.0);
@@ -68,6 +71,31 @@ fn dense_from_prior_meets_the_crossmodal_targets() {
         "correct@3 {rate:.2} (need 0.90), false-success {fs:.3} (max 0.02):\n{}",
         lines.join("\n")
     );
+    // A hop that falls back into a basin already refined stops at the middle level. Measured on
+    // these 18 registrations: 17 of 144 hops go on to the finest level; 64 of 144 when the
+    // early stop compared a middle-level optimum with finest-level ones.
+    eprintln!("hops refined at the finest level: {hops_fine} of {hops_tried}");
+    assert!(hops_tried >= 8 * good, "{hops_tried} hops for {good} pairs");
+    assert!(
+        4 * hops_fine <= hops_tried,
+        "{hops_fine} of {hops_tried} hops refined at the finest level"
+    );
+}
+
+/// "K of N hops refined at the finest level" from a dense note, as (K, N).
+fn hop_counts(note: &str) -> (usize, usize) {
+    let head = note
+        .split(" hops refined at the finest level")
+        .next()
+        .expect("split yields a first part");
+    let mut words = head.rsplit(' ');
+    let n = words.next().and_then(|w| w.parse().ok());
+    let of = words.next();
+    let k = words.next().and_then(|w| w.parse().ok());
+    match (k, of, n) {
+        (Some(k), Some("of"), Some(n)) => (k, n),
+        _ => panic!("no hop count in the note: {note}"),
+    }
 }
 
 /// Honest failure: a thermal frame against the visible frame of another scene has no right

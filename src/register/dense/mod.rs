@@ -519,10 +519,19 @@ pub fn register_dense_on(
         fines.push((f, *start, it));
     }
     fines.sort_by(|a, b| b.0.similarity.total_cmp(&a.0.similarity));
+    // Hops tried, and how many of them reached the finest level (reported in the note).
+    let (mut hops_tried, mut hops_fine) = (0usize, 0usize);
     if opts.hop_px > 0.0 {
         let best = fines[0].0.homography;
         let middle = coarse.last().copied();
+        // The middle-level optima of the basins already refined at the finest level. A hop is
+        // compared with these, level with level: an optimum at the middle level can sit a few
+        // source px from its own finest-level optimum (5–6 px on some TNO pairs, more than
+        // `distinct_px`), so comparing it with finest-level results sent many hops through the
+        // finest level again, most of a registration's time, only to land where they started.
+        let mut refined_mid: Vec<Homography> = picked.iter().map(|c| c.0.homography).collect();
         for h in starts::hops((src.width, src.height), &best, opts.hop_px) {
+            hops_tried += 1;
             let mut h = h;
             let mut it = 0;
             if let Some(side) = middle {
@@ -530,13 +539,12 @@ pub fn register_dense_on(
                 it += r.iterations;
                 h = r.homography;
                 // Back in a basin already refined at the finest level: nothing new to find.
-                if fines
-                    .iter()
-                    .any(|f| apart(&f.0.homography, &h) <= opts.distinct_px)
-                {
+                if refined_mid.iter().any(|m| apart(m, &h) <= opts.distinct_px) {
                     continue;
                 }
+                refined_mid.push(h);
             }
+            hops_fine += 1;
             let f = refine::refine_level(engine, src, dst, &h, finest, opts)?;
             it += f.iterations;
             fines.push((f, fines[0].1, fines[0].2 + it));
@@ -595,7 +603,7 @@ pub fn register_dense_on(
             "dense: from {how}; {agree} of {} starts agree; ρ {:.3} → {:.3}; overlap {:.0}%; \
              null ρ mean {:.3} max {:.3}; confidence {:.2} (threshold {:.2}); \
              margin {:.3} (threshold {:.3}); gradient-magnitude NMI {:.4} null max {:.4} z {:.2} \
-             ({}){}{}",
+             ({}); {hops_fine} of {hops_tried} hops refined at the finest level{}{}",
             coarse_done.len(),
             initial_similarity,
             fine.similarity,
