@@ -11,6 +11,14 @@ use irfuse::{Error, Result};
 use std::path::Path;
 use std::time::Instant;
 
+/// A TRUTH.json image (path relative to the set's folder `base`) as the gray frame registration
+/// works on.
+pub(super) fn load_gray(base: &Path, rel: &str) -> Result<Gray8> {
+    Ok(irfuse::cpu::gray::gray_of(&read::load_rgb(
+        &base.join(rel),
+    )?))
+}
+
 pub(super) fn eval_register(a: &EvalArgs) -> Result<i32> {
     if let Some(modes) = &a.modes {
         return super::eval_modes::run(a, modes);
@@ -22,12 +30,7 @@ pub(super) fn eval_register(a: &EvalArgs) -> Result<i32> {
     let mut scores = Vec::with_capacity(set.pairs.len());
     for p in &set.pairs {
         let t = Instant::now();
-        let load = |rel: &str| -> Result<Gray8> {
-            Ok(irfuse::cpu::gray::gray_of(&read::load_rgb(
-                &base.join(rel),
-            )?))
-        };
-        let (src, dst) = (load(&p.src)?, load(&p.dst)?);
+        let (src, dst) = (load_gray(base, &p.src)?, load_gray(base, &p.dst)?);
         let truth = Homography::from_rows(&p.homography);
         let pair_opts = match (p.scale_hint, a.method.scale_hint) {
             (Some(s), None) if s.is_finite() && s > 0.0 => {

@@ -2,12 +2,12 @@
 //! mode, tabled per mode, part (tuning / held-out) and subset (`irfuse::eval::xmodal`).
 use super::args::EvalArgs;
 use super::commands::register_options;
+use super::eval::load_gray;
 use irfuse::eval::xmodal::{format_table, table, Scored};
 use irfuse::eval::TruthSet;
 use irfuse::fuse::split;
 use irfuse::geometry::Homography;
-use irfuse::image::Gray8;
-use irfuse::io::{read, write};
+use irfuse::io::write;
 use irfuse::pipeline::{Pipeline, Prior};
 use irfuse::{Error, Result};
 use std::path::Path;
@@ -33,12 +33,7 @@ pub(super) fn run(a: &EvalArgs, modes: &str) -> Result<i32> {
     let pipeline = Pipeline::new(a.backend)?;
     let mut scored = Vec::new();
     for p in &set.pairs {
-        let load = |rel: &str| -> Result<Gray8> {
-            Ok(irfuse::cpu::gray::gray_of(&read::load_rgb(
-                &base.join(rel),
-            )?))
-        };
-        let (src, dst) = (load(&p.src)?, load(&p.dst)?);
+        let (src, dst) = (load_gray(base, &p.src)?, load_gray(base, &p.dst)?);
         let truth = Homography::from_rows(&p.homography);
         for &mode in &modes {
             let mut o = opts.clone();

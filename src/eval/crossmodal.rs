@@ -258,26 +258,29 @@ pub fn make_set(
 /// `irfuse eval-register`, src = thermal), for the OpenCV comparison script.
 pub fn write_set(pairs: &[CrossModalPair], dir: &Path) -> Result<TruthSet> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let mut out = Vec::with_capacity(pairs.len());
-    for (i, p) in pairs.iter().enumerate() {
-        let (s, d) = (format!("{i:03}_thermal.png"), format!("{i:03}_visible.png"));
-        crate::io::write::write_gray_atomic(&dir.join(&s), &p.thermal)?;
-        crate::io::write::write_gray_atomic(&dir.join(&d), &p.visible)?;
-        out.push(TruthPair {
-            src: s,
-            dst: d,
-            homography: p.truth.rows(),
-            scale_hint: Some(p.shrink),
-            subset: None,
-            part: None,
-            prior: None,
-            no_truth: false,
-        });
-    }
-    let set = TruthSet { pairs: out };
-    let json = serde_json::to_string_pretty(&set).map_err(|e| Error::Processing(e.to_string()))?;
-    crate::io::write::write_bytes_atomic(&dir.join("TRUTH.json"), json.as_bytes())?;
+    let pairs = pairs
+        .iter()
+        .enumerate()
+        .map(|(i, p)| write_pair_files(dir, &format!("{i:03}"), p))
+        .collect::<Result<Vec<_>>>()?;
+    let set = TruthSet { pairs };
+    set.write(dir)?;
     Ok(set)
+}
+
+/// Writes `p`'s frames as `STEM_thermal.png` and `STEM_visible.png` in `dir`; returns the
+/// TRUTH.json entry naming them (src = thermal) with the pair's truth and scale hint.
+pub(crate) fn write_pair_files(dir: &Path, stem: &str, p: &CrossModalPair) -> Result<TruthPair> {
+    let (s, d) = (format!("{stem}_thermal.png"), format!("{stem}_visible.png"));
+    crate::io::write::write_gray_atomic(&dir.join(&s), &p.thermal)?;
+    crate::io::write::write_gray_atomic(&dir.join(&d), &p.visible)?;
+    Ok(TruthPair {
+        src: s,
+        dst: d,
+        homography: p.truth.rows(),
+        scale_hint: Some(p.shrink),
+        ..TruthPair::default()
+    })
 }
 
 /// A score in thermal pixels; `success` is what the method reported, `est` what it returned.

@@ -19,7 +19,7 @@ pub struct TruthSet {
     pub pairs: Vec<TruthPair>,
 }
 
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct TruthPair {
     pub src: String,
     pub dst: String,
@@ -53,6 +53,13 @@ impl TruthSet {
             return Err(Error::InvalidInput(format!("{}: no pairs", path.display())));
         }
         Ok(set)
+    }
+
+    /// Writes the set as `dir/TRUTH.json` (atomically).
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        let json =
+            serde_json::to_string_pretty(self).map_err(|e| Error::Processing(e.to_string()))?;
+        crate::io::write::write_bytes_atomic(&dir.join("TRUTH.json"), json.as_bytes())
     }
 }
 
@@ -255,15 +262,10 @@ pub fn write_synth_set(
             src: src_name,
             dst: dst_name,
             homography: h.rows(),
-            scale_hint: None,
-            subset: None,
-            part: None,
-            prior: None,
-            no_truth: false,
+            ..TruthPair::default()
         });
     }
     let set = TruthSet { pairs };
-    let json = serde_json::to_string_pretty(&set).map_err(|e| Error::Processing(e.to_string()))?;
-    crate::io::write::write_bytes_atomic(&out_dir.join("TRUTH.json"), json.as_bytes())?;
+    set.write(out_dir)?;
     Ok(set)
 }

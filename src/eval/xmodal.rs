@@ -18,7 +18,9 @@
 //!
 //! Every pair also carries a camera prior: its truth off by 3% in scale and 3% of the footprint
 //! in x and y (signs drawn per pair), the `--modes prior` start.
-use crate::eval::crossmodal::{make_pair_with, tno_correction, CrossModalOptions, CrossModalPair};
+use crate::eval::crossmodal::{
+    make_pair_with, tno_correction, write_pair_files, CrossModalOptions, CrossModalPair,
+};
 use crate::eval::{TruthPair, TruthSet};
 use crate::geometry::Homography;
 use crate::image::Gray8;
@@ -309,15 +311,19 @@ pub fn make_xmodal_set(scenes: &[Scene], opts: &CrossModalOptions) -> Vec<XPair>
                     no_truth,
                 });
             };
-            let base = make_pair_with(
-                &label(""),
-                &sc.ir,
-                &sc.vi,
-                &sc.correction,
-                sc.verified,
-                opts,
-                &mut rng,
-            );
+            // A pair of this scene's own frames (the wrong-scene pair swaps its visible frame).
+            let own = |kind: &str, rng: &mut SplitMix64| {
+                make_pair_with(
+                    &label(kind),
+                    &sc.ir,
+                    &sc.vi,
+                    &sc.correction,
+                    sc.verified,
+                    opts,
+                    rng,
+                )
+            };
+            let base = own("", &mut rng);
             push(base, &sc.subset, false, &mut rng);
             // The next scene of the same part from another source or scene (cyclically): its
             // visible frame, with no truth. Unverified scenes serve too: nothing is measured.
@@ -325,15 +331,7 @@ pub fn make_xmodal_set(scenes: &[Scene], opts: &CrossModalOptions) -> Vec<XPair>
                 .map(|j| &scenes[(k + j) % scenes.len()])
                 .find(|o| o.part == sc.part && o.id != sc.id);
             if let Some(o) = other {
-                let mut p = make_pair_with(
-                    &label("~wrongscene"),
-                    &sc.ir,
-                    &sc.vi,
-                    &sc.correction,
-                    sc.verified,
-                    opts,
-                    &mut rng,
-                );
+                let mut p = own("~wrongscene", &mut rng);
                 // The hint a rig would give: the same pixel-density ratio on the other frame.
                 p.shrink *=
                     o.vi.width.max(o.vi.height) as f64 / sc.vi.width.max(sc.vi.height) as f64;
@@ -388,24 +386,16 @@ pub fn write_xmodal_set(pairs: &[XPair], dir: &Path) -> Result<TruthSet> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let mut out = Vec::with_capacity(pairs.len());
     for (i, x) in pairs.iter().enumerate() {
-        let p = &x.pair;
-        let (s, d) = (format!("{i:04}_thermal.png"), format!("{i:04}_visible.png"));
-        crate::io::write::write_gray_atomic(&dir.join(&s), &p.thermal)?;
-        crate::io::write::write_gray_atomic(&dir.join(&d), &p.visible)?;
         out.push(TruthPair {
-            src: s,
-            dst: d,
-            homography: p.truth.rows(),
-            scale_hint: Some(p.shrink),
             subset: Some(x.subset.clone()),
             part: Some(x.part.clone()),
             prior: Some(x.prior.rows()),
             no_truth: x.no_truth,
+            ..write_pair_files(dir, &format!("{i:04}"), &x.pair)?
         });
     }
     let set = TruthSet { pairs: out };
-    let json = serde_json::to_string_pretty(&set).map_err(|e| Error::Processing(e.to_string()))?;
-    crate::io::write::write_bytes_atomic(&dir.join("TRUTH.json"), json.as_bytes())?;
+    set.write(dir)?;
     Ok(set)
 }
 

@@ -170,19 +170,7 @@ mod tests {
     use super::*;
 
     fn scene(w: usize, h: usize, seed: u64) -> Gray8 {
-        let mut rng = crate::rng::SplitMix64::new(seed);
-        let mut img = Gray8::from_vec(w, h, vec![90; w * h]);
-        for _ in 0..30 {
-            let (x0, y0) = (rng.below(w), rng.below(h));
-            let (rw, rh) = (4 + rng.below(w / 4), 4 + rng.below(h / 4));
-            let val = rng.below(256) as u8;
-            for y in y0..(y0 + rh).min(h) {
-                for x in x0..(x0 + rw).min(w) {
-                    img.data[y * w + x] = val;
-                }
-            }
-        }
-        img
+        super::super::rectangles(w, h, seed, 30, 4)
     }
 
     #[test]

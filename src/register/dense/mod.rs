@@ -704,28 +704,31 @@ pub fn register_dense_on(
     Ok(result)
 }
 
+/// A test scene: `count` random rectangles (sides up to 1/`div` of the frame) on gray 90, edges
+/// at several orientations after warping.
+#[cfg(test)]
+pub(crate) fn rectangles(w: usize, h: usize, seed: u64, count: usize, div: usize) -> Gray8 {
+    let mut rng = crate::rng::SplitMix64::new(seed);
+    let mut img = Gray8::from_vec(w, h, vec![90; w * h]);
+    for _ in 0..count {
+        let (x0, y0) = (rng.below(w), rng.below(h));
+        let (rw, rh) = (4 + rng.below(w / div), 4 + rng.below(h / div));
+        let val = rng.below(256) as u8;
+        for y in y0..(y0 + rh).min(h) {
+            for x in x0..(x0 + rw).min(w) {
+                img.data[y * w + x] = val;
+            }
+        }
+    }
+    img
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn scene(w: usize, h: usize, seed: u64) -> Gray8 {
-        let mut rng = crate::rng::SplitMix64::new(seed);
-        let mut img = Gray8::new(w, h);
-        // A few random rectangles: edges at several orientations after warping.
-        for v in img.data.iter_mut() {
-            *v = 90;
-        }
-        for _ in 0..25 {
-            let (x0, y0) = (rng.below(w), rng.below(h));
-            let (rw, rh) = (4 + rng.below(w / 3), 4 + rng.below(h / 3));
-            let val = rng.below(256) as u8;
-            for y in y0..(y0 + rh).min(h) {
-                for x in x0..(x0 + rw).min(w) {
-                    img.data[y * w + x] = val;
-                }
-            }
-        }
-        img
+        rectangles(w, h, seed, 25, 3)
     }
 
     #[test]
