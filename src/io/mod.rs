@@ -4,6 +4,7 @@ pub mod calendar;
 pub mod dji;
 pub mod dji_sdk;
 pub mod flir;
+pub mod jpeg;
 pub mod keep_metadata;
 pub mod metadata;
 pub mod names;

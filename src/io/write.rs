@@ -93,27 +93,16 @@ fn encode(
     Ok(buf)
 }
 
-/// JPEG through `jpeg-encoder` (AVX2 when the CPU has it; several times faster than the
-/// `image` encoder on a 1080p composite). None when it cannot take the image (sides beyond
-/// 65535), which then goes to the `image` encoder.
+/// JPEG through the project's encoder ([`crate::io::jpeg`]: 4:4:4, the same bytes on every
+/// CPU). None when it cannot take the image (sides beyond 65535, other colour types), which then
+/// goes to the `image` encoder (and its error).
 fn fast_jpeg(data: &[u8], w: usize, h: usize, color: ExtendedColorType) -> Option<Vec<u8>> {
-    let ct = match color {
-        ExtendedColorType::Rgb8 => jpeg_encoder::ColorType::Rgb,
-        ExtendedColorType::L8 => jpeg_encoder::ColorType::Luma,
+    let channels = match color {
+        ExtendedColorType::Rgb8 => 3,
+        ExtendedColorType::L8 => 1,
         _ => return None,
     };
-    let (w16, h16) = (u16::try_from(w).ok()?, u16::try_from(h).ok()?);
-    // Room for a composite at q92 (about 0.3 bytes per pixel on photos) up front, so the
-    // buffer is not regrown and copied a dozen times; the pages are only touched when used.
-    let bpp = if matches!(color, ExtendedColorType::L8) {
-        1
-    } else {
-        3
-    };
-    let mut out = Vec::with_capacity(w * h * bpp / 4 + 4096);
-    let enc = jpeg_encoder::Encoder::new(&mut out, JPEG_QUALITY);
-    enc.encode(data, w16, h16, ct).ok()?;
-    Some(out)
+    crate::io::jpeg::encode(data, w, h, channels, JPEG_QUALITY)
 }
 
 /// Encodes `img` in the format named by the extension of `path` (png; jpg/jpeg at quality
