@@ -43,6 +43,10 @@ pub struct Composite {
     pub image: Rgb8,
     pub stats: OverlayStats,
     pub params: BlendParams,
+    /// The warped thermal frame and its mask when the backend made them on the host (the CPU
+    /// backend; exactly `cpu::warp::warp_bilinear`'s), so the fusion metrics reuse them instead
+    /// of warping again. None from a GPU, whose copy stays on the device.
+    pub warped: Option<(Gray8, Vec<u8>)>,
 }
 
 /// What a backend keeps of a frame on its device (a GPU buffer); the CPU keeps nothing.
@@ -207,12 +211,12 @@ impl Backend for CpuBackend {
         lut: &[[u8; 3]; 256],
         weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
     ) -> Result<Composite> {
-        let (image, stats, params) =
-            crate::cpu::overlay::compose(thermal, rgb, h_inv, lut, weights)?;
+        let c = crate::cpu::overlay::compose(thermal, rgb, h_inv, lut, weights)?;
         Ok(Composite {
-            image,
-            stats,
-            params,
+            image: c.image,
+            stats: c.stats,
+            params: c.params,
+            warped: Some((c.warped, c.mask)),
         })
     }
 }

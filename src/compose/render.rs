@@ -370,14 +370,17 @@ pub fn render_on_frame(
         mean_thermal_weight: None,
         notes: Vec::new(),
     };
-    // The CPU warp of the display frame, when a step needs it.
-    let mut warped: Option<(Gray8, Vec<u8>)> = None;
+    // The warped display frame when it was made on the host (by the CPU backend or a mode's own
+    // warp); the metrics warp it row by row otherwise.
+    let warped: Option<(Gray8, Vec<u8>)>;
     let (mut image, overlay) = match opts.mode {
         FusionMode::Weighted => {
             // The warp and palette of this pair, made once above, go to the backend.
             let (c, overlay) =
                 super::overlay::weighted_on(backend, &display, frame, &h_inv, &lut, opts)?;
             fusion.warp = Warp::Backend;
+            // The CPU backend's warp, for the metrics: the same bytes they would warp again.
+            warped = c.warped;
             (c.image, overlay)
         }
         FusionMode::Edges | FusionMode::Saliency => {

@@ -21,16 +21,27 @@ use crate::Result;
 use rayon::prelude::*;
 use std::ops::Range;
 
+/// What [`compose`] makes: the composite, the statistics and the parameters, and the warped
+/// thermal frame with its mask (exactly `cpu::warp::warp_bilinear`'s), which the fusion metrics
+/// score so they need not warp the frame a second time.
+pub struct Composed {
+    pub image: Rgb8,
+    pub stats: OverlayStats,
+    pub params: BlendParams,
+    pub warped: Gray8,
+    pub mask: Vec<u8>,
+}
+
 /// Warps `thermal` into the `rgb` frame with `h_inv` (RGB px -> thermal px), colours it with
-/// `lut`, measures the overlap, asks `weights` for the blend parameters and blends. Returns the
-/// composite, the statistics and the parameters; errors are those of `weights`.
+/// `lut`, measures the overlap, asks `weights` for the blend parameters and blends; errors are
+/// those of `weights`.
 pub fn compose(
     thermal: &Gray8,
     rgb: &Rgb8,
     h_inv: &[f32; 9],
     lut: &[[u8; 3]; 256],
     weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
-) -> Result<(Rgb8, OverlayStats, BlendParams)> {
+) -> Result<Composed> {
     compose_with(thermal, rgb, h_inv, lut, weights, true)
 }
 
@@ -43,7 +54,7 @@ pub(crate) fn compose_with(
     lut: &[[u8; 3]; 256],
     weights: &dyn Fn(&OverlayStats) -> Result<BlendParams>,
     simd: bool,
-) -> Result<(Rgb8, OverlayStats, BlendParams)> {
+) -> Result<Composed> {
     let w = rgb.width;
     assert_eq!(
         rgb.data.len(),
@@ -53,7 +64,13 @@ pub(crate) fn compose_with(
     if rgb.is_empty() {
         let stats = OverlaySums::default().stats();
         let params = weights(&stats)?;
-        return Ok((rgb.clone(), stats, params));
+        return Ok(Composed {
+            image: rgb.clone(),
+            stats,
+            params,
+            warped: Gray8::new(rgb.width, rgb.height),
+            mask: Vec::new(),
+        });
     }
     let warper = RowWarper::with_kernel(thermal, h_inv, w, simd);
     let mut palette_luma = [0i32; 256];
@@ -116,7 +133,14 @@ pub(crate) fn compose_with(
         });
     // SAFETY: the chunks above cover the 3·n bytes of spare capacity and each was written.
     unsafe { out.set_len(3 * n) };
-    Ok((Rgb8::from_vec(w, rgb.height, out), stats, params))
+    Ok(Composed {
+        image: Rgb8::from_vec(w, rgb.height, out),
+        stats,
+        params,
+        // Outside a row's span nothing was written: value and mask 0, as the warp gives there.
+        warped: Gray8::from_vec(w, rgb.height, warped),
+        mask,
+    })
 }
 
 #[cfg(test)]
@@ -137,13 +161,14 @@ mod tests {
         rgb: &Rgb8,
         h: &[f32; 9],
         lut: &[[u8; 3]; 256],
-    ) -> Option<(Rgb8, OverlayStats, BlendParams)> {
+    ) -> Option<(Rgb8, OverlayStats, BlendParams, Gray8, Vec<u8>)> {
         let (warped, valid) = warp_bilinear(thermal, h, rgb.width, rgb.height);
         let stats = overlay_sums(&warped, &valid, rgb, lut).stats();
         let params = choose_weights(&stats, None, GammaMode::Balanced)
             .ok()?
             .blend_params();
-        Some((blend(&warped, &valid, rgb, lut, &params), stats, params))
+        let image = blend(&warped, &valid, rgb, lut, &params);
+        Some((image, stats, params, warped, valid))
     }
 
     #[test]
@@ -173,7 +198,9 @@ mod tests {
                 ];
                 let want = reference(&thermal, &rgb, &h, &lut);
                 for simd in [false, true] {
-                    let got = compose_with(&thermal, &rgb, &h, &lut, &weights, simd).ok();
+                    let got = compose_with(&thermal, &rgb, &h, &lut, &weights, simd)
+                        .ok()
+                        .map(|c| (c.image, c.stats, c.params, c.warped, c.mask));
                     assert_eq!(got, want, "{sw}x{sh} -> {dw}x{dh}, case {k}, simd {simd}");
                 }
                 overlapping += want.is_some() as usize;

@@ -327,6 +327,7 @@ impl Gpu {
             image,
             stats,
             params: bp,
+            warped: None,
         })
     }
 }
