@@ -3,13 +3,15 @@
 //! Bit-identical to the scalar reference: the same f32 operations in the same order (IEEE add,
 //! multiply and divide are correctly rounded in every lane, and no multiply-add is fused), the
 //! same validity comparisons (ordered, so NaN fails them), truncation of non-negative values for
-//! floor. Two differences in how it reads the source, neither of which changes a value:
+//! floor. Three differences in how it reads the source, neither of which changes a value:
 //!
 //! * the two bytes of a row of the 2×2 neighbourhood come from one 4-byte gather at (x0, y0), so
 //!   at x0 = W−1 the right neighbour is the next byte instead of the clamped x1 = W−1; there
 //!   u = W−1 exactly, fx = 0, and `p00 + 0·(p10 − p00)` is `p00` whatever `p10` is;
 //! * the lower row is read at y0 + 1 without clamping (the padding row at y0 = H−1), where fy = 0
-//!   for the same reason.
+//!   for the same reason;
+//! * when the eight neighbourhoods of a step lie within 16 bytes of a row, the words come from
+//!   one load per row and a byte shuffle instead of the gathers: the same bytes.
 //!
 //! Invalid lanes sample index 0 and are masked out.
 use crate::cpu::warp::RowStats;
@@ -60,6 +62,8 @@ pub(crate) unsafe fn warp_span(
     let max_level = _mm256_set1_epi32(255);
     let one = _mm256_set1_epi32(1);
     let take_low = _mm256_setr_epi32(0, 4, 1, 5, 0, 0, 0, 0);
+    let bytes4 = _mm256_set1_epi32(0x0101_0101);
+    let byte_order = _mm256_set1_epi32(0x0302_0100);
     let row0 = src.as_ptr() as *const i32;
     let row1 = src.as_ptr().add(sw) as *const i32;
     let mut acc = SumLanes::new();
@@ -92,8 +96,26 @@ pub(crate) unsafe fn warp_span(
         let fx = _mm256_sub_ps(u, _mm256_cvtepi32_ps(xi));
         let fy = _mm256_sub_ps(v, _mm256_cvtepi32_ps(yi));
         let idx = _mm256_add_epi32(_mm256_mullo_epi32(yi, stride), xi);
-        let g0 = _mm256_i32gather_epi32::<1>(row0, idx);
-        let g1 = _mm256_i32gather_epi32::<1>(row1, idx);
+        let (g0, g1) = match window_start(idx, ok, lanes, src.len(), sw) {
+            // All eight lanes read within 16 bytes of one source row (the usual case when the
+            // thermal frame is magnified into the RGB frame): one load per row and a byte
+            // shuffle give the same words as the gathers, which are slow on some CPUs.
+            Some(lo) => {
+                let w0 = _mm256_broadcastsi128_si256(_mm_loadu_si128(
+                    src.as_ptr().add(lo) as *const __m128i
+                ));
+                let w1 = _mm256_broadcastsi128_si256(_mm_loadu_si128(
+                    src.as_ptr().add(sw + lo) as *const __m128i
+                ));
+                let off = _mm256_sub_epi32(idx, _mm256_set1_epi32(lo as i32));
+                let ctrl = _mm256_add_epi32(_mm256_mullo_epi32(off, bytes4), byte_order);
+                (_mm256_shuffle_epi8(w0, ctrl), _mm256_shuffle_epi8(w1, ctrl))
+            }
+            None => (
+                _mm256_i32gather_epi32::<1>(row0, idx),
+                _mm256_i32gather_epi32::<1>(row1, idx),
+            ),
+        };
         let p00 = _mm256_cvtepi32_ps(_mm256_and_si256(g0, byte));
         let p10 = _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srli_epi32::<8>(g0), byte));
         let p01 = _mm256_cvtepi32_ps(_mm256_and_si256(g1, byte));
@@ -134,6 +156,37 @@ pub(crate) unsafe fn warp_span(
     if let Some(st) = stats {
         acc.flush(st.sums);
     }
+}
+
+/// The first byte of a 16-byte window of the source that holds the 4-byte words at `idx` of
+/// all eight lanes, in the upper row and (at `sw` further) the lower one; None when a lane is
+/// invalid, the step is partial, the words are further apart or the window would end past `src`.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn window_start(
+    idx: __m256i,
+    ok: __m256,
+    lanes: usize,
+    src_len: usize,
+    sw: usize,
+) -> Option<usize> {
+    if lanes < 8 || _mm256_movemask_ps(ok) != 0xff {
+        return None;
+    }
+    let m = _mm_min_epi32(
+        _mm256_castsi256_si128(idx),
+        _mm256_extracti128_si256::<1>(idx),
+    );
+    let m = _mm_min_epi32(m, _mm_shuffle_epi32::<0b01_00_11_10>(m));
+    let m = _mm_min_epi32(m, _mm_shuffle_epi32::<0b10_11_00_01>(m));
+    let lo = _mm_cvtsi128_si32(m);
+    // Every word must end within the window: idx − lo + 3 ≤ 15.
+    let far = _mm256_cmpgt_epi32(
+        _mm256_sub_epi32(idx, _mm256_set1_epi32(lo)),
+        _mm256_set1_epi32(12),
+    );
+    let lo = lo as usize;
+    (_mm256_movemask_epi8(far) == 0 && sw + lo + 16 <= src_len).then_some(lo)
 }
 
 /// Per-lane i32 partial sums of the overlay statistics, flushed into u64 before they can
