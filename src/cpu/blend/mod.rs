@@ -68,9 +68,9 @@ pub(crate) struct Blender<'a> {
 }
 
 enum Kernel {
-    /// The palette packed as R | G << 8 | B << 16 and the byte table of the AVX2 kernel.
+    /// The palette packed as R | G << 8 | B << 16 and the parameters, for the AVX2 kernel.
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    Simd(Box<[i32; 256]>, Vec<u8>),
+    Simd(Box<[i32; 256]>, BlendParams),
     Table(BlendTable),
 }
 
@@ -85,12 +85,7 @@ impl<'a> Blender<'a> {
             for (w, c) in packed.iter_mut().zip(lut) {
                 *w = c[0] as i32 | (c[1] as i32) << 8 | (c[2] as i32) << 16;
             }
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: the CPU has AVX2 (checked above).
-            let table = unsafe { crate::cpu::blend::x86::build_table(p) };
-            #[cfg(not(target_arch = "x86_64"))]
-            let table = Vec::new();
-            Kernel::Simd(packed, table)
+            Kernel::Simd(packed, *p)
         } else {
             Kernel::Table(BlendTable::new(p))
         };
@@ -124,8 +119,8 @@ impl<'a> Blender<'a> {
         match &self.kernel {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `Simd` is only chosen when the CPU has AVX2; the lengths are checked above.
-            Kernel::Simd(packed, table) => unsafe {
-                crate::cpu::blend::x86::blend_span(dst, src, wrow, vrow, packed, table)
+            Kernel::Simd(packed, p) => unsafe {
+                crate::cpu::blend::x86::blend_span(dst, src, wrow, vrow, packed, p)
             },
             #[cfg(not(target_arch = "x86_64"))]
             Kernel::Simd(..) => unreachable!("the AVX2 kernel exists on x86_64 only"),

@@ -1,12 +1,13 @@
 //! AVX2 kernel of the blend ([`crate::cpu::blend`]), eight pixels per step.
 //!
-//! Like the scalar kernel it looks every byte up in the table of all outputs, entry (C, v) for
-//! palette channel value C and RGB channel value v (64 KiB), here with one gather per channel of
-//! eight pixels. The table itself is built in vector lanes by [`build_table`], which evaluates the
-//! formula with the same f32 operations in the same order (no fused multiply-add), clamps with
-//! `max`/`min` (`max(NaN, 0)` is 0, where the scalar clamp keeps NaN and its cast then gives 0:
-//! the same byte) and rounds half away from zero as truncation plus one where the fraction is
-//! ≥ 0.5, exactly as `round_clamp` does. Pixels whose mask byte is 0 keep their bytes.
+//! The scalar kernel looks every byte up in the table of all outputs, entry (C, v) for palette
+//! channel value C and RGB channel value v; this one evaluates the formula in the lanes instead
+//! (three table gathers per step cost more than the arithmetic on CPUs with slow gathers), with
+//! the same f32 operations in the same order (no fused multiply-add), clamps with `max`/`min`
+//! (`max(NaN, 0)` is 0, where the scalar clamp keeps NaN and its cast then gives 0: the same
+//! byte) and rounds half away from zero as truncation plus one where the fraction is ≥ 0.5,
+//! exactly as `round_clamp` does: the table's bytes. Pixels whose mask byte is 0 keep their
+//! bytes.
 //!
 //! It reads the RGB pixels from `src` and writes every byte of `dst` (blended or copied), so the
 //! output needs no copy of the frame beforehand and may start uninitialised.
@@ -14,44 +15,13 @@ use crate::cpu::blend::BlendParams;
 use std::arch::x86_64::*;
 use std::mem::MaybeUninit;
 
-/// Entry C·256 + v: the blended byte for palette channel value C and RGB channel value v, with
-/// 3 bytes of padding so a 4-byte gather can read the last entry.
-#[target_feature(enable = "avx2")]
-pub(crate) unsafe fn build_table(p: &BlendParams) -> Vec<u8> {
-    let k = Consts {
-        alpha: _mm256_set1_ps(p.alpha),
-        beta: _mm256_set1_ps(p.beta),
-        offset_w: _mm256_set1_ps(p.offset_w),
-        offset_2: _mm256_set1_ps(p.offset_2),
-        gamma: _mm256_set1_ps(p.gamma),
-        zero: _mm256_setzero_ps(),
-        top: _mm256_set1_ps(255.0),
-        half: _mm256_set1_ps(0.5),
-    };
-    let mut table = vec![0u8; 256 * 256 + 3];
-    let iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-    let take = _mm256_setr_epi32(0, 4, 0, 0, 0, 0, 0, 0);
-    for c in 0..256 {
-        let cv = _mm256_set1_epi32(c);
-        for v0 in (0..256).step_by(8) {
-            let r = formula(&k, cv, _mm256_add_epi32(_mm256_set1_epi32(v0), iota));
-            let words = _mm256_packus_epi32(r, r);
-            let bytes = _mm256_packus_epi16(words, words);
-            let low = _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(bytes, take));
-            let at = table.as_mut_ptr().add(c as usize * 256 + v0 as usize);
-            _mm_storel_epi64(at as *mut __m128i, low);
-        }
-    }
-    table
-}
-
 /// Writes into `dst` the `valid.len()` interleaved RGB pixels of `src`, blended with the palette
-/// colours `palette[warped[i]]` (R | G << 8 | B << 16) where `valid[i] != 0`, through `table`
-/// (from [`build_table`]).
+/// colours `palette[warped[i]]` (R | G << 8 | B << 16) where `valid[i] != 0`, with the blend
+/// parameters `p`.
 ///
 /// # Safety
 /// The CPU must support AVX2. `dst.len() == src.len() == 3 * valid.len()`,
-/// `warped.len() == valid.len()` and `table.len() >= 256 · 256 + 3`.
+/// `warped.len() == valid.len()`.
 #[target_feature(enable = "avx2")]
 pub(crate) unsafe fn blend_span(
     dst: &mut [MaybeUninit<u8>],
@@ -59,15 +29,13 @@ pub(crate) unsafe fn blend_span(
     warped: &[u8],
     valid: &[u8],
     palette: &[i32; 256],
-    table: &[u8],
+    p: &BlendParams,
 ) {
     let n = valid.len();
     debug_assert!(dst.len() == 3 * n && src.len() == 3 * n && warped.len() == n);
-    debug_assert!(table.len() >= 256 * 256 + 3);
     let out = dst.as_mut_ptr() as *mut u8;
-    let lut = table.as_ptr() as *const i32;
+    let k = Consts::new(p);
     let byte = _mm256_set1_epi32(0xff);
-    let high = _mm256_set1_epi32(0xff00);
     let spread = _mm256_setr_epi32(0, 1, 2, 2, 3, 4, 5, 5);
     let join = _mm256_setr_epi32(0, 1, 2, 4, 5, 6, 0, 0);
     let z = -1i8;
@@ -111,22 +79,22 @@ pub(crate) unsafe fn blend_span(
         };
         // One i32 word R | G << 8 | B << 16 per pixel.
         let orig = _mm256_shuffle_epi8(_mm256_permutevar8x32_epi32(raw, spread), unpack);
-        // Table indices C·256 + v per channel.
-        let ir = _mm256_or_si256(
-            _mm256_and_si256(_mm256_slli_epi32::<8>(colour), high),
+        // The formula per channel: palette byte and RGB byte of each pixel.
+        let r = formula(
+            &k,
+            _mm256_and_si256(colour, byte),
             _mm256_and_si256(orig, byte),
         );
-        let ig = _mm256_or_si256(
-            _mm256_and_si256(colour, high),
+        let g = formula(
+            &k,
+            _mm256_and_si256(_mm256_srli_epi32::<8>(colour), byte),
             _mm256_and_si256(_mm256_srli_epi32::<8>(orig), byte),
         );
-        let ib = _mm256_or_si256(
-            _mm256_and_si256(_mm256_srli_epi32::<8>(colour), high),
+        let b = formula(
+            &k,
+            _mm256_srli_epi32::<16>(colour),
             _mm256_srli_epi32::<16>(orig),
         );
-        let r = _mm256_and_si256(_mm256_i32gather_epi32::<1>(lut, ir), byte);
-        let g = _mm256_and_si256(_mm256_i32gather_epi32::<1>(lut, ig), byte);
-        let b = _mm256_and_si256(_mm256_i32gather_epi32::<1>(lut, ib), byte);
         let word = _mm256_or_si256(
             r,
             _mm256_or_si256(_mm256_slli_epi32::<8>(g), _mm256_slli_epi32::<16>(b)),
@@ -156,6 +124,23 @@ struct Consts {
     zero: __m256,
     top: __m256,
     half: __m256,
+}
+
+impl Consts {
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn new(p: &BlendParams) -> Self {
+        Consts {
+            alpha: _mm256_set1_ps(p.alpha),
+            beta: _mm256_set1_ps(p.beta),
+            offset_w: _mm256_set1_ps(p.offset_w),
+            offset_2: _mm256_set1_ps(p.offset_2),
+            gamma: _mm256_set1_ps(p.gamma),
+            zero: _mm256_setzero_ps(),
+            top: _mm256_set1_ps(255.0),
+            half: _mm256_set1_ps(0.5),
+        }
+    }
 }
 
 /// `round_clamp((α·(c − o_w) + β·(v − o_2)) + γ)` for one channel of eight pixels.
