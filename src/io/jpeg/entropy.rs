@@ -180,12 +180,8 @@ pub(crate) fn code_block(
             run -= 16;
         }
         let (size, bits) = category(coef(k));
-        let sym = ((run << 4) | size) as usize;
-        w.put(
-            out,
-            (u32::from(ac.code[sym]) << size) | bits,
-            u32::from(ac.len[sym]) + size,
-        );
+        let e = ac.packed[((run << 4) | size) as usize];
+        w.put(out, ((e >> 8) << size) | bits, (e & 0xff) + size);
         last = k;
     }
     if last != 63 {

@@ -84,9 +84,45 @@ fn write_headers(out: &mut Vec<u8>, w: usize, h: usize, channels: usize, quality
     segment(out, 0xda, &sos);
 }
 
-crate::dispatch!(fn encode_scan => encode_scan_body(
-    data: &[u8], w: usize, h: usize, channels: usize, quality: u8, out: Vec<u8>
-) -> Vec<u8>);
+/// [`encode_scan_body`] compiled for AVX2 with the bit-manipulation instructions (LZCNT and
+/// TZCNT find a coefficient's size and the next non-zero coefficient in one instruction each)
+/// where the CPU has them, else for the baseline: integer and float results, hence the bytes,
+/// are the same.
+fn encode_scan(
+    data: &[u8],
+    w: usize,
+    h: usize,
+    channels: usize,
+    quality: u8,
+    out: Vec<u8>,
+) -> Vec<u8> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
+        unsafe fn fast(
+            data: &[u8],
+            w: usize,
+            h: usize,
+            channels: usize,
+            quality: u8,
+            out: Vec<u8>,
+        ) -> Vec<u8> {
+            encode_scan_body(data, w, h, channels, quality, out)
+        }
+        static FAST: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        let ok = *FAST.get_or_init(|| {
+            crate::cpu::simd::has_avx2()
+                && std::arch::is_x86_feature_detected!("bmi1")
+                && std::arch::is_x86_feature_detected!("bmi2")
+                && std::arch::is_x86_feature_detected!("lzcnt")
+        });
+        if ok {
+            // SAFETY: the CPU has every feature `fast` is compiled for (checked above).
+            return unsafe { fast(data, w, h, channels, quality, out) };
+        }
+    }
+    encode_scan_body(data, w, h, channels, quality, out)
+}
 
 /// The entropy-coded segment: MCUs of one 8×8 block per component, left to right, strips of 8
 /// rows top to bottom.

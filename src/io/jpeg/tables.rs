@@ -94,6 +94,8 @@ pub(crate) const CHROMA_AC: HuffSpec = HuffSpec {
 pub(crate) struct HuffCodes {
     pub code: [u16; 256],
     pub len: [u8; 256],
+    /// Both in one word, `code << 8 | len`, so coding a symbol reads one entry.
+    pub packed: [u32; 256],
 }
 
 impl HuffCodes {
@@ -103,6 +105,7 @@ impl HuffCodes {
         let mut out = HuffCodes {
             code: [0; 256],
             len: [0; 256],
+            packed: [0; 256],
         };
         let mut code: u32 = 0;
         let mut k = 0;
@@ -115,6 +118,9 @@ impl HuffCodes {
                 k += 1;
             }
             code <<= 1;
+        }
+        for s in 0..256 {
+            out.packed[s] = (u32::from(out.code[s]) << 8) | u32::from(out.len[s]);
         }
         out
     }
