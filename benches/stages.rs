@@ -72,6 +72,28 @@ fn stages(c: &mut Criterion) {
                 .unwrap()
         })
     });
+    let composite = pipeline
+        .compose(
+            &p.thermal,
+            &p.rgb,
+            &reg.homography,
+            &ComposeOptions::default(),
+        )
+        .unwrap()
+        .0
+        .image;
+    g.bench_function("jpeg_q92_1920x1080", |b| {
+        b.iter(|| {
+            irfuse::io::jpeg::encode(
+                black_box(&composite.data),
+                composite.width,
+                composite.height,
+                3,
+                irfuse::io::write::JPEG_QUALITY,
+            )
+            .unwrap()
+        })
+    });
     g.finish();
 
     let mut g = c.benchmark_group("end_to_end");
