@@ -621,6 +621,42 @@ mod tests {
     }
 
     #[test]
+    fn magnified_and_reduced_warps_match_the_reference() {
+        // 3× magnification with a slight rotation: nearly every step's eight neighbourhoods lie
+        // within 16 bytes of a row (the AVX2 kernel's load-and-shuffle path); the reduction
+        // spreads them over the row (its gathers).
+        let mut r = SplitMix64::new(406);
+        let (sw, sh) = (64, 48);
+        let src = Gray8::from_vec(sw, sh, (0..sw * sh).map(|_| r.next_u64() as u8).collect());
+        let (c, s) = (0.02f32.cos(), 0.02f32.sin());
+        for (scale, (dw, dh)) in [(1.0 / 3.0, (200, 150)), (2.5, (30, 20))] {
+            let h = [
+                c * scale,
+                -s * scale,
+                0.7,
+                s * scale,
+                c * scale,
+                0.4,
+                1e-5,
+                -2e-5,
+                1.0,
+            ];
+            let (want, want_mask) = full_rows(&src, &h, dw, dh);
+            for simd in [false, true] {
+                let warper = RowWarper::with_kernel(&src, &h, dw, simd);
+                let (mut out, mut mask) = (vec![0u8; dw * dh], vec![0u8; dw * dh]);
+                for y in 0..dh {
+                    let rows = y * dw..(y + 1) * dw;
+                    warper.row(y, &mut out[rows.clone()], &mut mask[rows], None);
+                }
+                assert!(want_mask.iter().filter(|&&m| m != 0).count() > dw * dh / 2);
+                assert_eq!(mask, want_mask, "scale {scale}, simd {simd}");
+                assert_eq!(out, want, "scale {scale}, simd {simd}");
+            }
+        }
+    }
+
+    #[test]
     fn statistics_of_both_kernels_equal_the_reference_sums() {
         let mut r = SplitMix64::new(405);
         let lut = crate::compose::Palette::Rainbow.lut();

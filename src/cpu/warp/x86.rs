@@ -3,7 +3,7 @@
 //! Bit-identical to the scalar reference: the same f32 operations in the same order (IEEE add,
 //! multiply and divide are correctly rounded in every lane, and no multiply-add is fused), the
 //! same validity comparisons (ordered, so NaN fails them), truncation of non-negative values for
-//! floor. Three differences in how it reads the source, neither of which changes a value:
+//! floor. Three differences in how it reads the source, none of which changes a value:
 //!
 //! * the two bytes of a row of the 2×2 neighbourhood come from one 4-byte gather at (x0, y0), so
 //!   at x0 = W−1 the right neighbour is the next byte instead of the clamped x1 = W−1; there
