@@ -111,6 +111,19 @@ pub trait Backend: Send + Sync {
     fn features_many(&self, imgs: &[&Gray8], opts: &DetectorOptions) -> Vec<Result<Features>> {
         imgs.iter().map(|img| self.features(img, opts)).collect()
     }
+    /// [`Backend::features_many`] where an image may come with the device frame whose
+    /// [`Backend::gray_frame`] it is: a backend that kept that gray frame on its device detects
+    /// and describes it there instead of uploading it again (the GPU; the CPU has nothing to
+    /// save). The same results, in the same order, as [`Backend::features_many`] of the images.
+    fn features_many_on(
+        &self,
+        imgs: &[(&Gray8, Option<&DeviceFrame>)],
+        opts: &DetectorOptions,
+    ) -> Vec<Result<Features>> {
+        let plain: Vec<&Gray8> = imgs.iter().map(|(img, _)| *img).collect();
+        self.features_many(&plain, opts)
+    }
+
     /// Warps `thermal` into the `rgb` frame with `h_inv` (RGB px -> thermal px), colours it with
     /// `lut`, measures the overlap, asks `weights` for the blend parameters and blends.
     fn compose(

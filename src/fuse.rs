@@ -280,8 +280,9 @@ pub fn fuse_frames(
     } = pair;
     let pair_metadata = &pair.metadata;
     let decode_ms = *decode_ms;
-    // The RGB frame goes to the backend's device once: gray conversion and the blend read it
-    // there (the CPU keeps the host frame); only the gray frame and the composite come back.
+    // The RGB frame goes to the backend's device once: gray conversion, the RGB frame's
+    // feature detection and the blend read it there (the CPU keeps the host frame); only the
+    // gray frame (the host's registration and metrics read it) and the composite come back.
     let frame = pipeline.backend().upload_frame(rgb)?;
     let rgb_gray = crate::io::stagelog::timed("gray", || pipeline.backend().gray_frame(&frame));
     let rgb_gray = match rgb_gray {
@@ -292,7 +293,7 @@ pub fn fuse_frames(
         }
     };
     let (reg, failed) = split(crate::io::stagelog::timed("register", || {
-        pipeline.register(&thermal.gray, &rgb_gray, register)
+        pipeline.register_on(&thermal.gray, &rgb_gray, Some(&frame), register)
     }));
     let mut report = pipeline.report(&reg, failed.as_deref(), job.options_json.clone());
     report.timings_ms.decode = decode_ms;

@@ -1,6 +1,6 @@
 //! The pipeline of METHOD Block 2: key points on both frames, matching, robust homography, then
 //! warp, palette and weighted overlay. The per-pixel stages run on a [`Backend`].
-use crate::backend::{self, Backend, BackendChoice};
+use crate::backend::{self, Backend, BackendChoice, DeviceFrame};
 use crate::features::matching::{match_descriptors, match_guided, Guide, Match, MatchOptions};
 use crate::features::{DetectorOptions, Features, Keypoint};
 use crate::geometry::ErrorUnit;
@@ -178,6 +178,19 @@ impl Pipeline {
         dst: &Gray8,
         opts: &RegisterOptions,
     ) -> std::result::Result<Registration, FailedRegistration> {
+        self.register_on(src, dst, None, opts)
+    }
+
+    /// [`Pipeline::register`] where `dst` is the [`Backend::gray_frame`] of `dst_frame`: the
+    /// feature path detects and describes it where the backend kept it (the GPU reads the gray
+    /// frame on the device instead of uploading it again). The same registration.
+    pub fn register_on(
+        &self,
+        src: &Gray8,
+        dst: &Gray8,
+        dst_frame: Option<&DeviceFrame>,
+        opts: &RegisterOptions,
+    ) -> std::result::Result<Registration, FailedRegistration> {
         let mut timings = Timings::default();
         let empty = |reason: String, timings: Timings| FailedRegistration {
             reason,
@@ -201,17 +214,19 @@ impl Pipeline {
         }
         // Both images at once: side by side on the CPU, both frames in flight on the GPU.
         let structure;
-        let (fsrc, fdst) = match opts.features_on {
-            FeatureInput::Gray => (src, dst),
+        let (fsrc, fdst, fdst_frame) = match opts.features_on {
+            FeatureInput::Gray => (src, dst, dst_frame),
             FeatureInput::Structure => {
                 structure = (
                     crate::register::dense::structure_image(src),
                     crate::register::dense::structure_image(dst),
                 );
-                (&structure.0, &structure.1)
+                (&structure.0, &structure.1, None)
             }
         };
-        let mut both = self.backend.features_many(&[fsrc, fdst], &opts.detector);
+        let mut both = self
+            .backend
+            .features_many_on(&[(fsrc, None), (fdst, fdst_frame)], &opts.detector);
         let (b, a) = (both.pop(), both.pop());
         let (fs, fd) = match (a, b) {
             (Some(Ok(a)), Some(Ok(b))) => (a, b),

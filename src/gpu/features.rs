@@ -38,7 +38,7 @@ fn has_interior(w: usize, h: usize) -> bool {
 
 /// `crate::features::detect_and_describe` on the GPU.
 pub fn detect_and_describe(g: &Gpu, img: &Gray8, opts: &DetectorOptions) -> Result<Features> {
-    match start(g, img, opts)? {
+    match start(g, img, None, opts)? {
         Started::Done(f) => Ok(f),
         Started::Detecting(d) => d.select_and_describe()?.finish(),
     }
@@ -57,13 +57,25 @@ pub fn detect_and_describe_many(
     imgs: &[&Gray8],
     opts: &DetectorOptions,
 ) -> Vec<Result<Features>> {
+    let on: Vec<(&Gray8, Option<&wgpu::Buffer>)> = imgs.iter().map(|&i| (i, None)).collect();
+    detect_and_describe_many_on(g, &on, opts)
+}
+
+/// [`detect_and_describe_many`] where an image may already be on the device: `Some(buffer)`
+/// holds its bytes in the layout [`upload`] writes (a device frame's gray frame), read in place
+/// and never returned to the pool here (its owner releases it).
+pub fn detect_and_describe_many_on(
+    g: &Gpu,
+    imgs: &[(&Gray8, Option<&wgpu::Buffer>)],
+    opts: &DetectorOptions,
+) -> Vec<Result<Features>> {
     let n = imgs.len();
     let mut out: Vec<Option<Result<Features>>> = (0..n).map(|_| None).collect();
     let mut detecting: Vec<Option<Box<Detecting>>> = (0..n).map(|_| None).collect();
     let mut describing: Vec<Option<Describing>> = (0..n).map(|_| None).collect();
     for k in 0..n + DEPTH - 1 {
         if k < n {
-            match start(g, imgs[k], opts) {
+            match start(g, imgs[k].0, imgs[k].1, opts) {
                 Ok(Started::Done(f)) => out[k] = Some(Ok(f)),
                 Ok(Started::Detecting(d)) => detecting[k] = Some(d),
                 Err(e) => out[k] = Some(Err(e)),
@@ -133,7 +145,12 @@ struct Describing<'g> {
 }
 
 /// Phase 1: checks, plans and submits the detection of `img`.
-fn start<'g>(g: &'g Gpu, img: &Gray8, opts: &DetectorOptions) -> Result<Started<'g>> {
+fn start<'g>(
+    g: &'g Gpu,
+    img: &Gray8,
+    resident: Option<&wgpu::Buffer>,
+    opts: &DetectorOptions,
+) -> Result<Started<'g>> {
     let t0 = std::time::Instant::now();
     if img.data.len() != img.width * img.height {
         return Err(Error::InvalidInput(format!(
@@ -206,14 +223,22 @@ fn start<'g>(g: &'g Gpu, img: &Gray8, opts: &DetectorOptions) -> Result<Started<
 
     let (ctx, statics) = (&g.ctx, &g.statics);
     let mut owned: Vec<wgpu::Buffer> = Vec::new();
-    let input = upload(g, &img.data);
+    // The frame's bytes: uploaded (and owned, returned with the rest), or read in place from
+    // the caller's buffer, which stays the caller's.
+    let input = match resident {
+        Some(buf) => buf.clone(),
+        None => {
+            let up = upload(g, &img.data);
+            owned.push(up.clone());
+            up
+        }
+    };
     let tab = upload(g, bytemuck::cast_slice(&tables));
     owned.push(tab.clone());
     let mut b = Batch::new(ctx);
     b.pass("pyramid");
     // Working image.
-    let mut src = input.clone();
-    owned.push(input);
+    let mut src = input;
     let mut cur = (img.width, img.height);
     let mut t_i = 0;
     for r in &p.reduce {

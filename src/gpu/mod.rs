@@ -266,6 +266,28 @@ impl Backend for GpuBackend {
         }
     }
 
+    fn features_many_on(
+        &self,
+        imgs: &[(&Gray8, Option<&DeviceFrame>)],
+        opts: &DetectorOptions,
+    ) -> Vec<Result<Features>> {
+        // The gray frame a device frame kept (and only when it is these bytes) is read in
+        // place; every other image is uploaded as by `features_many`.
+        let kept: Vec<Option<wgpu::Buffer>> = imgs
+            .iter()
+            .map(|(img, f)| f.and_then(|f| frame::kept_gray(f, img)))
+            .collect();
+        let on: Vec<(&Gray8, Option<&wgpu::Buffer>)> = imgs
+            .iter()
+            .zip(&kept)
+            .map(|((img, _), k)| (*img, k.as_ref()))
+            .collect();
+        match self.with(|g| Ok(features::detect_and_describe_many_on(g, &on, opts))) {
+            Ok(v) => v,
+            Err(e) => imgs.iter().map(|_| Err(same_kind(&e))).collect(),
+        }
+    }
+
     fn compose(
         &self,
         thermal: &Gray8,

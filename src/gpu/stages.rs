@@ -337,6 +337,18 @@ impl Gpu {
     /// [`Gpu::gray`] reading the frame from `resident`, its [`upload_rgb`] copy, when given
     /// (a device frame: nothing is uploaded).
     pub fn gray_from(&self, rgb: &Rgb8, resident: Option<&wgpu::Buffer>) -> Result<Gray8> {
+        Ok(self.gray_kept(rgb, resident, false)?.0)
+    }
+
+    /// [`Gpu::gray_from`], and with `keep` the device buffer the gray frame was written to (in
+    /// the layout [`upload`] writes, so feature detection can read it in place); the caller
+    /// then owns that buffer and returns it with [`Gpu::release`].
+    pub fn gray_kept(
+        &self,
+        rgb: &Rgb8,
+        resident: Option<&wgpu::Buffer>,
+        keep: bool,
+    ) -> Result<(Gray8, Option<wgpu::Buffer>)> {
         let (w, h) = (rgb.width, rgb.height);
         if rgb.data.len() != 3 * w * h {
             return Err(Error::InvalidInput(format!(
@@ -345,7 +357,7 @@ impl Gpu {
             )));
         }
         if w * h == 0 {
-            return Ok(Gray8::new(w, h));
+            return Ok((Gray8::new(w, h), None));
         }
         check_size(&self.ctx, w, h, 3)?;
         let ctx = &self.ctx;
@@ -357,9 +369,10 @@ impl Gpu {
         rec_gray(&mut b, ctx, src, &out, w, h);
         b.read(&out, 0, (w * h) as u64);
         let (r, t) = b.submit(self)?;
-        self.release(std::iter::once(out).chain(owned));
+        let kept = keep.then(|| out.clone());
+        self.release(owned.into_iter().chain((!keep).then_some(out)));
         self.add_timings(&t);
-        Ok(to_gray(w, h, &r[0]))
+        Ok((to_gray(w, h, &r[0]), kept))
     }
 
     /// `cpu::resize::halve`.

@@ -156,3 +156,98 @@ fn fuse_frames_on_the_device_frame_equals_the_host_path() {
         Some(host.overlay.alpha)
     );
 }
+
+/// Key points and descriptors, without the timings.
+fn found(f: &irfuse::features::Features) -> (String, String, usize) {
+    (
+        format!("{:?}", f.keypoints),
+        format!("{:?}", f.descriptors),
+        f.candidates,
+    )
+}
+
+/// `features_many_on` with a device frame: the RGB frame's gray frame, kept on the device by
+/// `gray_frame`, is detected and described in place and gives exactly the features of the
+/// host copy; an image that is not that gray frame (same size, other bytes) is never read from
+/// the device copy; the CPU backend agrees with its own `features_many`.
+#[test]
+fn features_on_the_device_frame_equal_the_uploaded_gray_frame() {
+    let g = gpu_or_skip!();
+    let opts = irfuse::features::DetectorOptions::default();
+    let photo = load_rgb("assets/photos/tno_vi_05.png");
+    let big = irfuse::eval::bench::generated_pair(&photo, (640, 512), (1920, 1536), 3)
+        .expect("pair")
+        .rgb;
+    let mut r = SplitMix64::new(77);
+    let odd = Rgb8::from_vec(
+        641,
+        513,
+        (0..3 * 641 * 513).map(|_| r.next_u64() as u8).collect(),
+    );
+    let thermal = load_gray(ASSETS[2]);
+    let mut kept = 0;
+    for rgb in [load_rgb(ASSETS[3]), big, odd] {
+        let size = format!("{}x{}", rgb.width, rgb.height);
+        for b in [g as &dyn Backend, &CpuBackend] {
+            let frame = b.upload_frame(&rgb).expect("upload");
+            let gray = b.gray_frame(&frame).expect("gray");
+            if b.kind() == irfuse::BackendKind::Gpu {
+                assert!(
+                    g.holds_gray(&frame, &gray),
+                    "{size}: the gray frame is kept"
+                );
+                kept += 1;
+            }
+            let on = b.features_many_on(&[(&thermal, None), (&gray, Some(&frame))], &opts);
+            let plain = b.features_many(&[&thermal, &gray], &opts);
+            for (k, (a, p)) in on.iter().zip(&plain).enumerate() {
+                let (a, p) = (a.as_ref().expect("on"), p.as_ref().expect("plain"));
+                assert_eq!(found(a), found(p), "{size} {:?}: image {k}", b.kind());
+            }
+            assert!(
+                !on[1].as_ref().expect("on").keypoints.is_empty(),
+                "{size}: key points found"
+            );
+            // Another image of the frame's size is not the kept gray frame.
+            let mut other = gray.clone();
+            other.data[gray.data.len() / 2] ^= 0x55;
+            if b.kind() == irfuse::BackendKind::Gpu {
+                assert!(!g.holds_gray(&frame, &other), "{size}: a changed copy");
+            }
+            let got = b.features_many_on(&[(&other, Some(&frame))], &opts);
+            let want = b.features(&other, &opts).expect("features");
+            assert_eq!(
+                found(got[0].as_ref().expect("other")),
+                found(&want),
+                "{size}"
+            );
+            b.release_frame(frame);
+        }
+    }
+    assert_eq!(kept, 3);
+}
+
+/// `Pipeline::register_on` with the RGB frame's device frame gives the registration of
+/// `register` (same homography, inliers and key points) on the GPU.
+#[test]
+fn register_on_the_device_frame_equals_register() {
+    if backend().is_none() {
+        return;
+    }
+    let gp = irfuse::Pipeline::with_backend(Box::new(GpuBackend::any().expect("GPU backend")));
+    let photo = load_rgb("assets/photos/tno_vi_05.png");
+    let pair =
+        irfuse::eval::bench::generated_pair(&photo, (640, 512), (1280, 720), 9).expect("pair");
+    let opts = irfuse::RegisterOptions::default();
+    let frame = gp.backend().upload_frame(&pair.rgb).expect("upload");
+    let gray = gp.backend().gray_frame(&frame).expect("gray");
+    let on = gp
+        .register_on(&pair.thermal, &gray, Some(&frame), &opts)
+        .expect("registers on the frame");
+    let plain = gp.register(&pair.thermal, &gray, &opts).expect("registers");
+    gp.backend().release_frame(frame);
+    assert_eq!(on.homography.matrix(), plain.homography.matrix());
+    assert_eq!(on.inliers, plain.inliers);
+    assert_eq!(found(&on.dst), found(&plain.dst));
+    assert!(on.inlier_count >= 15, "{}", on.inlier_count);
+}
