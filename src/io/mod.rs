@@ -8,6 +8,7 @@ pub mod jpeg;
 pub mod keep_metadata;
 pub mod metadata;
 pub mod names;
+pub mod png_read;
 pub mod read;
 pub mod stagelog;
 pub mod thermal;

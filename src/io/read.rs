@@ -59,6 +59,14 @@ pub fn load(path: &Path) -> Result<Loaded> {
 /// [`load`] of a file already in memory (`path` names it in errors and, when the bytes are not
 /// recognised, gives the format by its extension).
 pub fn load_bytes(path: &Path, bytes: &[u8]) -> Result<Loaded> {
+    // 8-bit gray and RGB PNGs (a flight folder's frames) take the fast path; it gives the
+    // general decoder's bytes or declines, and then the general decoder runs as before.
+    if let Some(d) = fast_png(bytes) {
+        return Ok(match d {
+            crate::io::png_read::Decoded::Gray8(g) => Loaded::Gray8(g),
+            crate::io::png_read::Decoded::Rgb8(c) => Loaded::Rgb8(c),
+        });
+    }
     let mut reader = ImageReader::new(Cursor::new(bytes));
     if let Ok(f) = ImageFormat::from_path(path) {
         reader.set_format(f);
@@ -138,6 +146,15 @@ pub fn load_bytes(path: &Path, bytes: &[u8]) -> Result<Loaded> {
             Loaded::Rgb8(Rgb8::from_vec(w, h, b.into_raw()))
         }
     })
+}
+
+/// [`crate::io::png_read::decode`] within the loader's limits (larger images go to the general
+/// decoder, which reports them).
+fn fast_png(bytes: &[u8]) -> Option<crate::io::png_read::Decoded> {
+    if !crate::io::png_read::is_png(bytes) {
+        return None;
+    }
+    crate::io::png_read::decode(bytes, MAX_SIDE as usize, MAX_PIXELS.min(MAX_ALLOC / 3))
 }
 
 fn dims(w: u32, h: u32) -> (usize, usize) {
