@@ -1,8 +1,9 @@
 //! A fast path for the PNGs a flight folder holds: 8-bit gray or RGB, not interlaced. The
 //! zlib stream is inflated in one call by libdeflate (about twice the speed of the `png`
 //! crate's inflater on zlib level-6 photos, 5.5 against 10.5 ms for a 1920×1536 frame) and the
-//! rows are unfiltered straight into the frame's buffer ([`unfilter`]: Paeth rows two at a
-//! time), so a 1920×1536 RGB frame decodes in about 14 ms instead of 22.
+//! rows are unfiltered straight into the frame's buffer ([`unfilter`]: Paeth rows four at a
+//! time with AVX2, two with SSE2), so a 1920×1536 RGB frame decodes in about 11 ms instead of
+//! 23 (`examples/png_bench.rs`; docs/BENCHMARKS.md).
 //!
 //! It gives exactly the bytes of the `image` crate's decoder, or nothing: anything outside the
 //! subset, or any irregularity (a CRC or Adler-32 mismatch, a short or long stream, an unknown
@@ -23,6 +24,9 @@ pub enum Decoded {
 thread_local! {
     static SCRATCH: std::cell::Cell<Vec<u8>> = const { std::cell::Cell::new(Vec::new()) };
 }
+
+/// The most scratch a thread keeps between frames (a 4K RGB frame's rows are 25 MB).
+const KEEP_BYTES: usize = 64 << 20;
 
 const SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
 
@@ -123,8 +127,7 @@ pub fn decode(bytes: &[u8], max_side: usize, max_pixels: u64) -> Option<Decoded>
     let filtered_len = row.checked_add(1)?.checked_mul(h.height)?;
     let mut pixels = vec![0u8; row * h.height];
     // The inflated rows are scratch: one buffer per thread, kept between frames, so a batch
-    // worker does not allocate, zero and fault in 9 MB for every frame (its size is bounded by
-    // the largest frame the thread has read).
+    // worker does not allocate, zero and fault in 9 MB for every frame.
     SCRATCH.with(|cell| -> Option<()> {
         let mut filtered = cell.take();
         // Grown only (a smaller frame, e.g. the thermal one, uses its first bytes), so the
@@ -140,7 +143,10 @@ pub fn decode(bytes: &[u8], max_side: usize, max_pixels: u64) -> Option<Decoded>
         let done = ok
             .then(|| unfilter::unfilter_image(&filtered[..filtered_len], &mut pixels, row, h.bpp))
             .flatten();
-        cell.set(filtered);
+        // A very large frame's rows are not kept: a thread holds at most KEEP_BYTES for this.
+        if filtered.len() <= KEEP_BYTES {
+            cell.set(filtered);
+        }
         done
     })?;
     Some(match h.bpp {

@@ -1,8 +1,10 @@
 //! PNG row filters undone (ISO/IEC 15948 §9), from the inflated stream straight into the
 //! frame's rows. Paeth, the filter encoders choose for nearly every row of a photo, is a chain
-//! through each row's previous pixel, so one row runs at the chain's latency; two RGB rows run
-//! at once in one SSE2 register (row y + 1 one pixel behind row y, whose output it reads as its
-//! row above), which halves the time per row (12 → 7.4 ms for 1920×1536).
+//! through each row's previous pixel, so one row runs at the chain's latency. Several RGB rows
+//! therefore run at once, each one pixel behind the row above it (whose output it reads as its
+//! b and c): four in one AVX2 register, two in one SSE2 register; gray rows two at a time in
+//! scalar code. For a 1920×1536 RGB frame the unfiltering takes about 5 ms, against 12 for
+//! the `png` crate's row-at-a-time loop.
 
 /// The Paeth predictor of ISO/IEC 15948 §9.4: the neighbour nearest to a + b − c, ties to a,
 /// then b ([`paeth_spec`]). Evaluated in the equivalent threshold form (stb_image's): with
