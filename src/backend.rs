@@ -147,6 +147,14 @@ pub trait Backend: Send + Sync {
         self.gray(frame.rgb())
     }
 
+    /// [`Backend::gray_frame`] without a read-back: the host converts its own frame (the
+    /// integer luma every backend computes bit-exactly) while a backend with a device copy
+    /// converts that copy and keeps the result for [`Backend::features_many_on`]. The same
+    /// bytes as `gray_frame`; per pair only the composite then comes back from the device.
+    fn gray_frame_kept(&self, frame: &DeviceFrame) -> Result<Gray8> {
+        self.gray_frame(frame)
+    }
+
     /// [`Backend::compose`] onto a frame from [`Backend::upload_frame`]: the same composite,
     /// statistics and parameters; only the composite is read back.
     fn compose_frame(

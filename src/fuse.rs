@@ -281,10 +281,12 @@ pub fn fuse_frames(
     let pair_metadata = &pair.metadata;
     let decode_ms = *decode_ms;
     // The RGB frame goes to the backend's device once: gray conversion, the RGB frame's
-    // feature detection and the blend read it there (the CPU keeps the host frame); only the
-    // gray frame (the host's registration and metrics read it) and the composite come back.
+    // feature detection and the blend read it there (the CPU keeps the host frame). Only the
+    // composite comes back: the host makes its own gray frame (for matching, the dense
+    // fallback and the metrics), the same bytes as the device's.
     let frame = pipeline.backend().upload_frame(rgb)?;
-    let rgb_gray = crate::io::stagelog::timed("gray", || pipeline.backend().gray_frame(&frame));
+    let rgb_gray =
+        crate::io::stagelog::timed("gray", || pipeline.backend().gray_frame_kept(&frame));
     let rgb_gray = match rgb_gray {
         Ok(g) => g,
         Err(e) => {

@@ -138,6 +138,27 @@ impl GpuBackend {
         Ok(gray)
     }
 
+    /// `gray_frame_kept`: the host converts the frame, the device converts its copy and keeps
+    /// it for detection; nothing is read back.
+    pub(super) fn gray_frame_kept_impl(&self, frame: &DeviceFrame) -> Result<Gray8> {
+        let gpu_frame = frame
+            .device()
+            .and_then(|d| d.as_any().downcast_ref::<GpuFrame>());
+        let (Some(f), Some(buf)) = (gpu_frame, resident(frame)) else {
+            // No device copy (an empty or oversized frame): the host path, as `gray_frame`.
+            return self.gray_frame_impl(frame);
+        };
+        let (gray, kept) = self.with(|g: &Gpu| g.gray_without_readback(frame.rgb(), buf))?;
+        let fingerprint = fingerprint(&gray.data);
+        if let Ok(mut slot) = f.gray.lock() {
+            drop(slot.replace(KeptGray {
+                buf: kept,
+                fingerprint,
+            }));
+        }
+        Ok(gray)
+    }
+
     pub(super) fn compose_frame_impl(
         &self,
         thermal: &Gray8,

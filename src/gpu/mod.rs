@@ -317,6 +317,10 @@ impl Backend for GpuBackend {
         self.gray_frame_impl(frame)
     }
 
+    fn gray_frame_kept(&self, frame: &DeviceFrame) -> Result<Gray8> {
+        self.gray_frame_kept_impl(frame)
+    }
+
     fn compose_frame(
         &self,
         thermal: &Gray8,

@@ -375,6 +375,35 @@ impl Gpu {
         Ok((to_gray(w, h, &r[0]), kept))
     }
 
+    /// The gray kernel on a device frame's RGB buffer `resident`, with nothing read back: the
+    /// host makes the same bytes itself (`cpu::gray::gray_of`, bit-exact with the kernel) while
+    /// the device works. Returns them and the buffer the kernel wrote (the layout [`upload`]
+    /// writes), which the caller owns and returns with [`Gpu::release`].
+    pub fn gray_without_readback(
+        &self,
+        rgb: &Rgb8,
+        resident: &wgpu::Buffer,
+    ) -> Result<(Gray8, wgpu::Buffer)> {
+        let (w, h) = (rgb.width, rgb.height);
+        if rgb.data.len() != 3 * w * h || w * h == 0 {
+            return Err(Error::InvalidInput(format!(
+                "rgb image buffer holds {} bytes for {w}x{h}",
+                rgb.data.len()
+            )));
+        }
+        check_size(&self.ctx, w, h, 3)?;
+        let ctx = &self.ctx;
+        let out = scratch(self, 4 * words8(w * h));
+        let mut b = Batch::new(ctx);
+        b.pass("gray");
+        rec_gray(&mut b, ctx, resident, &out, w, h);
+        let flight = b.start(self)?;
+        let host = crate::cpu::gray::gray_of(rgb);
+        let (_, t) = flight.wait()?;
+        self.add_timings(&t);
+        Ok((host, out))
+    }
+
     /// `cpu::resize::halve`.
     pub fn halve(&self, img: &Gray8) -> Result<Gray8> {
         check_plane(img)?;

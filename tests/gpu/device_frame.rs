@@ -167,9 +167,10 @@ fn found(f: &irfuse::features::Features) -> (String, String, usize) {
 }
 
 /// `features_many_on` with a device frame: the RGB frame's gray frame, kept on the device by
-/// `gray_frame`, is detected and described in place and gives exactly the features of the
-/// host copy; an image that is not that gray frame (same size, other bytes) is never read from
-/// the device copy; the CPU backend agrees with its own `features_many`.
+/// `gray_frame` (read back) or `gray_frame_kept` (not read back: the host converts its own
+/// frame), is detected and described in place and gives exactly the features of the host copy;
+/// an image that is not that gray frame (same size, other bytes) is never read from the device
+/// copy; the CPU backend agrees with its own `features_many`.
 #[test]
 fn features_on_the_device_frame_equal_the_uploaded_gray_frame() {
     let g = gpu_or_skip!();
@@ -220,6 +221,31 @@ fn features_on_the_device_frame_equal_the_uploaded_gray_frame() {
                 found(got[0].as_ref().expect("other")),
                 found(&want),
                 "{size}"
+            );
+            b.release_frame(frame);
+            // Without a read-back: the host's gray frame, the device's kept beside it. A gray
+            // frame of other bytes goes back to the pool first, so a kept buffer the kernel did
+            // not write would hold those.
+            let negative =
+                Rgb8::from_vec(rgb.width, rgb.height, rgb.data.iter().map(|v| !v).collect());
+            let decoy = b.upload_frame(&negative).expect("upload");
+            b.gray_frame(&decoy).expect("gray");
+            b.release_frame(decoy);
+            let frame = b.upload_frame(&rgb).expect("upload");
+            let host = b.gray_frame_kept(&frame).expect("gray kept");
+            assert_eq!(host, gray, "{size} {:?}: gray_frame_kept", b.kind());
+            if b.kind() == irfuse::BackendKind::Gpu {
+                assert!(
+                    g.holds_gray(&frame, &host),
+                    "{size}: kept without a read-back"
+                );
+            }
+            let on = b.features_many_on(&[(&host, Some(&frame))], &opts);
+            assert_eq!(
+                found(on[0].as_ref().expect("kept")),
+                found(plain[1].as_ref().expect("plain")),
+                "{size} {:?}: features of the gray frame kept without a read-back",
+                b.kind()
             );
             b.release_frame(frame);
         }
