@@ -60,8 +60,10 @@ pub fn load(path: &Path) -> Result<Loaded> {
 /// recognised, gives the format by its extension).
 pub fn load_bytes(path: &Path, bytes: &[u8]) -> Result<Loaded> {
     // 8-bit gray and RGB PNGs (a flight folder's frames) take the fast path; it gives the
-    // general decoder's bytes or declines, and then the general decoder runs as before.
-    if let Some(d) = fast_png(bytes) {
+    // general decoder's bytes or declines, and then the general decoder runs as before (so
+    // does a panic in it, which a batch must not die of).
+    let fast = catch_unwind(AssertUnwindSafe(|| fast_png(bytes)));
+    if let Ok(Some(d)) = fast {
         return Ok(match d {
             crate::io::png_read::Decoded::Gray8(g) => Loaded::Gray8(g),
             crate::io::png_read::Decoded::Rgb8(c) => Loaded::Rgb8(c),

@@ -125,6 +125,11 @@ pub fn decode(bytes: &[u8], max_side: usize, max_pixels: u64) -> Option<Decoded>
     }
     let row = h.width.checked_mul(h.bpp)?;
     let filtered_len = row.checked_add(1)?.checked_mul(h.height)?;
+    // Deflate expands at most 1032:1 (258 bytes per 2-bit code), so a stream too short for the
+    // header's size cannot fill it: declined before the frame-sized buffers are allocated.
+    if (stream.len() as u64).saturating_mul(1032) < filtered_len as u64 {
+        return None;
+    }
     let mut pixels = vec![0u8; row * h.height];
     // The inflated rows are scratch: one buffer per thread, kept between frames, so a batch
     // worker does not allocate, zero and fault in 9 MB for every frame.

@@ -41,7 +41,12 @@ fn reference(bytes: &[u8]) -> (usize, usize, usize, Vec<u8>) {
 }
 
 fn fast(bytes: &[u8]) -> Option<(usize, usize, usize, Vec<u8>)> {
-    decode(bytes, usize::MAX, u64::MAX).map(|d| match d {
+    decode(
+        bytes,
+        crate::io::read::MAX_SIDE as usize,
+        crate::io::read::MAX_PIXELS,
+    )
+    .map(|d| match d {
         Decoded::Gray8(g) => (g.width, g.height, 1, g.data),
         Decoded::Rgb8(c) => (c.width, c.height, 3, c.data),
     })
@@ -237,6 +242,14 @@ fn anything_irregular_goes_to_the_general_decoder() {
     // Larger than the caller's pixel limit.
     assert!(decode(&png, usize::MAX, (w * h - 1) as u64).is_none());
     assert!(decode(&png, w - 1, u64::MAX).is_none());
+    // A header claiming far more pixels than the stream can hold.
+    let mut c = parsed(&png);
+    c[0].1[0..4].copy_from_slice(&4000u32.to_be_bytes());
+    c[0].1[4..8].copy_from_slice(&4000u32.to_be_bytes());
+    assert!(
+        fast(&build(&c)).is_none(),
+        "a 4000x4000 header on a tiny stream"
+    );
 }
 
 #[test]
@@ -306,4 +319,56 @@ fn the_threshold_form_of_paeth_is_the_standard_predictor_everywhere() {
         }
     }
     assert_eq!(differ, 0);
+}
+
+/// Mutated files (bytes flipped inside a chunk, then its CRC fixed so the damage reaches the
+/// header, the inflater and the filters; or cut anywhere): the fast path never panics, and
+/// whatever it accepts is what the general decoder gives.
+#[test]
+fn damaged_files_are_declined_or_decoded_as_the_general_decoder_does() {
+    let mut s = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        s
+    };
+    let (mut accepted, mut declined) = (0, 0);
+    for (w, h, bpp) in [(23, 17, 3), (31, 9, 1), (8, 8, 3)] {
+        let data = pixels(w, h, bpp, 21);
+        let png = encode(w, h, bpp, &data, FilterType::Adaptive);
+        let base = parsed(&png);
+        for _ in 0..700 {
+            let mut c = base.clone();
+            let k = (next() % c.len() as u64) as usize;
+            if !c[k].1.is_empty() {
+                for _ in 0..1 + next() % 3 {
+                    let at = (next() % c[k].1.len() as u64) as usize;
+                    c[k].1[at] ^= 1 << (next() % 8);
+                }
+            }
+            let mut bytes = build(&c);
+            if next() % 4 == 0 {
+                bytes.truncate((next() % bytes.len() as u64) as usize);
+            }
+            match fast(&bytes) {
+                Some(got) => {
+                    accepted += 1;
+                    let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
+                        .expect("the general decoder reads what the fast path accepted");
+                    let want = if got.2 == 1 {
+                        img.to_luma8().into_raw()
+                    } else {
+                        img.to_rgb8().into_raw()
+                    };
+                    assert_eq!(got.3, want);
+                }
+                None => declined += 1,
+            }
+        }
+    }
+    assert!(
+        accepted > 50 && declined > 500,
+        "{accepted} accepted, {declined} declined"
+    );
 }
