@@ -5,6 +5,7 @@
 //! frame is released.
 use std::sync::Mutex;
 
+use super::stages::GrayCopy;
 use super::{Gpu, GpuBackend};
 use crate::backend::{Composite, DeviceFrame, DeviceResident};
 use crate::cpu::blend::BlendParams;
@@ -120,11 +121,26 @@ impl GpuBackend {
     }
 
     pub(super) fn gray_frame_impl(&self, frame: &DeviceFrame) -> Result<Gray8> {
+        self.gray_on_frame(frame, GrayCopy::ReadBack)
+    }
+
+    /// `gray_frame_kept`: the host converts the frame, the device converts its copy and keeps
+    /// it for detection; nothing is read back.
+    pub(super) fn gray_frame_kept_impl(&self, frame: &DeviceFrame) -> Result<Gray8> {
+        self.gray_on_frame(frame, GrayCopy::Host)
+    }
+
+    /// The gray frame of `frame`, its host copy taken as `copy` says, the device's kept in the
+    /// frame with the host bytes' fingerprint. A frame without a device copy (empty or oversized)
+    /// keeps nothing and takes the upload and read-back path of a host frame.
+    fn gray_on_frame(&self, frame: &DeviceFrame, copy: GrayCopy) -> Result<Gray8> {
         let gpu_frame = frame
             .device()
             .and_then(|d| d.as_any().downcast_ref::<GpuFrame>());
         let keep = resident(frame).is_some() && gpu_frame.is_some();
-        let (gray, kept) = self.with(|g: &Gpu| g.gray_kept(frame.rgb(), resident(frame), keep))?;
+        let copy = if keep { copy } else { GrayCopy::ReadBack };
+        let (gray, kept) =
+            self.with(|g: &Gpu| g.gray_kept(frame.rgb(), resident(frame), copy, keep))?;
         if let (Some(f), Some(buf)) = (gpu_frame, kept) {
             let fingerprint = fingerprint(&gray.data);
             // A gray frame kept before (a second call) may still be read by a detection in
@@ -134,27 +150,6 @@ impl GpuBackend {
             if let Ok(mut slot) = f.gray.lock() {
                 drop(slot.replace(KeptGray { buf, fingerprint }));
             }
-        }
-        Ok(gray)
-    }
-
-    /// `gray_frame_kept`: the host converts the frame, the device converts its copy and keeps
-    /// it for detection; nothing is read back.
-    pub(super) fn gray_frame_kept_impl(&self, frame: &DeviceFrame) -> Result<Gray8> {
-        let gpu_frame = frame
-            .device()
-            .and_then(|d| d.as_any().downcast_ref::<GpuFrame>());
-        let (Some(f), Some(buf)) = (gpu_frame, resident(frame)) else {
-            // No device copy (an empty or oversized frame): the host path, as `gray_frame`.
-            return self.gray_frame_impl(frame);
-        };
-        let (gray, kept) = self.with(|g: &Gpu| g.gray_without_readback(frame.rgb(), buf))?;
-        let fingerprint = fingerprint(&gray.data);
-        if let Ok(mut slot) = f.gray.lock() {
-            drop(slot.replace(KeptGray {
-                buf: kept,
-                fingerprint,
-            }));
         }
         Ok(gray)
     }

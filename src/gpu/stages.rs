@@ -289,6 +289,16 @@ pub fn rec_describe<'a>(
     );
 }
 
+/// Where the host's copy of a gray frame comes from ([`Gpu::gray_kept`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GrayCopy {
+    /// Read back from the device.
+    ReadBack,
+    /// Made by the host itself (`cpu::gray::gray_of`, bit-exact with the kernel): nothing is
+    /// read back.
+    Host,
+}
+
 fn to_gray(w: usize, h: usize, bytes: &[u8]) -> Gray8 {
     Gray8::from_vec(w, h, bytes[..w * h].to_vec())
 }
@@ -337,16 +347,18 @@ impl Gpu {
     /// [`Gpu::gray`] reading the frame from `resident`, its [`upload_rgb`] copy, when given
     /// (a device frame: nothing is uploaded).
     pub fn gray_from(&self, rgb: &Rgb8, resident: Option<&wgpu::Buffer>) -> Result<Gray8> {
-        Ok(self.gray_kept(rgb, resident, false)?.0)
+        Ok(self.gray_kept(rgb, resident, GrayCopy::ReadBack, false)?.0)
     }
 
-    /// [`Gpu::gray_from`], and with `keep` the device buffer the gray frame was written to (in
-    /// the layout [`upload`] writes, so feature detection can read it in place); the caller
-    /// then owns that buffer and returns it with [`Gpu::release`].
+    /// [`Gpu::gray_from`] with the host's copy taken as `copy` says, and with `keep` the device
+    /// buffer the gray frame was written to (in the layout [`upload`] writes, so feature
+    /// detection can read it in place); the caller then owns that buffer and returns it with
+    /// [`Gpu::release`].
     pub fn gray_kept(
         &self,
         rgb: &Rgb8,
         resident: Option<&wgpu::Buffer>,
+        copy: GrayCopy,
         keep: bool,
     ) -> Result<(Gray8, Option<wgpu::Buffer>)> {
         let (w, h) = (rgb.width, rgb.height);
@@ -367,41 +379,17 @@ impl Gpu {
         let mut b = Batch::new(ctx);
         b.pass("gray");
         rec_gray(&mut b, ctx, src, &out, w, h);
-        b.read(&out, 0, (w * h) as u64);
-        let (r, t) = b.submit(self)?;
+        if copy == GrayCopy::ReadBack {
+            b.read(&out, 0, (w * h) as u64);
+        }
+        let flight = b.start(self)?;
+        // The host's own conversion runs while the device works.
+        let host = (copy == GrayCopy::Host).then(|| crate::cpu::gray::gray_of(rgb));
+        let (r, t) = flight.wait()?;
         let kept = keep.then(|| out.clone());
         self.release(owned.into_iter().chain((!keep).then_some(out)));
         self.add_timings(&t);
-        Ok((to_gray(w, h, &r[0]), kept))
-    }
-
-    /// The gray kernel on a device frame's RGB buffer `resident`, with nothing read back: the
-    /// host makes the same bytes itself (`cpu::gray::gray_of`, bit-exact with the kernel) while
-    /// the device works. Returns them and the buffer the kernel wrote (the layout [`upload`]
-    /// writes), which the caller owns and returns with [`Gpu::release`].
-    pub fn gray_without_readback(
-        &self,
-        rgb: &Rgb8,
-        resident: &wgpu::Buffer,
-    ) -> Result<(Gray8, wgpu::Buffer)> {
-        let (w, h) = (rgb.width, rgb.height);
-        if rgb.data.len() != 3 * w * h || w * h == 0 {
-            return Err(Error::InvalidInput(format!(
-                "rgb image buffer holds {} bytes for {w}x{h}",
-                rgb.data.len()
-            )));
-        }
-        check_size(&self.ctx, w, h, 3)?;
-        let ctx = &self.ctx;
-        let out = scratch(self, 4 * words8(w * h));
-        let mut b = Batch::new(ctx);
-        b.pass("gray");
-        rec_gray(&mut b, ctx, resident, &out, w, h);
-        let flight = b.start(self)?;
-        let host = crate::cpu::gray::gray_of(rgb);
-        let (_, t) = flight.wait()?;
-        self.add_timings(&t);
-        Ok((host, out))
+        Ok((host.unwrap_or_else(|| to_gray(w, h, &r[0])), kept))
     }
 
     /// `cpu::resize::halve`.

@@ -574,10 +574,6 @@ fn decode_embedded(
         .map_err(|e| bad(format!("{what}: cannot decode the embedded {fmt:?}: {e}")))
 }
 
-fn is_png(b: &[u8]) -> bool {
-    b.starts_with(b"\x89PNG\r\n\x1a\n")
-}
-
 fn is_jpeg(b: &[u8]) -> bool {
     b.starts_with(&[0xFF, 0xD8, 0xFF])
 }
@@ -604,7 +600,7 @@ fn parse_raw(b: &[u8]) -> Result<Gray16> {
             "{WHAT}: the frame is JPEG compressed, a raw-data encoding irfuse does not read"
         )));
     }
-    if is_png(data) {
+    if crate::io::png_read::is_png(data) {
         let img = decode_embedded(data, image::ImageFormat::Png, WHAT)?;
         if img.color() != image::ColorType::L16 {
             return Err(bad(format!(
@@ -680,7 +676,7 @@ fn parse_embedded_image(b: &[u8]) -> Result<Rgb8> {
             decode_embedded(data, image::ImageFormat::Jpeg, WHAT)?,
             false,
         )
-    } else if is_png(data) {
+    } else if crate::io::png_read::is_png(data) {
         (decode_embedded(data, image::ImageFormat::Png, WHAT)?, true)
     } else {
         return Err(bad(format!("{WHAT}: neither JPEG nor PNG data")));

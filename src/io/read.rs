@@ -153,10 +153,7 @@ pub fn load_bytes(path: &Path, bytes: &[u8]) -> Result<Loaded> {
 /// [`crate::io::png_read::decode`] within the loader's limits (larger images go to the general
 /// decoder, which reports them).
 fn fast_png(bytes: &[u8]) -> Option<crate::io::png_read::Decoded> {
-    if !crate::io::png_read::is_png(bytes) {
-        return None;
-    }
-    crate::io::png_read::decode(bytes, MAX_SIDE as usize, MAX_PIXELS.min(MAX_ALLOC / 3))
+    crate::io::png_read::decode(bytes, MAX_SIDE as usize, MAX_PIXELS)
 }
 
 fn dims(w: u32, h: u32) -> (usize, usize) {
