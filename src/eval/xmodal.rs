@@ -39,9 +39,9 @@ pub const EXTRA_TRUTH_FILE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/xm
 pub type Correction = (String, Homography, bool);
 
 /// Parses the corrections file: `scene yes|no h11 h12 h13 h21 h22 h23 h31 h32 h33` a line
-/// (`#` comments). The corrections come from `examples/tno_truth.rs` run on the pairs
-/// (`docs/CROSSMODAL.md`, "Evaluation set"): criterion A (NMI of detrended intensities) and
-/// criterion B (NMI of gradient magnitudes) within 1.5 visible px.
+/// (`#` comments). The corrections come from `scripts/msrs-truth-mind.py` run on the pairs
+/// (`docs/CROSSMODAL.md`, "Evaluation set"): criterion B (NMI of gradient magnitudes) and
+/// criterion C (SAD of MIND descriptors) within 1.5 visible px, neither at its search bound.
 pub fn parse_corrections(text: &str) -> Result<Vec<Correction>> {
     let mut out = Vec::new();
     for (i, l) in text.lines().enumerate() {
@@ -289,12 +289,71 @@ pub fn perturbed_prior(
     p / p[(2, 2)]
 }
 
-/// The whole set: `opts.draws` draws of every scene and its derived pairs, one seeded stream.
+/// The seed of one scene's stream in one draw: FNV-1a of the scene id mixed with the set's
+/// seed and the draw, so that adding a scene (or verifying one, which adds its derived pairs)
+/// leaves every other scene's pairs as they were.
+fn scene_seed(seed: u64, draw: usize, id: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in id.bytes() {
+        h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h ^ seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ (draw as u64).wrapping_mul(0xbf58_476d_1ce4_e5b9)
+}
+
+/// The visible window around the footprint of the infrared rectangle `(x0, y0, w, h)` under
+/// `correction` (its bounding box, clipped to the frame): a rig's visible camera whose field
+/// of view frames the thermal one, so the centred start of a scale hint is as good as on the
+/// whole scene's pairs.
+fn footprint_window(
+    correction: &Homography,
+    rect: (usize, usize, usize, usize),
+    vi: &Gray8,
+) -> (usize, usize, usize, usize) {
+    let (x0, y0, w, h) = (rect.0 as f64, rect.1 as f64, rect.2 as f64, rect.3 as f64);
+    let (mut lo, mut hi) = (
+        (f64::INFINITY, f64::INFINITY),
+        (f64::NEG_INFINITY, f64::NEG_INFINITY),
+    );
+    for (x, y) in [
+        (x0, y0),
+        (x0 + w - 1.0, y0),
+        (x0, y0 + h - 1.0),
+        (x0 + w - 1.0, y0 + h - 1.0),
+    ] {
+        let c = correction;
+        let q = c[(2, 0)] * x + c[(2, 1)] * y + c[(2, 2)];
+        let u = (c[(0, 0)] * x + c[(0, 1)] * y + c[(0, 2)]) / q;
+        let v = (c[(1, 0)] * x + c[(1, 1)] * y + c[(1, 2)]) / q;
+        lo = (lo.0.min(u), lo.1.min(v));
+        hi = (hi.0.max(u), hi.1.max(v));
+    }
+    let clip = |a: f64, n: usize| (a.round().max(0.0) as usize).min(n - 1);
+    let (vx0, vy0) = (clip(lo.0, vi.width), clip(lo.1, vi.height));
+    let (vx1, vy1) = (clip(hi.0, vi.width), clip(hi.1, vi.height));
+    (vx0, vy0, (vx1 - vx0 + 1).max(8), (vy1 - vy0 + 1).max(8))
+}
+
+/// Scenes of one source that show the same place from another standpoint (looked up on the
+/// frames themselves: the same trench, house or street). A wrong-scene pair made of two of
+/// them is not wrong: the dominant plane really is there, and a homography can align it.
+const SAME_PLACE: &[&[&str]] = &[
+    &["tno/01", "tno/22"],
+    &["tno/03", "tno/04"],
+    &["tno/12", "tno/13", "tno/15", "tno/16"],
+];
+
+/// Whether two scene ids are one scene or show the same place ([`SAME_PLACE`]).
+pub fn same_place(a: &str, b: &str) -> bool {
+    a == b || SAME_PLACE.iter().any(|g| g.contains(&a) && g.contains(&b))
+}
+
+/// The whole set: `opts.draws` draws of every scene and its derived pairs, one seeded stream
+/// per scene and draw ([`scene_seed`]).
 pub fn make_xmodal_set(scenes: &[Scene], opts: &CrossModalOptions) -> Vec<XPair> {
-    let mut rng = SplitMix64::new(opts.seed);
     let mut out = Vec::new();
     for d in 0..opts.draws.max(1) {
         for (k, sc) in scenes.iter().enumerate() {
+            let mut rng = SplitMix64::new(scene_seed(opts.seed, d, &sc.id));
             let label = |kind: &str| format!("{}{kind}#{d}", sc.id);
             let mut push = |pair: CrossModalPair, subset: &str, no_truth: bool, rng: &mut _| {
                 let prior = perturbed_prior(
@@ -329,15 +388,17 @@ pub fn make_xmodal_set(scenes: &[Scene], opts: &CrossModalOptions) -> Vec<XPair>
             // visible frame, with no truth. Unverified scenes serve too: nothing is measured.
             let other = (1..scenes.len())
                 .map(|j| &scenes[(k + j) % scenes.len()])
-                .find(|o| o.part == sc.part && o.id != sc.id);
+                .find(|o| o.part == sc.part && !same_place(&sc.id, &o.id));
             if let Some(o) = other {
-                let mut p = own("~wrongscene", &mut rng);
+                // Its own stream: whether a scene has a partner must not move its other draws.
+                let mut wrng = SplitMix64::new(scene_seed(opts.seed, d, &format!("{}~w", sc.id)));
+                let mut p = own("~wrongscene", &mut wrng);
                 // The hint a rig would give: the same pixel-density ratio on the other frame.
                 p.shrink *=
                     o.vi.width.max(o.vi.height) as f64 / sc.vi.width.max(sc.vi.height) as f64;
                 p.visible = o.vi.clone();
                 p.name = format!("{}~wrongscene~{}#{d}", sc.id, o.id);
-                push(p, "wrong-scene", true, &mut rng);
+                push(p, "wrong-scene", true, &mut wrng);
             }
             if !sc.verified {
                 continue;
@@ -360,6 +421,22 @@ pub fn make_xmodal_set(scenes: &[Scene], opts: &CrossModalOptions) -> Vec<XPair>
             let (ww, wh) = (sc.ir.width / 2, sc.ir.height / 2);
             let ir_crop = crop(&sc.ir, x0, y0, ww, wh);
             let shift = Homography::new(1.0, 0.0, x0 as f64, 0.0, 1.0, y0 as f64, 0.0, 0.0, 1.0);
+            // The visible frame cut around the crop's footprint: with the whole visible frame
+            // the crop sat a quarter of the frame off its centre, where no rig's hint puts it,
+            // so from a hint the subset measured that offset rather than the low texture.
+            let (vx0, vy0, vw, vh) = footprint_window(&sc.correction, (x0, y0, ww, wh), &sc.vi);
+            let vi_crop = crop(&sc.vi, vx0, vy0, vw, vh);
+            let unshift = Homography::new(
+                1.0,
+                0.0,
+                -(vx0 as f64),
+                0.0,
+                1.0,
+                -(vy0 as f64),
+                0.0,
+                0.0,
+                1.0,
+            );
             let lt_opts = CrossModalOptions {
                 // The crop is half the frame: shrink less, or the thermal frame has no pixels.
                 shrink: (1.0, 1.5),
@@ -368,8 +445,8 @@ pub fn make_xmodal_set(scenes: &[Scene], opts: &CrossModalOptions) -> Vec<XPair>
             let p = make_pair_with(
                 &label("~lowtexture"),
                 &ir_crop,
-                &sc.vi,
-                &(sc.correction * shift),
+                &vi_crop,
+                &(unshift * sc.correction * shift),
                 true,
                 &lt_opts,
                 &mut rng,
@@ -524,6 +601,126 @@ mod tests {
         assert!(t
             .iter()
             .any(|(s, p)| s.starts_with("msrs/") && p == "heldout"));
+    }
+
+    fn scene(id: &str, ir: Gray8, vi: Gray8) -> Scene {
+        Scene {
+            id: id.into(),
+            part: "tuning".into(),
+            subset: "tno".into(),
+            ir,
+            vi,
+            correction: Homography::identity(),
+            verified: true,
+            day: false,
+        }
+    }
+
+    /// A textured test image (smooth, so every crop and shrink has structure).
+    fn texture(w: usize, h: usize, phase: f64) -> Gray8 {
+        let mut g = Gray8::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let (xf, yf) = (x as f64, y as f64);
+                let v = 128.0
+                    + 60.0 * (xf / 7.0 + phase).sin() * (yf / 11.0).cos()
+                    + 40.0 * ((xf + yf) / 17.0).sin();
+                g.data[y * w + x] = v.clamp(0.0, 255.0) as u8;
+            }
+        }
+        g
+    }
+
+    #[test]
+    fn each_scene_draws_from_its_own_stream() {
+        let a = scene("tno/01", texture(160, 120, 0.0), texture(160, 120, 0.0));
+        let b = scene("tno/02", texture(160, 120, 1.0), texture(160, 120, 1.0));
+        let opts = CrossModalOptions::default();
+        let both = make_xmodal_set(&[a.clone(), b.clone()], &opts);
+        let alone = make_xmodal_set(&[b], &opts);
+        let of_b = |v: &[XPair]| -> Vec<(String, Vec<f64>)> {
+            v.iter()
+                .filter(|p| p.pair.name.starts_with("tno/02") && p.subset != "wrong-scene")
+                .map(|p| (p.pair.name.clone(), p.pair.truth.rows().concat()))
+                .collect()
+        };
+        // Adding a scene leaves the other scene's own pairs (truths, hence draws) unchanged.
+        assert!(!of_b(&alone).is_empty());
+        assert_eq!(of_b(&both), of_b(&alone));
+        // Distinct scenes draw differently.
+        let first = |v: &[XPair], id: &str| {
+            v.iter()
+                .find(|p| p.pair.name.starts_with(id))
+                .map(|p| p.pair.shrink)
+                .unwrap()
+        };
+        assert_ne!(first(&both, "tno/01"), first(&both, "tno/02"));
+    }
+
+    #[test]
+    fn a_wrong_scene_pair_never_shows_the_same_place() {
+        // TNO 03 and 04 are one trench from two standpoints: 03's next scene is 04, but its
+        // wrong-scene partner must be 05.
+        let ids = ["tno/03", "tno/04", "tno/05"];
+        let scenes: Vec<Scene> = ids
+            .iter()
+            .enumerate()
+            .map(|(i, id)| {
+                let t = texture(160, 120, i as f64);
+                scene(id, t.clone(), t)
+            })
+            .collect();
+        let set = make_xmodal_set(&scenes, &CrossModalOptions::default());
+        let partners: Vec<&str> = set
+            .iter()
+            .filter(|p| p.subset == "wrong-scene")
+            .map(|p| p.pair.name.as_str())
+            .collect();
+        assert!(partners
+            .iter()
+            .any(|n| n.starts_with("tno/03~wrongscene~tno/05")));
+        for n in &partners {
+            let (a, rest) = n.split_once("~wrongscene~").unwrap();
+            let b = rest.split('#').next().unwrap();
+            assert!(!same_place(a, b), "{n}");
+        }
+        assert!(same_place("tno/04", "tno/03") && !same_place("tno/03", "tno/05"));
+    }
+
+    #[test]
+    fn a_low_texture_pair_is_centred_in_its_visible_frame() {
+        // The scale hint starts from the centred scaling, as a rig's would: the low-texture
+        // crop must sit where that start puts it, within the hint bound of the dense gates.
+        let sc = scene("tno/01", texture(320, 240, 0.3), texture(320, 240, 0.3));
+        let set = make_xmodal_set(&[sc], &CrossModalOptions::default());
+        let lt: Vec<&XPair> = set.iter().filter(|p| p.subset == "low-texture").collect();
+        assert!(!lt.is_empty());
+        for p in lt {
+            let x = &p.pair;
+            let (tw, th) = (x.thermal.width as f64, x.thermal.height as f64);
+            let (vw, vh) = (x.visible.width as f64, x.visible.height as f64);
+            // A quarter-size crop: the visible frame is cut around it, not the whole scene.
+            assert!(vw < 200.0 && vh < 150.0, "visible {vw}x{vh}");
+            let t = &x.truth;
+            let (cx, cy) = ((tw - 1.0) / 2.0, (th - 1.0) / 2.0);
+            let q = t[(2, 0)] * cx + t[(2, 1)] * cy + t[(2, 2)];
+            let u = (t[(0, 0)] * cx + t[(0, 1)] * cy + t[(0, 2)]) / q;
+            let v = (t[(1, 0)] * cx + t[(1, 1)] * cy + t[(1, 2)]) / q;
+            let off = (u - (vw - 1.0) / 2.0).hypot(v - (vh - 1.0) / 2.0) / vw.max(vh);
+            assert!(off < 0.05, "{}: centre {off:.3} of the frame off", x.name);
+            // The truth maps the thermal frame inside the cut visible frame.
+            for (px, py) in [
+                (0.0, 0.0),
+                (tw - 1.0, 0.0),
+                (0.0, th - 1.0),
+                (tw - 1.0, th - 1.0),
+            ] {
+                let q = t[(2, 0)] * px + t[(2, 1)] * py + t[(2, 2)];
+                let u = (t[(0, 0)] * px + t[(0, 1)] * py + t[(0, 2)]) / q;
+                let v = (t[(1, 0)] * px + t[(1, 1)] * py + t[(1, 2)]) / q;
+                assert!((-2.0..vw + 1.0).contains(&u) && (-2.0..vh + 1.0).contains(&v));
+            }
+        }
     }
 
     #[test]
