@@ -162,6 +162,21 @@ pub struct MethodArgs {
     /// ... the same after a global search (no scale hint, no prior; 0 = off).
     #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_MIN_NMI_Z_SEARCH, allow_hyphen_values = true)]
     pub min_nmi_z_search: f64,
+    /// Local contrast normalisation of the dense fields: Gaussian σ of the neighbourhood whose
+    /// RMS gradient sets each pixel's ε, in level px (0 = one ε for the frame; docs/CROSSMODAL.md).
+    #[arg(long, default_value_t = irfuse::register::dense::DenseOptions::default().local_norm.sigma)]
+    pub local_norm_sigma: f32,
+    /// ... floor of that local RMS gradient, as a share of the frame's.
+    #[arg(long, default_value_t = irfuse::register::dense::DenseOptions::default().local_norm.floor)]
+    pub local_norm_floor: f32,
+    /// Dense refinements stay inside the plausibility bounds instead of only being judged by
+    /// them at the end (docs/CROSSMODAL.md, "Bounded refinement").
+    #[arg(long, default_value_t = irfuse::register::dense::DenseOptions::default().bounded, action = clap::ArgAction::Set)]
+    pub bounded_refine: bool,
+    /// The second criterion's own peak near the dense optimum must lie within this many
+    /// finest-level thermal px of it (0 = off; docs/CROSSMODAL.md, "Never lie").
+    #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_MAX_NMI_PEAK_LEVEL_PX)]
+    pub max_nmi_peak_level_px: f64,
     /// After a feature success, refine the homography densely (kept only when confident).
     #[arg(long)]
     pub dense_refine: bool,

@@ -99,6 +99,26 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
     o.dense.min_agree = m.min_agree;
     o.dense.min_nmi_z = m.min_nmi_z;
     o.dense.min_nmi_z_search = m.min_nmi_z_search;
+    o.dense.bounded = m.bounded_refine;
+    if !(m.max_nmi_peak_level_px.is_finite() && m.max_nmi_peak_level_px >= 0.0) {
+        return Err(Error::InvalidInput(
+            "--max-nmi-peak-level-px must be a number >= 0".into(),
+        ));
+    }
+    o.dense.max_nmi_peak_level_px = m.max_nmi_peak_level_px;
+    if !(m.local_norm_sigma.is_finite()
+        && m.local_norm_sigma >= 0.0
+        && m.local_norm_floor.is_finite()
+        && m.local_norm_floor >= 0.0)
+    {
+        return Err(Error::InvalidInput(
+            "--local-norm-sigma and --local-norm-floor must be numbers >= 0".into(),
+        ));
+    }
+    o.dense.local_norm = irfuse::register::dense::field::LocalNorm {
+        sigma: m.local_norm_sigma,
+        floor: m.local_norm_floor,
+    };
     for (name, v) in [
         ("--max-scale-change", m.max_scale_change),
         ("--max-anisotropy", m.max_anisotropy),

@@ -174,8 +174,66 @@ fn central_diff(buf: &[f32], w: usize, h: usize, channels: usize) -> (Vec<f32>, 
     (dx, dy)
 }
 
+/// Local contrast normalisation of the field's ε (module doc step 4'): off when `sigma` is 0.
+///
+/// With one ε for the whole frame, a night visible frame's lamps and headlights set it, and
+/// every dimmer edge (kerbs, facades under a street light) gets a field length near 0, so
+/// only the lamps' halos, which LWIR does not see, are left to correlate. With the local form
+/// each edge is measured against the gradient energy around it, floored at `floor` times the
+/// frame's RMS gradient so that flat noise is not raised to full length.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct LocalNorm {
+    /// Gaussian σ of the neighbourhood, level px (0 = off: one ε for the frame).
+    pub sigma: f32,
+    /// Floor of the local RMS gradient as a share of the frame's.
+    pub floor: f32,
+}
+
+impl LocalNorm {
+    pub const OFF: LocalNorm = LocalNorm {
+        sigma: 0.0,
+        floor: 1.0,
+    };
+}
+
+/// Separable Gaussian of an f32 image, clamp-to-edge, horizontal pass first, taps in
+/// increasing order (the arithmetic of [`blur`], on f32 input).
+fn blur_f32(buf: &[f32], w: usize, h: usize, sigma: f32) -> Vec<f32> {
+    let k = gaussian_kernel(sigma);
+    let r = (k.len() / 2) as isize;
+    let clampi = |v: isize, n: usize| v.clamp(0, n as isize - 1) as usize;
+    let mut tmp = vec![0f32; w * h];
+    for y in 0..h {
+        let row = &buf[y * w..(y + 1) * w];
+        for x in 0..w {
+            let mut acc = 0f32;
+            for (i, &wk) in k.iter().enumerate() {
+                acc += wk * row[clampi(x as isize + i as isize - r, w)];
+            }
+            tmp[y * w + x] = acc;
+        }
+    }
+    let mut out = vec![0f32; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = 0f32;
+            for (i, &wk) in k.iter().enumerate() {
+                acc += wk * tmp[clampi(y as isize + i as isize - r, h) * w + x];
+            }
+            out[y * w + x] = acc;
+        }
+    }
+    out
+}
+
 /// The doubled-angle field of `img` (module doc steps 1–5).
 pub fn orientation_field(img: &Gray8, sigma: f32, eps_factor: f32) -> Field {
+    orientation_field_with(img, sigma, eps_factor, LocalNorm::OFF)
+}
+
+/// [`orientation_field`] with ε normalised locally ([`LocalNorm`]): step 4 becomes
+/// `ε²(x) = eps_factor² · max(G_σL * (gx² + gy²) (x), floor² · mean(gx² + gy²))`.
+pub fn orientation_field_with(img: &Gray8, sigma: f32, eps_factor: f32, local: LocalNorm) -> Field {
     let (w, h) = (img.width, img.height);
     if w == 0 || h == 0 {
         return Field {
@@ -196,10 +254,19 @@ pub fn orientation_field(img: &Gray8, sigma: f32, eps_factor: f32) -> Field {
         energy += row;
     }
     let eps2 = eps_factor * eps_factor * (energy / (w * h) as f64) as f32;
+    let local_eps2 = (local.sigma > 0.0).then(|| {
+        let e: Vec<f32> = gx.iter().zip(&gy).map(|(a, c)| a * a + c * c).collect();
+        let floor2 = local.floor * local.floor * eps2;
+        blur_f32(&e, w, h, local.sigma)
+            .into_iter()
+            .map(|v| (eps_factor * eps_factor * v).max(floor2))
+            .collect::<Vec<f32>>()
+    });
     let mut data = vec![0f32; 2 * w * h];
     for i in 0..w * h {
         let (a, c) = (gx[i], gy[i]);
-        let den = a * a + c * c + eps2;
+        let e2 = local_eps2.as_ref().map_or(eps2, |l| l[i]);
+        let den = a * a + c * c + e2;
         if den > 0.0 && den.is_finite() {
             data[2 * i] = (a * a - c * c) / den;
             data[2 * i + 1] = (2.0 * a * c) / den;
@@ -214,7 +281,12 @@ pub fn orientation_field(img: &Gray8, sigma: f32, eps_factor: f32) -> Field {
 
 /// The field plus its derivatives, for the image being sampled (module doc step 6).
 pub fn dst_field(img: &Gray8, sigma: f32, eps_factor: f32) -> DstField {
-    let f = orientation_field(img, sigma, eps_factor);
+    dst_field_with(img, sigma, eps_factor, LocalNorm::OFF)
+}
+
+/// [`dst_field`] with ε normalised locally ([`LocalNorm`]).
+pub fn dst_field_with(img: &Gray8, sigma: f32, eps_factor: f32, local: LocalNorm) -> DstField {
+    let f = orientation_field_with(img, sigma, eps_factor, local);
     let (w, h) = (f.width, f.height);
     if w == 0 || h == 0 {
         return DstField {
@@ -336,6 +408,58 @@ mod tests {
         for (x, y) in a.data.iter().zip(&b.data) {
             assert!((x - y).abs() < 1e-5, "{x} vs {y}");
         }
+    }
+
+    /// Length of the field at a pixel.
+    fn len_at(f: &Field, x: usize, y: usize) -> f32 {
+        let i = 2 * (y * f.width + x);
+        f.data[i].hypot(f.data[i + 1])
+    }
+
+    #[test]
+    fn local_norm_lifts_a_dim_edge_next_to_a_bright_one_and_caps_flat_noise() {
+        // Left half: a dim vertical edge (4 levels); right half: a bright one (200 levels),
+        // as a kerb beside a street lamp. Flat elsewhere but for ±1 level of noise.
+        let (w, h) = (96, 48);
+        let mut rng = crate::rng::SplitMix64::new(3);
+        let mut img = Gray8::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let base = if (20..48).contains(&x) { 14.0 } else { 10.0 };
+                let base = if x >= 72 { 220.0 } else { base };
+                let noise = (rng.next_f64() * 3.0).floor() - 1.0;
+                img.data[y * w + x] = (base + noise) as u8;
+            }
+        }
+        let global = orientation_field(&img, 1.0, 1.0);
+        let local = orientation_field_with(
+            &img,
+            1.0,
+            1.0,
+            LocalNorm {
+                sigma: 8.0,
+                floor: 0.1,
+            },
+        );
+        // The bright edge sets the frame's ε: the dim edge almost vanishes with it ...
+        assert!(len_at(&global, 72, 24) > 0.9);
+        assert!(
+            len_at(&global, 20, 24) < 0.05,
+            "{}",
+            len_at(&global, 20, 24)
+        );
+        // ... and stands out with the local ε, while the bright one stays.
+        assert!(len_at(&local, 20, 24) > 0.4, "{}", len_at(&local, 20, 24));
+        assert!(len_at(&local, 72, 24) > 0.4);
+        // Far from any edge the floor keeps the noise short.
+        let flat_mean: f32 =
+            (4..h - 4).map(|y| len_at(&local, 60, y)).sum::<f32>() / (h - 8) as f32;
+        assert!(flat_mean < len_at(&local, 20, 24) / 2.0, "{flat_mean}");
+        // Off is the frame's ε exactly.
+        assert_eq!(
+            orientation_field_with(&img, 1.0, 1.0, LocalNorm::OFF),
+            global
+        );
     }
 
     #[test]

@@ -31,6 +31,45 @@ pub struct CrossCheck {
     pub null_max: f64,
     /// (nmi − null mean) / max(null std, floor); 0 without enough null alignments.
     pub z: f64,
+    /// How far (source px) the second criterion's own best translation of the optimum lies
+    /// from it, searched over ±[`PEAK_RADIUS`] source level px ([`nmi_peak_offset`]).
+    pub peak_offset_px: f64,
+    /// The same in source level px (the search's grid unit).
+    pub peak_offset_level_px: f64,
+}
+
+/// Half-width of the second criterion's translation search, source level px.
+pub const PEAK_RADIUS: i32 = 6;
+
+/// Where the second criterion peaks near `h`: NMI at `h` composed with every source
+/// translation on a grid of ±[`PEAK_RADIUS`] source level px, one level px apart; returns the
+/// best one's distance from `h` in source px and in level px (0 when nothing can be
+/// evaluated). ρ and this
+/// NMI are independent criteria; on a correct optimum both peak at the truth, while an
+/// optimum that ρ found on chance structure of a low-texture frame has the NMI peak several
+/// px away, at the truth (TNO 03's low-texture crop: 7.8 px, where B and MIND both confirm
+/// the truth within 1.4 px).
+fn nmi_peak_offset(s: &Mag, d: &Mag, h: &Homography, need: f64) -> (f64, f64) {
+    let (mut best, mut at, mut at_level) = (f64::NEG_INFINITY, (0.0f64, 0.0f64), 0.0f64);
+    for j in -PEAK_RADIUS..=PEAK_RADIUS {
+        for i in -PEAK_RADIUS..=PEAK_RADIUS {
+            let (dx, dy) = (i as f64 * s.map.sx, j as f64 * s.map.sy);
+            let t = Homography::new(1.0, 0.0, dx, 0.0, 1.0, dy, 0.0, 0.0, 1.0);
+            let (v, n) = nmi_at(s, d, &(*h * t));
+            // Ties keep the smaller move (the scan order is fixed, so this is deterministic).
+            let closer = dx.hypot(dy) < at.0.hypot(at.1);
+            if n >= need && (v > best || (v == best && closer)) {
+                best = v;
+                at = (dx, dy);
+                at_level = (i as f64).hypot(j as f64);
+            }
+        }
+    }
+    if best.is_finite() {
+        (at.0.hypot(at.1), at_level)
+    } else {
+        (0.0, 0.0)
+    }
 }
 
 struct Mag {
@@ -138,6 +177,7 @@ pub fn cross_check(src: &Gray8, dst: &Gray8, h: &Homography, side: usize) -> Cro
     let d = magnitudes(dst, dside);
     let (nmi, _) = nmi_at(&s, &d, h);
     let need = 0.25 * (s.w * s.h) as f64;
+    let (peak_offset_px, peak_offset_level_px) = nmi_peak_offset(&s, &d, h, need);
     let null: Vec<f64> = null_alignments(src, h)
         .iter()
         .map(|a| nmi_at(&s, &d, a))
@@ -150,6 +190,8 @@ pub fn cross_check(src: &Gray8, dst: &Gray8, h: &Homography, side: usize) -> Cro
             null_mean: 0.0,
             null_max: 0.0,
             z: 0.0,
+            peak_offset_px,
+            peak_offset_level_px,
         };
     }
     let k = null.len() as f64;
@@ -162,6 +204,8 @@ pub fn cross_check(src: &Gray8, dst: &Gray8, h: &Homography, side: usize) -> Cro
         null_mean: mean,
         null_max: max,
         z: if z.is_finite() { z } else { 0.0 },
+        peak_offset_px,
+        peak_offset_level_px,
     }
 }
 
@@ -185,5 +229,16 @@ mod tests {
         assert!(right.nmi > right.null_max && right.z > 3.0, "{right:?}");
         assert!(wrong.nmi < right.nmi - 0.3, "{wrong:?} vs {right:?}");
         assert!(wrong.z < right.z / 2.0, "{wrong:?} vs {right:?}");
+        // At the truth the second criterion peaks there too; moved by 3 level px (2.5 source
+        // px each at this size), it peaks back at the truth.
+        assert_eq!(right.peak_offset_px, 0.0, "{right:?}");
+        let step = 160.0 / 128.0;
+        let moved = Homography::new(1.0, 0.0, 3.0 * step, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        let off = cross_check(&a, &a, &moved, 128);
+        assert!(
+            (off.peak_offset_px - 3.0 * step).abs() < 0.6 * step,
+            "{off:?}"
+        );
+        assert_eq!(off.peak_offset_level_px, 3.0, "{off:?}");
     }
 }

@@ -94,6 +94,8 @@ pub struct DenseOptions {
     pub sigma: f32,
     /// ε of the soft normalisation as a multiple of the image's RMS gradient.
     pub eps_factor: f32,
+    /// ε measured around each pixel instead of over the frame (`field::LocalNorm`).
+    pub local_norm: field::LocalNorm,
     /// Minimum share of source pixels that must land inside the destination.
     pub min_overlap: f64,
     /// Below this confidence the registration is a failure (see `confidence.rs`).
@@ -124,6 +126,12 @@ pub struct DenseOptions {
     /// The same, after a global search (no hint, no prior: nothing of the rig is known, so no
     /// plausibility bound places the optimum and the second criterion must back it). 0 = off.
     pub min_nmi_z_search: f64,
+    /// Refinements stay inside the plausibility bounds (`refine::Region`) instead of only
+    /// being judged by them at the end.
+    pub bounded: bool,
+    /// The second criterion's own peak near the optimum (`crosscheck::nmi_peak_offset`) must
+    /// lie within this many finest-level source px of it (0 = off: measured and reported only).
+    pub max_nmi_peak_level_px: f64,
 }
 
 impl Default for DenseOptions {
@@ -142,6 +150,7 @@ impl Default for DenseOptions {
             search_candidates: 4,
             sigma: 1.0,
             eps_factor: 1.0,
+            local_norm: field::LocalNorm::OFF,
             min_overlap: 0.5,
             min_confidence: confidence::DEFAULT_MIN_CONFIDENCE,
             min_margin: confidence::DEFAULT_MIN_MARGIN,
@@ -155,6 +164,8 @@ impl Default for DenseOptions {
             min_agree: plausible::DEFAULT_MIN_AGREE,
             min_nmi_z: plausible::DEFAULT_MIN_NMI_Z,
             min_nmi_z_search: plausible::DEFAULT_MIN_NMI_Z_SEARCH,
+            bounded: true,
+            max_nmi_peak_level_px: plausible::DEFAULT_MAX_NMI_PEAK_LEVEL_PX,
         }
     }
 }
@@ -279,7 +290,7 @@ pub(crate) fn src_level(src: &Gray8, side: usize, opts: &DenseOptions) -> SrcLev
     let (img, map) = working_image(src, side);
     SrcLevel {
         map,
-        field: field::orientation_field(&img, opts.sigma, opts.eps_factor),
+        field: field::orientation_field_with(&img, opts.sigma, opts.eps_factor, opts.local_norm),
     }
 }
 
@@ -301,7 +312,7 @@ pub(crate) fn dst_level(dst: &Gray8, src_map: &LevelMap, s: f64, opts: &DenseOpt
     let (img, map) = working_image(dst, side);
     DstLevel {
         map,
-        field: field::dst_field(&img, opts.sigma, opts.eps_factor),
+        field: field::dst_field_with(&img, opts.sigma, opts.eps_factor, opts.local_norm),
     }
 }
 
@@ -463,6 +474,29 @@ pub fn register_dense_on(
         }
     };
 
+    let reference = plausible::Reference {
+        scale: opts.scale_hint,
+        prior: init,
+        // Only an explicit hint says where the rig puts the frame (the centred start without
+        // one is a guess from the frame sizes).
+        hint_start: match (init, opts.search, opts.scale_hint) {
+            (None, false, Some(s)) => Some(centred_scaling(
+                (src.width, src.height),
+                (dst.width, dst.height),
+                s,
+            )),
+            _ => None,
+        },
+    };
+    let region = refine::Region {
+        reference,
+        bounds: opts.bounds,
+        src: (src.width, src.height),
+    };
+    let region = opts.bounded.then_some(&region);
+    let refine_level = |h: &Homography, side: usize| {
+        refine::refine_level_within(engine, src, dst, h, side, opts, region)
+    };
     // Every start goes through the coarse levels; the best few distinct ones reach the finest
     // level, which is where most of the time would go.
     let (coarse, finest) = sides.split_at(sides.len() - 1);
@@ -473,7 +507,7 @@ pub fn register_dense_on(
         let mut iters = 0;
         let mut last = None;
         for &side in coarse {
-            let r = refine::refine_level(engine, src, dst, &h, side, opts)?;
+            let r = refine_level(&h, side)?;
             iters += r.iterations;
             h = r.homography;
             last = Some(r);
@@ -514,7 +548,7 @@ pub fn register_dense_on(
     }
     let mut fines: Vec<(refine::Refined, Homography, usize)> = Vec::new();
     for (c, start, iters) in &picked {
-        let f = refine::refine_level(engine, src, dst, &c.homography, finest, opts)?;
+        let f = refine_level(&c.homography, finest)?;
         let it = iters + f.iterations;
         fines.push((f, *start, it));
     }
@@ -535,7 +569,7 @@ pub fn register_dense_on(
             let mut h = h;
             let mut it = 0;
             if let Some(side) = middle {
-                let r = refine::refine_level(engine, src, dst, &h, side, opts)?;
+                let r = refine_level(&h, side)?;
                 it += r.iterations;
                 h = r.homography;
                 // Back in a basin already refined at the finest level: nothing new to find.
@@ -545,7 +579,7 @@ pub fn register_dense_on(
                 refined_mid.push(h);
             }
             hops_fine += 1;
-            let f = refine::refine_level(engine, src, dst, &h, finest, opts)?;
+            let f = refine_level(&h, finest)?;
             it += f.iterations;
             fines.push((f, fines[0].1, fines[0].2 + it));
         }
@@ -565,20 +599,6 @@ pub fn register_dense_on(
     let initial_similarity = refine::similarity_at(engine, src, dst, &start, finest, opts)?;
     let judged = confidence::judge(engine, src, dst, &fine.homography, finest, opts)?;
     let ambiguous = rival.is_finite() && rival >= fine.similarity - opts.ambiguity_margin;
-    let reference = plausible::Reference {
-        scale: opts.scale_hint,
-        prior: init,
-        // Only an explicit hint says where the rig puts the frame (the centred start without
-        // one is a guess from the frame sizes).
-        hint_start: match (init, opts.search, opts.scale_hint) {
-            (None, false, Some(s)) => Some(centred_scaling(
-                (src.width, src.height),
-                (dst.width, dst.height),
-                s,
-            )),
-            _ => None,
-        },
-    };
     let implausible = plausible::implausible(&fine.homography, size, &reference, &opts.bounds);
     let cross = crosscheck::cross_check(src, dst, &fine.homography, finest);
     let need_agree = opts.min_agree.min(coarse_done.len());
@@ -603,7 +623,7 @@ pub fn register_dense_on(
             "dense: from {how}; {agree} of {} starts agree; ρ {:.3} → {:.3}; overlap {:.0}%; \
              null ρ mean {:.3} max {:.3}; confidence {:.2} (threshold {:.2}); \
              margin {:.3} (threshold {:.3}); gradient-magnitude NMI {:.4} null max {:.4} z {:.2} \
-             ({}); {hops_fine} of {hops_tried} hops refined at the finest level{}{}",
+             ({}), its peak {:.1} px ({:.1} level px) away ({}); {hops_fine} of {hops_tried} hops refined at the finest level{}{}",
             coarse_done.len(),
             initial_similarity,
             fine.similarity,
@@ -619,6 +639,13 @@ pub fn register_dense_on(
             cross.z,
             if min_nmi_z > 0.0 {
                 format!("threshold {min_nmi_z:.2}")
+            } else {
+                "reported, not a gate".to_string()
+            },
+            cross.peak_offset_px,
+            cross.peak_offset_level_px,
+            if opts.max_nmi_peak_level_px > 0.0 {
+                format!("bound {:.1} level px", opts.max_nmi_peak_level_px)
             } else {
                 "reported, not a gate".to_string()
             },
@@ -697,6 +724,20 @@ pub fn register_dense_on(
                 "the second criterion (NMI of gradient magnitudes) does not back the dense \
                  optimum (z {:.2} < {:.2})",
                 cross.z, min_nmi_z
+            ),
+            partial: Some(Box::new(result)),
+        });
+    }
+    if opts.max_nmi_peak_level_px > 0.0
+        && (cross.peak_offset_level_px > opts.max_nmi_peak_level_px
+            || cross.peak_offset_level_px.is_nan())
+    {
+        return Err(DenseFailure {
+            kind: FailureKind::Unconfirmed,
+            reason: format!(
+                "the second criterion (NMI of gradient magnitudes) peaks {:.1} px ({:.1} level \
+                 px) from the dense optimum (bound {:.1} level px)",
+                cross.peak_offset_px, cross.peak_offset_level_px, opts.max_nmi_peak_level_px
             ),
             partial: Some(Box::new(result)),
         });
@@ -799,6 +840,57 @@ mod tests {
             .corner_error(&truth, (w, h), crate::geometry::ErrorUnit::Src);
         assert!(e < 0.5, "error {e}: {}", r.note);
         assert!(r.similarity > r.initial_similarity);
+    }
+
+    #[test]
+    fn a_bounded_refinement_never_leaves_the_rigs_maps() {
+        // The truth is 3.6 px from the prior; a prior bound of 1.5% of the footprint (1.5 px)
+        // puts it outside. Free, the refinement walks to it; bounded, it stays inside.
+        let big = scene(120, 90, 7);
+        let (w, h) = (100, 70);
+        let mut src = Gray8::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                src.data[y * w + x] = big.get(x + 13, y + 8);
+            }
+        }
+        let prior = Homography::new(1.0, 0.0, 10.0, 0.0, 1.0, 5.0, 0.0, 0.0, 1.0);
+        let opts = DenseOptions::default();
+        let bounds = plausible::Bounds {
+            prior_move: 0.015,
+            ..opts.bounds
+        };
+        let region = refine::Region {
+            reference: plausible::Reference {
+                scale: None,
+                prior: Some(prior),
+                hint_start: None,
+            },
+            bounds,
+            src: (w, h),
+        };
+        let engine = crate::backend::CpuBackend;
+        let side = 64;
+        let free =
+            refine::refine_level_within(&engine, &src, &big, &prior, side, &opts, None).unwrap();
+        let kept =
+            refine::refine_level_within(&engine, &src, &big, &prior, side, &opts, Some(&region))
+                .unwrap();
+        let truth = Homography::new(1.0, 0.0, 13.0, 0.0, 1.0, 8.0, 0.0, 0.0, 1.0);
+        let err = |h: &Homography| h.corner_error(&truth, (w, 70), crate::geometry::ErrorUnit::Src);
+        assert!(
+            err(&free.homography) < 1.0,
+            "free {} {}",
+            err(&free.homography),
+            free.iterations
+        );
+        assert!(region.holds(&kept.homography), "{:?}", kept.homography);
+        assert!(err(&kept.homography) > 1.5);
+        // It still climbed as far as the region lets it.
+        assert!(
+            kept.similarity
+                > refine::similarity_at(&engine, &src, &big, &prior, side, &opts).unwrap()
+        );
     }
 
     #[test]

@@ -117,6 +117,12 @@ pub const DEFAULT_MIN_NMI_Z_SEARCH: f64 = 8.0;
 /// part (scale 4.0% from the hint, anisotropy 12.2%, perspective 15.3% — the evaluation's random
 /// warp, corners ±4%, is harsher than a rig —, prior 4.6% of the footprint off the truth, centre
 /// 3.3% of the footprint from the hint's centred scaling; `examples/xmodal_set.rs` prints them).
+/// The second criterion's own peak must lie at the dense optimum or one finest-level pixel
+/// from it (diagonals included). Chosen on the tuning part of the evaluation set
+/// (docs/CROSSMODAL.md, "Never lie"): every correct claim had it within 1 level px, the three
+/// low-texture false claims at √5 ≈ 2.2.
+pub const DEFAULT_MAX_NMI_PEAK_LEVEL_PX: f64 = 1.5;
+
 /// The night-street optimum this guards against was 23% off in scale; the similar-scene claims
 /// of the tuning part (one trench's thermal frame on another trench's visible frame) moved the
 /// centre 8.6% of the footprint from the hint's.

@@ -239,7 +239,39 @@ pub fn refine_level(
     side: usize,
     opts: &DenseOptions,
 ) -> Result<Refined, DenseFailure> {
+    refine_level_within(engine, src, dst, h, side, opts, None)
+}
+
+/// The maps a refinement may reach: those a rigid rig can produce (`plausible.rs`), judged
+/// against the same reference and bounds as the result will be.
+pub struct Region {
+    pub reference: super::plausible::Reference,
+    pub bounds: super::plausible::Bounds,
+    pub src: (usize, usize),
+}
+
+impl Region {
+    pub(crate) fn holds(&self, h: &Homography) -> bool {
+        super::plausible::implausible(h, self.src, &self.reference, &self.bounds).is_none()
+    }
+}
+
+/// [`refine_level`] that, from a start inside `region`, never steps out of it: a result
+/// outside would be refused anyway, and an optimiser free to run there leaves a plausible
+/// basin for a better-scoring implausible one (night and fog frames: optima 100–200 thermal
+/// px off, refused, where the start sat a few px from the truth).
+pub fn refine_level_within(
+    engine: &dyn Backend,
+    src: &Gray8,
+    dst: &Gray8,
+    h: &Homography,
+    side: usize,
+    opts: &DenseOptions,
+    region: Option<&Region>,
+) -> Result<Refined, DenseFailure> {
     let lp = LevelPair::new(src, dst, h, side, opts);
+    // Bounded only from a start inside: a start outside may step anywhere that raises ρ.
+    let region = region.filter(|r| r.holds(h));
     let total = lp.src_pixels().max(1.0);
     let Some(mut p) = lp.to_params(h) else {
         return Ok(Refined {
@@ -310,6 +342,17 @@ pub fn refine_level(
                 ],
             };
             let step = lp.corner_shift(&p, &trial);
+            if let Some(r) = region {
+                if !lp.to_homography(&trial).is_some_and(|t| r.holds(&t)) {
+                    // Outside the rig's maps: as if ρ had not risen (a shorter step may stay in).
+                    if step < STEP_TOL_PX {
+                        converged = true;
+                        break;
+                    }
+                    lambda *= 4.0;
+                    continue;
+                }
+            }
             let ts = lp.sums(engine, &trial, &tphoto, false)?;
             let trho = ts.similarity();
             if step.is_finite() && trho > rho && ts.n >= opts.min_overlap * total {
