@@ -71,6 +71,19 @@ pub(super) fn run(a: &EvalArgs, modes: &str) -> Result<i32> {
                         .corner_error(&truth, (src.width, src.height), a.unit),
                 )
             };
+            // A refused dense optimum is never used, but how far it lay says whether the gates
+            // refused a near miss or a wrong place (the pipeline's own H is then the fallback).
+            let refused = reg
+                .dense
+                .as_ref()
+                .filter(|d| !d.accepted && !p.no_truth)
+                .map(|d| {
+                    Homography::from_rows(&d.homography).corner_error(
+                        &truth,
+                        (src.width, src.height),
+                        a.unit,
+                    )
+                });
             let s = Scored {
                 mode: mode.into(),
                 part: p.part.clone().unwrap_or_else(|| "-".into()),
@@ -81,11 +94,12 @@ pub(super) fn run(a: &EvalArgs, modes: &str) -> Result<i32> {
                 ms,
             };
             eprintln!(
-                "{mode:6} {:8} {:14} {} claimed {claimed} err {:.2} {ms:.0} ms {} | {}",
+                "{mode:6} {:8} {:14} {} claimed {claimed} err {:.2}{} {ms:.0} ms {} | {}",
                 s.part,
                 s.subset,
                 p.src,
                 error.unwrap_or(f64::NAN),
+                refused.map_or(String::new(), |e| format!(" (refused optimum {e:.2})")),
                 failed.as_deref().unwrap_or(""),
                 reg.dense.as_ref().map_or("", |d| d.note.as_str())
             );
