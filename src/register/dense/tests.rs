@@ -1,0 +1,151 @@
+//! Unit tests of the dense registration's entry points (kept apart so that `mod.rs` stays the
+//! method).
+use super::*;
+
+fn scene(w: usize, h: usize, seed: u64) -> Gray8 {
+    rectangles(w, h, seed, 25, 3)
+}
+
+#[test]
+fn bad_inputs_are_errors_not_panics() {
+    let ok = scene(64, 48, 1);
+    let tiny = Gray8::new(3, 5);
+    let o = DenseOptions::default();
+    assert_eq!(
+        register_dense(&tiny, &ok, None, &o).unwrap_err().kind,
+        FailureKind::InvalidInput
+    );
+    assert_eq!(
+        register_dense(&ok, &Gray8::new(0, 0), None, &o)
+            .unwrap_err()
+            .kind,
+        FailureKind::InvalidInput
+    );
+    let nan = Homography::from_matrix(nalgebra::Matrix3::from_element(f64::NAN));
+    assert_eq!(
+        register_dense(&ok, &ok, Some(&nan), &o).unwrap_err().kind,
+        FailureKind::InvalidInput
+    );
+    let zero = Homography::from_matrix(nalgebra::Matrix3::zeros());
+    assert!(register_dense(&ok, &ok, Some(&zero), &o).is_err());
+    let bad_hint = DenseOptions {
+        scale_hint: Some(f64::NAN),
+        ..o.clone()
+    };
+    assert!(register_dense(&ok, &ok, None, &bad_hint).is_err());
+}
+
+#[test]
+fn flat_images_fail_without_panicking() {
+    let flat = Gray8::from_vec(64, 48, vec![100; 64 * 48]);
+    let r = register_dense(&flat, &flat, None, &DenseOptions::default());
+    assert!(r.is_err());
+    let r = register_dense(
+        &flat,
+        &flat,
+        Some(&Homography::identity()),
+        &DenseOptions::default(),
+    );
+    assert!(r.is_err());
+}
+
+#[test]
+fn recovers_a_small_shift_from_identity() {
+    let big = scene(120, 90, 7);
+    // src = big moved by (3, -2): src(p) = big(p + t), so H maps src p to p + t.
+    let (w, h) = (100, 70);
+    let mut src = Gray8::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            src.data[y * w + x] = big.get(x + 13, y + 8);
+        }
+    }
+    let init = Homography::new(1.0, 0.0, 10.0, 0.0, 1.0, 10.0, 0.0, 0.0, 1.0);
+    // Accuracy only: the confidence gate is exercised by the cross-modal tests.
+    let opts = DenseOptions {
+        min_confidence: 0.0,
+        min_margin: 0.0,
+        ..DenseOptions::default()
+    };
+    let r = register_dense(&src, &big, Some(&init), &opts).unwrap();
+    let truth = Homography::new(1.0, 0.0, 13.0, 0.0, 1.0, 8.0, 0.0, 0.0, 1.0);
+    let e = r
+        .homography
+        .corner_error(&truth, (w, h), crate::geometry::ErrorUnit::Src);
+    assert!(e < 0.5, "error {e}: {}", r.note);
+    assert!(r.similarity > r.initial_similarity);
+}
+
+#[test]
+fn a_bounded_refinement_never_leaves_the_rigs_maps() {
+    // The truth is 3.6 px from the prior; a prior bound of 1.5% of the footprint (1.5 px)
+    // puts it outside. Free, the refinement walks to it; bounded, it stays inside.
+    let big = scene(120, 90, 7);
+    let (w, h) = (100, 70);
+    let mut src = Gray8::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            src.data[y * w + x] = big.get(x + 13, y + 8);
+        }
+    }
+    let prior = Homography::new(1.0, 0.0, 10.0, 0.0, 1.0, 5.0, 0.0, 0.0, 1.0);
+    let opts = DenseOptions::default();
+    let bounds = plausible::Bounds {
+        prior_move: 0.015,
+        ..opts.bounds
+    };
+    let region = refine::Region {
+        reference: plausible::Reference {
+            scale: None,
+            prior: Some(prior),
+            hint_start: None,
+        },
+        bounds,
+        src: (w, h),
+    };
+    let engine = crate::backend::CpuBackend;
+    let side = 64;
+    let free = refine::refine_level_within(&engine, &src, &big, &prior, side, &opts, None).unwrap();
+    let kept = refine::refine_level_within(&engine, &src, &big, &prior, side, &opts, Some(&region))
+        .unwrap();
+    let truth = Homography::new(1.0, 0.0, 13.0, 0.0, 1.0, 8.0, 0.0, 0.0, 1.0);
+    let err = |h: &Homography| h.corner_error(&truth, (w, 70), crate::geometry::ErrorUnit::Src);
+    assert!(
+        err(&free.homography) < 1.0,
+        "free {} {}",
+        err(&free.homography),
+        free.iterations
+    );
+    assert!(region.holds(&kept.homography), "{:?}", kept.homography);
+    assert!(err(&kept.homography) > 1.5);
+    // It still climbed as far as the region lets it.
+    assert!(
+        kept.similarity > refine::similarity_at(&engine, &src, &big, &prior, side, &opts).unwrap()
+    );
+}
+
+#[test]
+fn the_affine_model_keeps_the_perspective_entries() {
+    let big = scene(120, 90, 3);
+    let (w, h) = (100, 70);
+    let mut src = Gray8::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            src.data[y * w + x] = big.get(x + 12, y + 9);
+        }
+    }
+    let init = Homography::new(1.0, 0.0, 10.0, 0.0, 1.0, 10.0, 0.0, 0.0, 1.0);
+    let opts = DenseOptions {
+        model: Motion::Affine,
+        min_confidence: 0.0,
+        min_margin: 0.0,
+        ..DenseOptions::default()
+    };
+    let r = register_dense(&src, &big, Some(&init), &opts).unwrap();
+    assert_eq!((r.homography[(2, 0)], r.homography[(2, 1)]), (0.0, 0.0));
+    let truth = Homography::new(1.0, 0.0, 12.0, 0.0, 1.0, 9.0, 0.0, 0.0, 1.0);
+    let e = r
+        .homography
+        .corner_error(&truth, (w, h), crate::geometry::ErrorUnit::Src);
+    assert!(e < 0.5, "error {e}: {}", r.note);
+}
