@@ -13,10 +13,12 @@ field ρ) that the evaluation measures.
 Per pair, each criterion searches a similarity (scale about the frame centre, x, y; infrared
 px -> visible px) on a grid at half resolution, then a finer grid at full resolution. A pair
 is verified when B and C end within TOL visible px (mean distance of the four frame corners)
-and neither ends at its search bound; its correction is the mean of the two maps.
+and neither ends at its search bound; its correction is the mean of the two maps. Then, as a
+check of that rule, each criterion frees an affine map from its own similarity (coordinate
+descent of three corners) and the comment gives how far the two affine maps end apart.
 
 Needs opencv-python-headless (a comparison tool, not a dependency of irfuse).
-Usage: python3 scripts/msrs-truth-mind.py [../shared/data/ivf]
+Usage: python3 scripts/msrs-truth-mind.py [../shared/data/ivf [scene ...]]
 """
 import sys
 
@@ -26,10 +28,14 @@ import numpy as np
 ROOT = sys.argv[1] if len(sys.argv) > 1 else "../shared/data/ivf"
 PAIRS = [("msrs", n) for n in ["00537D", "00556D", "00633D", "00858N", "00881N", "01023N"]]
 PAIRS.append(("m3fd", "M3FD_00471"))
+if len(sys.argv) > 2:  # only the scenes named (e.g. msrs/00633D)
+    PAIRS = [p for p in PAIRS if f"{p[0]}/{p[1]}" in sys.argv[2:]]
 TOL = 1.5
 BINS = 32
 SCALES_HALF = np.arange(0.955, 1.0251, 0.005)
 RADIUS_HALF = 8
+# How far the affine stage may move a corner from the criterion's similarity (visible px).
+AFFINE_BOUND = 12
 
 
 def grad_mag(a, sigma=1.5):
@@ -127,6 +133,61 @@ def correct(kind, ir, vi):
     return (s, tx, ty), at_bound
 
 
+def affine_of(sim, size):
+    """The 2x3 matrix of a similarity (scale about the centre, x, y)."""
+    w, h = size
+    return similarity(sim[0], sim[1], sim[2], ((w - 1) / 2, (h - 1) / 2))
+
+
+def three(size):
+    w, h = size
+    return np.float32([[0, 0], [w - 1, 0], [0, h - 1]])
+
+
+def refine_affine(kind, ir, vi, sim):
+    """Coordinate descent of an affine map, started at the criterion's similarity: the
+    images of three frame corners move by 2, 1, 0.5, 0.25 visible px steps while the score
+    rises. Returns the 2x3 map and whether a corner moved AFFINE_BOUND px or more."""
+    crit = Criterion(kind, ir, vi)
+    size = crit.size
+    src = three(size)
+    m0 = affine_of(sim, size)
+    dst0 = np.float32([m0 @ [x, y, 1] for x, y in src])
+    dst = dst0.copy()
+
+    def score(d):
+        m = cv2.getAffineTransform(src, d)
+        warped = cv2.warpAffine(crit.fi, m, size, flags=cv2.INTER_LINEAR)
+        inside = cv2.warpAffine(crit.ones, m, size, flags=cv2.INTER_NEAREST) > 0.5
+        mask = crit.interior & inside
+        if kind == "B":
+            return nmi(quantise(warped, mask), crit.qv, mask)
+        return -float(np.abs(warped[mask] - crit.fv[mask]).mean())
+
+    best = score(dst)
+    for step in [2.0, 1.0, 0.5, 0.25]:
+        for _ in range(8):
+            moved = False
+            for i in range(3):
+                for j in range(2):
+                    for sgn in (1, -1):
+                        t = dst.copy()
+                        t[i, j] += sgn * step
+                        v = score(t)
+                        if v > best:
+                            best, dst, moved = v, t, True
+                            break
+            if not moved:
+                break
+    at_bound = float(np.abs(dst - dst0).max()) >= AFFINE_BOUND
+    return cv2.getAffineTransform(src, dst).astype(np.float64), at_bound
+
+
+def corners_of(m, size):
+    w, h = size
+    return np.array([m @ [x, y, 1] for x, y in [(0, 0), (w - 1, 0), (0, h - 1), (w - 1, h - 1)]])
+
+
 def corners(m, size):
     (w, h) = size
     c = ((w - 1) / 2, (h - 1) / 2)
@@ -149,15 +210,24 @@ for src, name in PAIRS:
     size = (vi.shape[1], vi.shape[0])
     b, b_bound = correct("B", ir, vi)
     c, c_bound = correct("C", ir, vi)
-    d = apart(b, c, size)
-    ok = d <= TOL and not b_bound and not c_bound
-    s, tx, ty = [(x + y) / 2 for x, y in zip(b, c)]
-    cx, cy = (size[0] - 1) / 2, (size[1] - 1) / 2
-    h = [s, 0, cx - s * cx + tx, 0, s, cy - s * cy + ty, 0, 0, 1]
+    d_sim = apart(b, c, size)
+    sim_bound = b_bound or c_bound
+    ok = d_sim <= TOL and not sim_bound
+    sm, tx, ty = [(x + y) / 2 for x, y in zip(b, c)]
+    sim_mean = affine_of((sm, tx, ty), size)
+    h = list(sim_mean[0]) + list(sim_mean[1]) + [0, 0, 1]
+    # The check of the check: a similarity cannot hold a rig's small rotation or shear, so each
+    # criterion also frees an affine map from its own similarity; reported, and the evaluation
+    # docs say what it means for the pairs the similarity rule verifies.
+    ab, ab_bound = refine_affine("B", ir, vi, b)
+    ac, ac_bound = refine_affine("C", ir, vi, c)
+    d_aff = float(np.linalg.norm(corners_of(ab, size) - corners_of(ac, size), axis=1).mean())
+    moved = lambda x, y: float(np.linalg.norm(corners_of(x, size) - corners_of(y, size), axis=1).mean())
     print(
         f"{src}/{name} {'yes' if ok else 'no'} " + " ".join(f"{x:.6g}" for x in h)
         + f"   # B s {b[0]:.4f} ({b[1]:+.1f},{b[2]:+.1f})  C s {c[0]:.4f} ({c[1]:+.1f},{c[2]:+.1f})"
-        + f"  B-C {d:.2f} px  published-to-mean {apart((1, 0, 0), (s, tx, ty), size):.2f} px"
-        + f"{'  B at bound' if b_bound else ''}{'  C at bound' if c_bound else ''}",
+        + f"  B-C {d_sim:.2f} px{'  at a bound' if sim_bound else ''}; affine B-C {d_aff:.2f} px,"
+        + f" B {moved(ab, sim_mean):.2f} and C {moved(ac, sim_mean):.2f} px from the row"
+        + f"{'  (affine at a bound)' if ab_bound or ac_bound else ''}",
         flush=True,
     )
