@@ -124,7 +124,12 @@ fn gaussian_kernel(sigma: f32) -> Vec<f32> {
 
 /// Separable Gaussian blur of an 8-bit image into f32, clamp-to-edge (module doc step 2).
 pub fn blur(img: &Gray8, sigma: f32) -> Vec<f32> {
-    let (w, h) = (img.width, img.height);
+    separable(img.width, img.height, sigma, |i| img.data[i] as f32)
+}
+
+/// The separable Gaussian of `blur` and `blur_f32`: horizontal pass first, taps in increasing
+/// order, pixel `i` read through `at` (so the u8 and f32 forms do the same arithmetic).
+fn separable(w: usize, h: usize, sigma: f32, at: impl Fn(usize) -> f32) -> Vec<f32> {
     if w == 0 || h == 0 {
         return Vec::new();
     }
@@ -133,11 +138,10 @@ pub fn blur(img: &Gray8, sigma: f32) -> Vec<f32> {
     let clampi = |v: isize, n: usize| v.clamp(0, n as isize - 1) as usize;
     let mut tmp = vec![0f32; w * h];
     for y in 0..h {
-        let row = &img.data[y * w..(y + 1) * w];
         for x in 0..w {
             let mut acc = 0f32;
             for (i, &wk) in k.iter().enumerate() {
-                acc += wk * row[clampi(x as isize + i as isize - r, w)] as f32;
+                acc += wk * at(y * w + clampi(x as isize + i as isize - r, w));
             }
             tmp[y * w + x] = acc;
         }
@@ -196,34 +200,9 @@ impl LocalNorm {
     };
 }
 
-/// Separable Gaussian of an f32 image, clamp-to-edge, horizontal pass first, taps in
-/// increasing order (the arithmetic of [`blur`], on f32 input).
+/// Separable Gaussian of an f32 image, clamp-to-edge (the arithmetic of [`blur`]).
 fn blur_f32(buf: &[f32], w: usize, h: usize, sigma: f32) -> Vec<f32> {
-    let k = gaussian_kernel(sigma);
-    let r = (k.len() / 2) as isize;
-    let clampi = |v: isize, n: usize| v.clamp(0, n as isize - 1) as usize;
-    let mut tmp = vec![0f32; w * h];
-    for y in 0..h {
-        let row = &buf[y * w..(y + 1) * w];
-        for x in 0..w {
-            let mut acc = 0f32;
-            for (i, &wk) in k.iter().enumerate() {
-                acc += wk * row[clampi(x as isize + i as isize - r, w)];
-            }
-            tmp[y * w + x] = acc;
-        }
-    }
-    let mut out = vec![0f32; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0f32;
-            for (i, &wk) in k.iter().enumerate() {
-                acc += wk * tmp[clampi(y as isize + i as isize - r, h) * w + x];
-            }
-            out[y * w + x] = acc;
-        }
-    }
-    out
+    separable(w, h, sigma, |i| buf[i])
 }
 
 /// The doubled-angle field of `img` (module doc steps 1–5).

@@ -728,21 +728,27 @@ pub fn register_dense_on(
             partial: Some(Box::new(result)),
         });
     }
-    if opts.max_nmi_peak_level_px > 0.0
-        && (cross.peak_offset_level_px > opts.max_nmi_peak_level_px
-            || cross.peak_offset_level_px.is_nan())
-    {
+    if let Some(reason) = peak_refusal(&cross, opts.max_nmi_peak_level_px) {
         return Err(DenseFailure {
             kind: FailureKind::Unconfirmed,
-            reason: format!(
-                "the second criterion (NMI of gradient magnitudes) peaks {:.1} px ({:.1} level \
-                 px) from the dense optimum (bound {:.1} level px)",
-                cross.peak_offset_px, cross.peak_offset_level_px, opts.max_nmi_peak_level_px
-            ),
+            reason,
             partial: Some(Box::new(result)),
         });
     }
     Ok(result)
+}
+
+/// Why an optimum is refused when the second criterion peaks more than `bound` finest-level px
+/// from it (`None`: it stands, or the gate is off with `bound` ≤ 0).
+fn peak_refusal(cross: &crosscheck::CrossCheck, bound: f64) -> Option<String> {
+    let off = cross.peak_offset_level_px;
+    (bound > 0.0 && (off > bound || off.is_nan())).then(|| {
+        format!(
+            "the second criterion (NMI of gradient magnitudes) peaks {:.1} px ({off:.1} level \
+             px) from the dense optimum (bound {bound:.1} level px)",
+            cross.peak_offset_px
+        )
+    })
 }
 
 /// A test scene: `count` random rectangles (sides up to 1/`div` of the frame) on gray 90, edges

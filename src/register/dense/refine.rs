@@ -257,9 +257,9 @@ impl Region {
 }
 
 /// [`refine_level`] that, from a start inside `region`, never steps out of it: a result
-/// outside would be refused anyway, and an optimiser free to run there leaves a plausible
-/// basin for a better-scoring implausible one (night and fog frames: optima 100–200 thermal
-/// px off, refused, where the start sat a few px from the truth).
+/// outside would be refused anyway, and an optimiser free to run there can leave a plausible
+/// basin for a better-scoring implausible optimum that is then refused (on the evaluation
+/// set's tuning part, bounding raised the share within 3 px from a hint from 78% to 83%).
 pub fn refine_level_within(
     engine: &dyn Backend,
     src: &Gray8,

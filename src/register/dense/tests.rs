@@ -149,3 +149,27 @@ fn the_affine_model_keeps_the_perspective_entries() {
         .corner_error(&truth, (w, h), crate::geometry::ErrorUnit::Src);
     assert!(e < 0.5, "error {e}: {}", r.note);
 }
+
+#[test]
+fn an_optimum_whose_second_criterion_peaks_elsewhere_is_refused() {
+    let at = |level_px: f64| crosscheck::CrossCheck {
+        nmi: 1.03,
+        null_mean: 1.0,
+        null_max: 1.02,
+        z: 4.0,
+        peak_offset_px: 1.2 * level_px,
+        peak_offset_level_px: level_px,
+    };
+    let bound = plausible::DEFAULT_MAX_NMI_PEAK_LEVEL_PX;
+    // At the optimum or one grid step away (diagonals too) it stands.
+    for ok in [0.0, 1.0, std::f64::consts::SQRT_2] {
+        assert_eq!(peak_refusal(&at(ok), bound), None, "{ok}");
+    }
+    // Two steps, or the √5 of the tuning part's low-texture false claims, is refused.
+    for far in [2.0, 5f64.sqrt(), f64::NAN] {
+        let why = peak_refusal(&at(far), bound).expect("refused");
+        assert!(why.contains("second criterion"), "{why}");
+    }
+    // 0 turns the gate off.
+    assert_eq!(peak_refusal(&at(5.0), 0.0), None);
+}
