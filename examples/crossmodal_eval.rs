@@ -158,7 +158,7 @@ fn main() -> irfuse::Result<()> {
                                 &cpu, &p.thermal, dst, &p.truth, 256, &o,
                             )?;
                             let rf = irfuse::register::dense::refine::refine_level(
-                                &cpu, &p.thermal, dst, &p.truth, 256, &o,
+                                &cpu, &p.thermal, dst, &p.truth, 256, &o, None,
                             )?;
                             let ef = rf.homography.corner_error(
                                 &p.truth,

@@ -14,42 +14,15 @@ import sys
 import cv2
 import numpy as np
 
+from nmi_criteria import corners_apart, grad_mag, nmi, quantise, similarity
+
 DIR = sys.argv[1] if len(sys.argv) > 1 else "../shared/data/ivf/msrs"
 NAMES = ["00537D", "00556D", "00633D", "00858N", "00881N", "01023N"]
-BINS = 32
-
-
-def grad_mag(a, sigma=1.5):
-    a = cv2.GaussianBlur(a.astype(np.float32), (0, 0), sigma)
-    gx, gy = cv2.Sobel(a, cv2.CV_32F, 1, 0), cv2.Sobel(a, cv2.CV_32F, 0, 1)
-    return np.sqrt(gx * gx + gy * gy)
 
 
 def detrended(a):
     a = a.astype(np.float32)
     return a - cv2.GaussianBlur(a, (0, 0), 25)
-
-
-def quantise(a, mask):
-    v = a[mask]
-    lo, hi = np.percentile(v, 1), np.percentile(v, 99)
-    return np.clip(((a - lo) / (hi - lo + 1e-6) * BINS).astype(np.int32), 0, BINS - 1)
-
-
-def nmi(qa, qb, mask):
-    joint = np.bincount((qa[mask] * BINS + qb[mask]).ravel(), minlength=BINS * BINS)
-    p = joint.astype(np.float64) / joint.sum()
-    pa, pb = p.reshape(BINS, BINS).sum(1), p.reshape(BINS, BINS).sum(0)
-
-    def h(x):
-        x = x[x > 0]
-        return -(x * np.log(x)).sum()
-
-    return (h(pa) + h(pb)) / h(p)
-
-
-def similarity(s, tx, ty, c):
-    return np.float64([[s, 0, c[0] - s * c[0] + tx], [0, s, c[1] - s * c[1] + ty]])
 
 
 def search(fi, fv, scales, radius, step, centre=(0.0, 0.0)):
@@ -80,17 +53,6 @@ def correct(fi, fv):
     _, (s, tx, ty) = search(half(fi), half(fv), np.arange(0.965, 1.0151, 0.005), 7, 1.0)
     v, (s, tx, ty) = search(fi, fv, np.arange(s - 0.005, s + 0.0051, 0.0025), 2, 0.5, (2 * tx, 2 * ty))
     return s, tx, ty, v
-
-
-def corners_apart(a, b, size):
-    (w, h) = size
-    c = ((w - 1) / 2, (h - 1) / 2)
-    d = []
-    for x, y in [(0, 0), (w - 1, 0), (0, h - 1), (w - 1, h - 1)]:
-        pa = np.array([a[0] * (x - c[0]) + c[0] + a[1], a[0] * (y - c[1]) + c[1] + a[2]])
-        pb = np.array([b[0] * (x - c[0]) + c[0] + b[1], b[0] * (y - c[1]) + c[1] + b[2]])
-        d.append(np.linalg.norm(pa - pb))
-    return float(np.mean(d))
 
 
 results = {}

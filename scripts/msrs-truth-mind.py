@@ -25,23 +25,18 @@ import sys
 import cv2
 import numpy as np
 
+from nmi_criteria import corners_apart, grad_mag, nmi, quantise, similarity
+
 ROOT = sys.argv[1] if len(sys.argv) > 1 else "../shared/data/ivf"
 PAIRS = [("msrs", n) for n in ["00537D", "00556D", "00633D", "00858N", "00881N", "01023N"]]
 PAIRS.append(("m3fd", "M3FD_00471"))
 if len(sys.argv) > 2:  # only the scenes named (e.g. msrs/00633D)
     PAIRS = [p for p in PAIRS if f"{p[0]}/{p[1]}" in sys.argv[2:]]
 TOL = 1.5
-BINS = 32
 SCALES_HALF = np.arange(0.955, 1.0251, 0.005)
 RADIUS_HALF = 8
 # How far the affine stage may move a corner from the criterion's similarity (visible px).
 AFFINE_BOUND = 12
-
-
-def grad_mag(a, sigma=1.5):
-    a = cv2.GaussianBlur(a.astype(np.float32), (0, 0), sigma)
-    gx, gy = cv2.Sobel(a, cv2.CV_32F, 1, 0), cv2.Sobel(a, cv2.CV_32F, 0, 1)
-    return np.sqrt(gx * gx + gy * gy)
 
 
 def mind(a, patch_sigma=1.5):
@@ -56,28 +51,6 @@ def mind(a, patch_sigma=1.5):
     v = np.maximum(v, 1e-3 * v.mean() + 1e-6)
     m = np.exp(-d / v)
     return (m / m.max(axis=-1, keepdims=True)).astype(np.float32)
-
-
-def quantise(a, mask):
-    v = a[mask]
-    lo, hi = np.percentile(v, 1), np.percentile(v, 99)
-    return np.clip(((a - lo) / (hi - lo + 1e-6) * BINS).astype(np.int32), 0, BINS - 1)
-
-
-def nmi(qa, qb, mask):
-    joint = np.bincount((qa[mask] * BINS + qb[mask]).ravel(), minlength=BINS * BINS)
-    p = joint.astype(np.float64) / joint.sum()
-    pa, pb = p.reshape(BINS, BINS).sum(1), p.reshape(BINS, BINS).sum(0)
-
-    def h(x):
-        x = x[x > 0]
-        return -(x * np.log(x)).sum()
-
-    return (h(pa) + h(pb)) / h(p)
-
-
-def similarity(s, tx, ty, c):
-    return np.float64([[s, 0, c[0] - s * c[0] + tx], [0, s, c[1] - s * c[1] + ty]])
 
 
 class Criterion:
@@ -99,7 +72,10 @@ class Criterion:
         self.ones = np.ones((h, w), np.float32)
 
     def score(self, s, tx, ty):
-        m = similarity(s, tx, ty, self.c)
+        return self.score_map(similarity(s, tx, ty, self.c))
+
+    def score_map(self, m):
+        """The score of any 2x3 map (infrared px -> visible px)."""
         warped = cv2.warpAffine(self.fi, m, self.size, flags=cv2.INTER_LINEAR)
         inside = cv2.warpAffine(self.ones, m, self.size, flags=cv2.INTER_NEAREST) > 0.5
         mask = self.interior & inside
@@ -156,13 +132,7 @@ def refine_affine(kind, ir, vi, sim):
     dst = dst0.copy()
 
     def score(d):
-        m = cv2.getAffineTransform(src, d)
-        warped = cv2.warpAffine(crit.fi, m, size, flags=cv2.INTER_LINEAR)
-        inside = cv2.warpAffine(crit.ones, m, size, flags=cv2.INTER_NEAREST) > 0.5
-        mask = crit.interior & inside
-        if kind == "B":
-            return nmi(quantise(warped, mask), crit.qv, mask)
-        return -float(np.abs(warped[mask] - crit.fv[mask]).mean())
+        return crit.score_map(cv2.getAffineTransform(src, d))
 
     best = score(dst)
     for step in [2.0, 1.0, 0.5, 0.25]:
@@ -188,17 +158,9 @@ def corners_of(m, size):
     return np.array([m @ [x, y, 1] for x, y in [(0, 0), (w - 1, 0), (0, h - 1), (w - 1, h - 1)]])
 
 
-def corners(m, size):
-    (w, h) = size
-    c = ((w - 1) / 2, (h - 1) / 2)
-    return np.array(
-        [[m[0] * (x - c[0]) + c[0] + m[1], m[0] * (y - c[1]) + c[1] + m[2]]
-         for x, y in [(0, 0), (w - 1, 0), (0, h - 1), (w - 1, h - 1)]]
-    )
-
-
-def apart(a, b, size):
-    return float(np.linalg.norm(corners(a, size) - corners(b, size), axis=1).mean())
+def apart_maps(a, b, size):
+    """Mean distance of the four frame corners under two 2x3 maps (visible px)."""
+    return float(np.linalg.norm(corners_of(a, size) - corners_of(b, size), axis=1).mean())
 
 
 print("# scene verified h11 h12 h13 h21 h22 h23 h31 h32 h33   (B, C, B-C px, bounds)")
@@ -210,7 +172,7 @@ for src, name in PAIRS:
     size = (vi.shape[1], vi.shape[0])
     b, b_bound = correct("B", ir, vi)
     c, c_bound = correct("C", ir, vi)
-    d_sim = apart(b, c, size)
+    d_sim = corners_apart(b, c, size)
     sim_bound = b_bound or c_bound
     ok = d_sim <= TOL and not sim_bound
     sm, tx, ty = [(x + y) / 2 for x, y in zip(b, c)]
@@ -221,13 +183,12 @@ for src, name in PAIRS:
     # docs say what it means for the pairs the similarity rule verifies.
     ab, ab_bound = refine_affine("B", ir, vi, b)
     ac, ac_bound = refine_affine("C", ir, vi, c)
-    d_aff = float(np.linalg.norm(corners_of(ab, size) - corners_of(ac, size), axis=1).mean())
-    moved = lambda x, y: float(np.linalg.norm(corners_of(x, size) - corners_of(y, size), axis=1).mean())
+    d_aff = apart_maps(ab, ac, size)
     print(
         f"{src}/{name} {'yes' if ok else 'no'} " + " ".join(f"{x:.6g}" for x in h)
         + f"   # B s {b[0]:.4f} ({b[1]:+.1f},{b[2]:+.1f})  C s {c[0]:.4f} ({c[1]:+.1f},{c[2]:+.1f})"
         + f"  B-C {d_sim:.2f} px{'  at a bound' if sim_bound else ''}; affine B-C {d_aff:.2f} px,"
-        + f" B {moved(ab, sim_mean):.2f} and C {moved(ac, sim_mean):.2f} px from the row"
+        + f" B {apart_maps(ab, sim_mean, size):.2f} and C {apart_maps(ac, sim_mean, size):.2f} px from the row"
         + f"{'  (affine at a bound)' if ab_bound or ac_bound else ''}",
         flush=True,
     )

@@ -170,7 +170,7 @@ pub struct MethodArgs {
     #[arg(long, default_value_t = irfuse::register::dense::DenseOptions::default().local_norm.floor)]
     pub local_norm_floor: f32,
     /// Dense refinements stay inside the plausibility bounds instead of only being judged by
-    /// them at the end (docs/CROSSMODAL.md, "Bounded refinement").
+    /// them at the end (docs/CROSSMODAL.md, "Never lie").
     #[arg(long, default_value_t = irfuse::register::dense::DenseOptions::default().bounded, action = clap::ArgAction::Set)]
     pub bounded_refine: bool,
     /// The second criterion's own peak near the dense optimum must lie within this many

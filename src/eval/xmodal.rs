@@ -320,10 +320,10 @@ fn footprint_window(
         (x0, y0 + h - 1.0),
         (x0 + w - 1.0, y0 + h - 1.0),
     ] {
-        let c = correction;
-        let q = c[(2, 0)] * x + c[(2, 1)] * y + c[(2, 2)];
-        let u = (c[(0, 0)] * x + c[(0, 1)] * y + c[(0, 2)]) / q;
-        let v = (c[(1, 0)] * x + c[(1, 1)] * y + c[(1, 2)]) / q;
+        // A corner the correction cannot map (behind its horizon) does not widen the window.
+        let Some((u, v)) = correction.apply((x, y)) else {
+            continue;
+        };
         lo = (lo.0.min(u), lo.1.min(v));
         hi = (hi.0.max(u), hi.1.max(v));
     }
@@ -703,9 +703,7 @@ mod tests {
             assert!(vw < 200.0 && vh < 150.0, "visible {vw}x{vh}");
             let t = &x.truth;
             let (cx, cy) = ((tw - 1.0) / 2.0, (th - 1.0) / 2.0);
-            let q = t[(2, 0)] * cx + t[(2, 1)] * cy + t[(2, 2)];
-            let u = (t[(0, 0)] * cx + t[(0, 1)] * cy + t[(0, 2)]) / q;
-            let v = (t[(1, 0)] * cx + t[(1, 1)] * cy + t[(1, 2)]) / q;
+            let (u, v) = t.apply((cx, cy)).unwrap();
             let off = (u - (vw - 1.0) / 2.0).hypot(v - (vh - 1.0) / 2.0) / vw.max(vh);
             assert!(off < 0.05, "{}: centre {off:.3} of the frame off", x.name);
             // The truth maps the thermal frame inside the cut visible frame.
@@ -715,9 +713,7 @@ mod tests {
                 (0.0, th - 1.0),
                 (tw - 1.0, th - 1.0),
             ] {
-                let q = t[(2, 0)] * px + t[(2, 1)] * py + t[(2, 2)];
-                let u = (t[(0, 0)] * px + t[(0, 1)] * py + t[(0, 2)]) / q;
-                let v = (t[(1, 0)] * px + t[(1, 1)] * py + t[(1, 2)]) / q;
+                let (u, v) = t.apply((px, py)).unwrap();
                 assert!((-2.0..vw + 1.0).contains(&u) && (-2.0..vh + 1.0).contains(&v));
             }
         }

@@ -494,9 +494,8 @@ pub fn register_dense_on(
         src: (src.width, src.height),
     };
     let region = opts.bounded.then_some(&region);
-    let refine_level = |h: &Homography, side: usize| {
-        refine::refine_level_within(engine, src, dst, h, side, opts, region)
-    };
+    let refine_level =
+        |h: &Homography, side: usize| refine::refine_level(engine, src, dst, h, side, opts, region);
     // Every start goes through the coarse levels; the best few distinct ones reach the finest
     // level, which is where most of the time would go.
     let (coarse, finest) = sides.split_at(sides.len() - 1);

@@ -229,19 +229,6 @@ pub fn similarity_at(
 /// Stop when no corner moves by more than this many level pixels.
 const STEP_TOL_PX: f64 = 0.01;
 
-/// Refines `h` at one level. Never returns a worse ρ than the start's (steps are only kept when
-/// they raise it).
-pub fn refine_level(
-    engine: &dyn Backend,
-    src: &Gray8,
-    dst: &Gray8,
-    h: &Homography,
-    side: usize,
-    opts: &DenseOptions,
-) -> Result<Refined, DenseFailure> {
-    refine_level_within(engine, src, dst, h, side, opts, None)
-}
-
 /// The maps a refinement may reach: those a rigid rig can produce (`plausible.rs`), judged
 /// against the same reference and bounds as the result will be.
 pub struct Region {
@@ -256,11 +243,12 @@ impl Region {
     }
 }
 
-/// [`refine_level`] that, from a start inside `region`, never steps out of it: a result
-/// outside would be refused anyway, and an optimiser free to run there can leave a plausible
-/// basin for a better-scoring implausible optimum that is then refused (on the evaluation
-/// set's tuning part, bounding raised the share within 3 px from a hint from 78% to 83%).
-pub fn refine_level_within(
+/// Refines `h` at one level. Never returns a worse ρ than the start's (steps are only kept when
+/// they raise it). From a start inside `region` it never steps out of it: a result outside
+/// would be refused anyway, and an optimiser free to run there can leave a plausible basin for
+/// a better-scoring implausible optimum that is then refused (on the evaluation set's tuning
+/// part, bounding raised the share within 3 px from a hint from 78% to 83%).
+pub fn refine_level(
     engine: &dyn Backend,
     src: &Gray8,
     dst: &Gray8,

@@ -6,6 +6,18 @@ fn scene(w: usize, h: usize, seed: u64) -> Gray8 {
     rectangles(w, h, seed, 25, 3)
 }
 
+/// A `w`×`h` window of `big` at (`dx`, `dy`): `src(p) = big(p + t)`, so the true H maps src
+/// p to p + t.
+fn window(big: &Gray8, dx: usize, dy: usize, w: usize, h: usize) -> Gray8 {
+    let mut src = Gray8::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            src.data[y * w + x] = big.get(x + dx, y + dy);
+        }
+    }
+    src
+}
+
 #[test]
 fn bad_inputs_are_errors_not_panics() {
     let ok = scene(64, 48, 1);
@@ -54,12 +66,7 @@ fn recovers_a_small_shift_from_identity() {
     let big = scene(120, 90, 7);
     // src = big moved by (3, -2): src(p) = big(p + t), so H maps src p to p + t.
     let (w, h) = (100, 70);
-    let mut src = Gray8::new(w, h);
-    for y in 0..h {
-        for x in 0..w {
-            src.data[y * w + x] = big.get(x + 13, y + 8);
-        }
-    }
+    let src = window(&big, 13, 8, w, h);
     let init = Homography::new(1.0, 0.0, 10.0, 0.0, 1.0, 10.0, 0.0, 0.0, 1.0);
     // Accuracy only: the confidence gate is exercised by the cross-modal tests.
     let opts = DenseOptions {
@@ -82,12 +89,7 @@ fn a_bounded_refinement_never_leaves_the_rigs_maps() {
     // puts it outside. Free, the refinement walks to it; bounded, it stays inside.
     let big = scene(120, 90, 7);
     let (w, h) = (100, 70);
-    let mut src = Gray8::new(w, h);
-    for y in 0..h {
-        for x in 0..w {
-            src.data[y * w + x] = big.get(x + 13, y + 8);
-        }
-    }
+    let src = window(&big, 13, 8, w, h);
     let prior = Homography::new(1.0, 0.0, 10.0, 0.0, 1.0, 5.0, 0.0, 0.0, 1.0);
     let opts = DenseOptions::default();
     let bounds = plausible::Bounds {
@@ -105,11 +107,11 @@ fn a_bounded_refinement_never_leaves_the_rigs_maps() {
     };
     let engine = crate::backend::CpuBackend;
     let side = 64;
-    let free = refine::refine_level_within(&engine, &src, &big, &prior, side, &opts, None).unwrap();
-    let kept = refine::refine_level_within(&engine, &src, &big, &prior, side, &opts, Some(&region))
-        .unwrap();
+    let free = refine::refine_level(&engine, &src, &big, &prior, side, &opts, None).unwrap();
+    let kept =
+        refine::refine_level(&engine, &src, &big, &prior, side, &opts, Some(&region)).unwrap();
     let truth = Homography::new(1.0, 0.0, 13.0, 0.0, 1.0, 8.0, 0.0, 0.0, 1.0);
-    let err = |h: &Homography| h.corner_error(&truth, (w, 70), crate::geometry::ErrorUnit::Src);
+    let err = |m: &Homography| m.corner_error(&truth, (w, h), crate::geometry::ErrorUnit::Src);
     assert!(
         err(&free.homography) < 1.0,
         "free {} {}",
@@ -128,12 +130,7 @@ fn a_bounded_refinement_never_leaves_the_rigs_maps() {
 fn the_affine_model_keeps_the_perspective_entries() {
     let big = scene(120, 90, 3);
     let (w, h) = (100, 70);
-    let mut src = Gray8::new(w, h);
-    for y in 0..h {
-        for x in 0..w {
-            src.data[y * w + x] = big.get(x + 12, y + 9);
-        }
-    }
+    let src = window(&big, 12, 9, w, h);
     let init = Homography::new(1.0, 0.0, 10.0, 0.0, 1.0, 10.0, 0.0, 0.0, 1.0);
     let opts = DenseOptions {
         model: Motion::Affine,
