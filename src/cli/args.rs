@@ -132,10 +132,16 @@ pub struct MethodArgs {
     /// Margin over the best moved alignment below which it is a failure too (docs/CROSSMODAL.md).
     #[arg(long, default_value_t = irfuse::register::dense::confidence::DEFAULT_MIN_MARGIN)]
     pub min_margin: f64,
-    /// Motion model of the dense registration: `homography` (8 parameters) or `affine` (6; for a
-    /// scene with one object and little around it, where perspective is not pinned down).
+    /// Motion model of the dense registration at the finest level: `homography` (8 parameters),
+    /// `affine` (6; for a scene with one object and little around it, where perspective is not
+    /// pinned down) or `similarity` (4).
     #[arg(long, default_value = "homography")]
     pub dense_model: irfuse::register::dense::Motion,
+    /// Motion model at the coarse pyramid levels, --dense-model at the finest: the default
+    /// `similarity` refines 4 parameters where the levels have few pixels (docs/CROSSMODAL.md);
+    /// `homography` refines all 8 at every level (the behaviour before 2026-12-22).
+    #[arg(long, default_value = "similarity")]
+    pub dense_coarse_model: irfuse::register::dense::Motion,
     /// Plausibility of a dense result for a rigid rig: largest relative scale change from the
     /// scale hint or the prior (docs/CROSSMODAL.md, "Never lie").
     #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_BOUNDS.scale)]

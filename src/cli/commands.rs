@@ -89,6 +89,7 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
     o.dense.search = m.scale_hint.is_none();
     o.dense_refine = m.dense_refine;
     o.dense.model = m.dense_model;
+    o.dense.coarse_model = m.dense_coarse_model;
     o.dense.bounds = irfuse::register::dense::plausible::Bounds {
         scale: m.max_scale_change,
         anisotropy: m.max_anisotropy,

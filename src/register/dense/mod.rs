@@ -44,13 +44,16 @@ use crate::geometry::Homography;
 use crate::image::Gray8;
 use std::time::Instant;
 
-/// The motion refined: a full homography, or an affine map (perspective entries held), for
-/// scenes whose structure is too local to pin 8 parameters (one object near the lens).
+/// The motion refined: a full homography, an affine map (perspective entries held), for
+/// scenes whose structure is too local to pin 8 parameters (one object near the lens), or a
+/// similarity (the coarse levels' default, [`DenseOptions::coarse_model`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Motion {
     Homography,
     Affine,
+    /// Scale, rotation and shift (4 parameters).
+    Similarity,
 }
 
 impl std::str::FromStr for Motion {
@@ -59,7 +62,10 @@ impl std::str::FromStr for Motion {
         match s {
             "homography" => Ok(Motion::Homography),
             "affine" => Ok(Motion::Affine),
-            _ => Err(format!("unknown motion model {s:?} (homography, affine)")),
+            "similarity" => Ok(Motion::Similarity),
+            _ => Err(format!(
+                "unknown motion model {s:?} (homography, affine, similarity)"
+            )),
         }
     }
 }
@@ -69,6 +75,11 @@ impl std::str::FromStr for Motion {
 pub struct DenseOptions {
     /// The motion model refined.
     pub model: Motion,
+    /// The model refined at the coarse levels: a ladder, the 4 parameters of a similarity where
+    /// few pixels cannot pin 8, `model` at the finest level only (on the evaluation set's tuning
+    /// part this raised the share within 3 px from a hint from 83% to 85%, from a prior from
+    /// 81% to 85%, no false success either way; `docs/CROSSMODAL.md`).
+    pub coarse_model: Motion,
     /// Pyramid levels refined, coarse to fine (each twice the size of the previous).
     pub levels: usize,
     /// Long side of the source at the finest level (capped at the source's own size).
@@ -138,6 +149,7 @@ impl Default for DenseOptions {
     fn default() -> Self {
         DenseOptions {
             model: Motion::Homography,
+            coarse_model: Motion::Similarity,
             levels: 3,
             finest_side: 256,
             max_iterations: 20,
@@ -496,6 +508,13 @@ pub fn register_dense_on(
     let region = opts.bounded.then_some(&region);
     let refine_level =
         |h: &Homography, side: usize| refine::refine_level(engine, src, dst, h, side, opts, region);
+    let coarse_opts = DenseOptions {
+        model: opts.coarse_model,
+        ..opts.clone()
+    };
+    let refine_coarse = |h: &Homography, side: usize| {
+        refine::refine_level(engine, src, dst, h, side, &coarse_opts, region)
+    };
     // Every start goes through the coarse levels; the best few distinct ones reach the finest
     // level, which is where most of the time would go.
     let (coarse, finest) = sides.split_at(sides.len() - 1);
@@ -506,7 +525,7 @@ pub fn register_dense_on(
         let mut iters = 0;
         let mut last = None;
         for &side in coarse {
-            let r = refine_level(&h, side)?;
+            let r = refine_coarse(&h, side)?;
             iters += r.iterations;
             h = r.homography;
             last = Some(r);
@@ -568,7 +587,7 @@ pub fn register_dense_on(
             let mut h = h;
             let mut it = 0;
             if let Some(side) = middle {
-                let r = refine_level(&h, side)?;
+                let r = refine_coarse(&h, side)?;
                 it += r.iterations;
                 h = r.homography;
                 // Back in a basin already refined at the finest level: nothing new to find.

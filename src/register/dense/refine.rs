@@ -12,7 +12,7 @@ use super::{DenseFailure, FailureKind};
 use crate::backend::Backend;
 use crate::geometry::Homography;
 use crate::image::Gray8;
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{DMatrix, DVector};
 
 /// Result of refining at one level (H in original pixels).
 #[derive(Clone, Debug)]
@@ -205,6 +205,28 @@ pub(crate) fn backend_failure(why: &str) -> DenseFailure {
     }
 }
 
+/// The directions a motion model may step along in the 11 parameters (8 entries of the
+/// normalised map, gain, two biases), one per column. A similarity moves m0 = m4 and m1 = −m3
+/// together: in the normalised coordinates (isotropic on both sides) that is a similarity in
+/// pixels too.
+fn basis(model: super::Motion) -> DMatrix<f64> {
+    let unit = |i: usize| {
+        let mut v = DVector::<f64>::zeros(NP);
+        v[i] = 1.0;
+        v
+    };
+    let cols: Vec<DVector<f64>> = match model {
+        super::Motion::Homography => (0..NP).map(unit).collect(),
+        super::Motion::Affine => (0..NP).filter(|i| *i != 6 && *i != 7).map(unit).collect(),
+        super::Motion::Similarity => {
+            let mut v = vec![unit(0) + unit(4), unit(3) - unit(1), unit(2), unit(5)];
+            v.extend((8..NP).map(unit));
+            v
+        }
+    };
+    DMatrix::from_columns(&cols)
+}
+
 const UNIT: Photometric = Photometric {
     gain: 1.0,
     bias: [0.0; 2],
@@ -284,36 +306,31 @@ pub fn refine_level(
     while iterations < opts.max_iterations && n >= 16.0 {
         let cur = lp.sums(engine, &p, &photo, true)?;
         iterations += 1;
-        let mut a = SMatrix::<f64, NP, NP>::zeros();
-        let mut g = SVector::<f64, NP>::zeros();
+        let mut a = DMatrix::<f64>::zeros(NP, NP);
+        let mut g = DVector::<f64>::zeros(NP);
         for i in 0..NP {
             for j in 0..NP {
                 a[(i, j)] = cur.jtj_at(i, j);
             }
             g[i] = cur.jtr[i];
         }
-        if opts.model == super::Motion::Affine {
-            // The perspective entries stay at the start's values (0 from an affine start).
-            for k in [6, 7] {
-                for j in 0..NP {
-                    a[(k, j)] = 0.0;
-                    a[(j, k)] = 0.0;
-                }
-                a[(k, k)] = 1.0;
-                g[k] = 0.0;
-            }
-        }
+        // The model's parameters as directions in the 11 (`basis`): the step is solved in
+        // their span, so a similarity or affine refinement keeps the start's other entries.
+        let b = basis(opts.model);
+        let ar = b.transpose() * &a * &b;
+        let gr = b.transpose() * &g;
+        let k = ar.nrows();
         let mut accepted = false;
         while lambda < 1e8 {
-            let mut damped = a;
-            for i in 0..NP {
-                damped[(i, i)] += lambda * a[(i, i)].max(1e-9);
+            let mut damped = ar.clone();
+            for i in 0..k {
+                damped[(i, i)] += lambda * ar[(i, i)].max(1e-9);
             }
             let Some(chol) = damped.cholesky() else {
                 lambda *= 10.0;
                 continue;
             };
-            let delta = chol.solve(&(-g));
+            let delta = &b * chol.solve(&(-&gr));
             if !delta.iter().all(|v| v.is_finite()) {
                 lambda *= 10.0;
                 continue;

@@ -170,3 +170,65 @@ fn an_optimum_whose_second_criterion_peaks_elsewhere_is_refused() {
     // 0 turns the gate off.
     assert_eq!(peak_refusal(&at(5.0), 0.0), None);
 }
+
+/// `big` seen through `truth` (src p → big px): `src(p) = big(truth(p))`, bilinear.
+fn through(big: &Gray8, truth: &Homography, w: usize, h: usize) -> Gray8 {
+    let mut src = Gray8::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            let (u, v) = truth.apply((x as f64, y as f64)).expect("finite");
+            let (x0, y0) = (u.floor() as usize, v.floor() as usize);
+            let (fx, fy) = (u - x0 as f64, v - y0 as f64);
+            let p = |dx: usize, dy: usize| big.get(x0 + dx, y0 + dy) as f64;
+            let top = p(0, 0) + fx * (p(1, 0) - p(0, 0));
+            let bot = p(0, 1) + fx * (p(1, 1) - p(0, 1));
+            src.data[y * w + x] = (top + fy * (bot - top)).round() as u8;
+        }
+    }
+    src
+}
+
+#[test]
+fn the_ladder_still_recovers_a_perspective_map() {
+    // Similarity at the coarse levels (the default), homography at the finest: the perspective
+    // and anisotropy the coarse levels leave out are found at the finest.
+    let big = scene(140, 110, 11);
+    let (w, h) = (100, 70);
+    let truth = Homography::new(1.03, 0.02, 14.0, -0.015, 0.99, 11.0, 2e-4, -1.5e-4, 1.0);
+    let src = through(&big, &truth, w, h);
+    let init = Homography::new(1.0, 0.0, 12.0, 0.0, 1.0, 12.0, 0.0, 0.0, 1.0);
+    let opts = DenseOptions {
+        min_confidence: 0.0,
+        min_margin: 0.0,
+        ..DenseOptions::default()
+    };
+    assert_eq!(opts.coarse_model, Motion::Similarity);
+    let r = register_dense(&src, &big, Some(&init), &opts).unwrap();
+    let e = r
+        .homography
+        .corner_error(&truth, (w, h), crate::geometry::ErrorUnit::Src);
+    assert!(e < 0.5, "error {e}: {}", r.note);
+}
+
+#[test]
+fn the_similarity_model_steps_only_along_a_similarity() {
+    let big = scene(120, 90, 3);
+    let (w, h) = (100, 70);
+    let src = window(&big, 12, 9, w, h);
+    let init = Homography::new(1.01, 0.0, 10.0, 0.0, 1.01, 10.0, 0.0, 0.0, 1.0);
+    let opts = DenseOptions {
+        model: Motion::Similarity,
+        min_confidence: 0.0,
+        min_margin: 0.0,
+        ..DenseOptions::default()
+    };
+    let r = register_dense(&src, &big, Some(&init), &opts).unwrap();
+    let m = r.homography;
+    assert_eq!((m[(2, 0)], m[(2, 1)]), (0.0, 0.0));
+    // Equal axis scales, opposite shears (up to the levels' rounding of their sizes).
+    assert!((m[(0, 0)] - m[(1, 1)]).abs() < 2e-3, "{m:?}");
+    assert!((m[(0, 1)] + m[(1, 0)]).abs() < 2e-3, "{m:?}");
+    let truth = Homography::new(1.0, 0.0, 12.0, 0.0, 1.0, 9.0, 0.0, 0.0, 1.0);
+    let e = m.corner_error(&truth, (w, h), crate::geometry::ErrorUnit::Src);
+    assert!(e < 0.5, "error {e}: {}", r.note);
+}
