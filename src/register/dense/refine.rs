@@ -1,5 +1,6 @@
 //! One pyramid level of the dense refinement: Levenberg–Marquardt on the 8 homography entries
-//! plus the correlation's gain and bias, in normalised coordinates.
+//! plus the correlation's gain and bias, in normalised coordinates, the step restricted to the
+//! motion model's directions (`basis`: all of them, an affine map's or a similarity's).
 //!
 //! Why not `geometry::lm::solve`: its `Problem` trait wants a residual vector and a Jacobian
 //! matrix, i.e. 2 × (level pixels) rows materialised per iteration; here the per-pixel pass
