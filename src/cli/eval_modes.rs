@@ -94,10 +94,13 @@ pub(super) fn run(a: &EvalArgs, modes: &str) -> Result<i32> {
                 ms,
             };
             eprintln!(
-                "{mode:6} {:8} {:14} {} claimed {claimed} err {:.2}{} {ms:.0} ms {} | {}",
+                "{mode:6} {:8} {:14} {}{} claimed {claimed} err {:.2}{} {ms:.0} ms {} | {}",
                 s.part,
                 s.subset,
                 p.src,
+                p.origin
+                    .as_ref()
+                    .map_or(String::new(), |o| format!(" [{o}]")),
                 error.unwrap_or(f64::NAN),
                 refused.map_or(String::new(), |e| format!(" (refused optimum {e:.2})")),
                 failed.as_deref().unwrap_or(""),

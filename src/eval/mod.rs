@@ -42,6 +42,10 @@ pub struct TruthPair {
     /// is a false one; `homography` is meaningless.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub no_truth: bool,
+    /// Where the pair came from (scene, derivation and draw, e.g. `tno/03~lowtexture#0`), for
+    /// reading a log: `eval-register --modes` prints it beside the file name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin: Option<String>,
 }
 
 impl TruthSet {

@@ -468,6 +468,7 @@ pub fn write_xmodal_set(pairs: &[XPair], dir: &Path) -> Result<TruthSet> {
             part: Some(x.part.clone()),
             prior: Some(x.prior.rows()),
             no_truth: x.no_truth,
+            origin: Some(x.pair.name.clone()),
             ..write_pair_files(dir, &format!("{i:04}"), &x.pair)?
         });
     }
@@ -655,6 +656,26 @@ mod tests {
                 .unwrap()
         };
         assert_ne!(first(&both, "tno/01"), first(&both, "tno/02"));
+    }
+
+    #[test]
+    fn the_written_set_names_each_pairs_origin() {
+        let a = scene("tno/01", texture(160, 120, 0.0), texture(160, 120, 0.0));
+        let b = scene("tno/02", texture(160, 120, 1.0), texture(160, 120, 1.0));
+        let pairs = make_xmodal_set(&[a, b], &CrossModalOptions::default());
+        let dir = std::env::temp_dir().join(format!("irfuse-xmodal-origin-{}", std::process::id()));
+        let written = write_xmodal_set(&pairs, &dir).unwrap();
+        let read = TruthSet::load(&dir.join("TRUTH.json")).unwrap();
+        std::fs::remove_dir_all(&dir).ok();
+        assert_eq!(read.pairs.len(), pairs.len());
+        for ((x, w), r) in pairs.iter().zip(&written.pairs).zip(&read.pairs) {
+            assert_eq!(r.origin.as_deref(), Some(x.pair.name.as_str()));
+            assert_eq!(w.origin, r.origin);
+        }
+        assert!(read.pairs.iter().any(|r| r
+            .origin
+            .as_deref()
+            .is_some_and(|o| o.starts_with("tno/01~wrongscene~tno/02"))));
     }
 
     #[test]
