@@ -40,6 +40,26 @@ impl<T: Copy + Default> Plane<T> {
         self.data[y * self.width + x] = v;
     }
 
+    /// The `w`×`h` window whose top-left pixel is (`x0`, `y0`); it must lie inside the plane.
+    pub fn crop(&self, x0: usize, y0: usize, w: usize, h: usize) -> Self {
+        assert!(
+            x0 + w <= self.width && y0 + h <= self.height,
+            "crop {w}x{h} at ({x0}, {y0}) outside a {}x{} plane",
+            self.width,
+            self.height
+        );
+        let mut data = Vec::with_capacity(w * h);
+        for y in y0..y0 + h {
+            let row = y * self.width + x0;
+            data.extend_from_slice(&self.data[row..row + w]);
+        }
+        Plane {
+            width: w,
+            height: h,
+            data,
+        }
+    }
+
     pub fn is_empty(&self) -> bool {
         self.width == 0 || self.height == 0
     }

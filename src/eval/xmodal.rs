@@ -245,16 +245,6 @@ pub fn flattest_window(img: &Gray8) -> (usize, usize) {
     (best.0, best.1)
 }
 
-fn crop(img: &Gray8, x0: usize, y0: usize, w: usize, h: usize) -> Gray8 {
-    let mut out = Gray8::new(w, h);
-    for y in 0..h {
-        for x in 0..w {
-            out.data[y * w + x] = img.get(x0 + x, y0 + y);
-        }
-    }
-    out
-}
-
 /// `truth` off by ±`frac` in scale about the footprint's centre and ±`frac` of the footprint's
 /// long side in x and in y, signs from `rng`.
 pub fn perturbed_prior(
@@ -419,13 +409,13 @@ pub fn make_xmodal_set(scenes: &[Scene], opts: &CrossModalOptions) -> Vec<XPair>
             }
             let (x0, y0) = flattest_window(&sc.ir);
             let (ww, wh) = (sc.ir.width / 2, sc.ir.height / 2);
-            let ir_crop = crop(&sc.ir, x0, y0, ww, wh);
+            let ir_crop = sc.ir.crop(x0, y0, ww, wh);
             let shift = Homography::new(1.0, 0.0, x0 as f64, 0.0, 1.0, y0 as f64, 0.0, 0.0, 1.0);
             // The visible frame cut around the crop's footprint: with the whole visible frame
             // the crop sat a quarter of the frame off its centre, where no rig's hint puts it,
             // so from a hint the subset measured that offset rather than the low texture.
             let (vx0, vy0, vw, vh) = footprint_window(&sc.correction, (x0, y0, ww, wh), &sc.vi);
-            let vi_crop = crop(&sc.vi, vx0, vy0, vw, vh);
+            let vi_crop = sc.vi.crop(vx0, vy0, vw, vh);
             let unshift = Homography::new(
                 1.0,
                 0.0,

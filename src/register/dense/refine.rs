@@ -304,6 +304,9 @@ pub fn refine_level(
     let mut n = probe.n;
     let mut lambda = 1e-3;
     let (mut iterations, mut converged) = (0, false);
+    // The model's parameters as directions in the 11 (`basis`): the step is solved in their
+    // span, so a similarity or affine refinement keeps the start's other entries.
+    let b = basis(opts.model);
     while iterations < opts.max_iterations && n >= 16.0 {
         let cur = lp.sums(engine, &p, &photo, true)?;
         iterations += 1;
@@ -315,9 +318,6 @@ pub fn refine_level(
             }
             g[i] = cur.jtr[i];
         }
-        // The model's parameters as directions in the 11 (`basis`): the step is solved in
-        // their span, so a similarity or affine refinement keeps the start's other entries.
-        let b = basis(opts.model);
         let ar = b.transpose() * &a * &b;
         let gr = b.transpose() * &g;
         let k = ar.nrows();

@@ -6,16 +6,25 @@ fn scene(w: usize, h: usize, seed: u64) -> Gray8 {
     rectangles(w, h, seed, 25, 3)
 }
 
-/// A `w`×`h` window of `big` at (`dx`, `dy`): `src(p) = big(p + t)`, so the true H maps src
-/// p to p + t.
-fn window(big: &Gray8, dx: usize, dy: usize, w: usize, h: usize) -> Gray8 {
-    let mut src = Gray8::new(w, h);
-    for y in 0..h {
-        for x in 0..w {
-            src.data[y * w + x] = big.get(x + dx, y + dy);
-        }
+/// A pure translation by (`tx`, `ty`).
+fn shift(tx: f64, ty: f64) -> Homography {
+    Homography::new(1.0, 0.0, tx, 0.0, 1.0, ty, 0.0, 0.0, 1.0)
+}
+
+/// The defaults with the confidence and margin gates off: these tests measure accuracy (the
+/// gates are exercised by the cross-modal tests).
+fn ungated(model: Motion) -> DenseOptions {
+    DenseOptions {
+        model,
+        min_confidence: 0.0,
+        min_margin: 0.0,
+        ..DenseOptions::default()
     }
-    src
+}
+
+/// Mean corner distance of `h` from `truth` over a `w`×`h` source, source px.
+fn corner_err(m: &Homography, truth: &Homography, size: (usize, usize)) -> f64 {
+    m.corner_error(truth, size, crate::geometry::ErrorUnit::Src)
 }
 
 #[test]
@@ -66,19 +75,12 @@ fn recovers_a_small_shift_from_identity() {
     let big = scene(120, 90, 7);
     // src = big moved by (3, -2): src(p) = big(p + t), so H maps src p to p + t.
     let (w, h) = (100, 70);
-    let src = window(&big, 13, 8, w, h);
-    let init = Homography::new(1.0, 0.0, 10.0, 0.0, 1.0, 10.0, 0.0, 0.0, 1.0);
-    // Accuracy only: the confidence gate is exercised by the cross-modal tests.
-    let opts = DenseOptions {
-        min_confidence: 0.0,
-        min_margin: 0.0,
-        ..DenseOptions::default()
-    };
+    let src = big.crop(13, 8, w, h);
+    let init = shift(10.0, 10.0);
+    let opts = ungated(Motion::Homography);
     let r = register_dense(&src, &big, Some(&init), &opts).unwrap();
-    let truth = Homography::new(1.0, 0.0, 13.0, 0.0, 1.0, 8.0, 0.0, 0.0, 1.0);
-    let e = r
-        .homography
-        .corner_error(&truth, (w, h), crate::geometry::ErrorUnit::Src);
+    let truth = shift(13.0, 8.0);
+    let e = corner_err(&r.homography, &truth, (w, h));
     assert!(e < 0.5, "error {e}: {}", r.note);
     assert!(r.similarity > r.initial_similarity);
 }
@@ -89,8 +91,8 @@ fn a_bounded_refinement_never_leaves_the_rigs_maps() {
     // puts it outside. Free, the refinement walks to it; bounded, it stays inside.
     let big = scene(120, 90, 7);
     let (w, h) = (100, 70);
-    let src = window(&big, 13, 8, w, h);
-    let prior = Homography::new(1.0, 0.0, 10.0, 0.0, 1.0, 5.0, 0.0, 0.0, 1.0);
+    let src = big.crop(13, 8, w, h);
+    let prior = shift(10.0, 5.0);
     let opts = DenseOptions::default();
     let bounds = plausible::Bounds {
         prior_move: 0.015,
@@ -110,8 +112,8 @@ fn a_bounded_refinement_never_leaves_the_rigs_maps() {
     let free = refine::refine_level(&engine, &src, &big, &prior, side, &opts, None).unwrap();
     let kept =
         refine::refine_level(&engine, &src, &big, &prior, side, &opts, Some(&region)).unwrap();
-    let truth = Homography::new(1.0, 0.0, 13.0, 0.0, 1.0, 8.0, 0.0, 0.0, 1.0);
-    let err = |m: &Homography| m.corner_error(&truth, (w, h), crate::geometry::ErrorUnit::Src);
+    let truth = shift(13.0, 8.0);
+    let err = |m: &Homography| corner_err(m, &truth, (w, h));
     assert!(
         err(&free.homography) < 1.0,
         "free {} {}",
@@ -130,20 +132,13 @@ fn a_bounded_refinement_never_leaves_the_rigs_maps() {
 fn the_affine_model_keeps_the_perspective_entries() {
     let big = scene(120, 90, 3);
     let (w, h) = (100, 70);
-    let src = window(&big, 12, 9, w, h);
-    let init = Homography::new(1.0, 0.0, 10.0, 0.0, 1.0, 10.0, 0.0, 0.0, 1.0);
-    let opts = DenseOptions {
-        model: Motion::Affine,
-        min_confidence: 0.0,
-        min_margin: 0.0,
-        ..DenseOptions::default()
-    };
+    let src = big.crop(12, 9, w, h);
+    let init = shift(10.0, 10.0);
+    let opts = ungated(Motion::Affine);
     let r = register_dense(&src, &big, Some(&init), &opts).unwrap();
     assert_eq!((r.homography[(2, 0)], r.homography[(2, 1)]), (0.0, 0.0));
-    let truth = Homography::new(1.0, 0.0, 12.0, 0.0, 1.0, 9.0, 0.0, 0.0, 1.0);
-    let e = r
-        .homography
-        .corner_error(&truth, (w, h), crate::geometry::ErrorUnit::Src);
+    let truth = shift(12.0, 9.0);
+    let e = corner_err(&r.homography, &truth, (w, h));
     assert!(e < 0.5, "error {e}: {}", r.note);
 }
 
@@ -171,23 +166,6 @@ fn an_optimum_whose_second_criterion_peaks_elsewhere_is_refused() {
     assert_eq!(peak_refusal(&at(5.0), 0.0), None);
 }
 
-/// `big` seen through `truth` (src p → big px): `src(p) = big(truth(p))`, bilinear.
-fn through(big: &Gray8, truth: &Homography, w: usize, h: usize) -> Gray8 {
-    let mut src = Gray8::new(w, h);
-    for y in 0..h {
-        for x in 0..w {
-            let (u, v) = truth.apply((x as f64, y as f64)).expect("finite");
-            let (x0, y0) = (u.floor() as usize, v.floor() as usize);
-            let (fx, fy) = (u - x0 as f64, v - y0 as f64);
-            let p = |dx: usize, dy: usize| big.get(x0 + dx, y0 + dy) as f64;
-            let top = p(0, 0) + fx * (p(1, 0) - p(0, 0));
-            let bot = p(0, 1) + fx * (p(1, 1) - p(0, 1));
-            src.data[y * w + x] = (top + fy * (bot - top)).round() as u8;
-        }
-    }
-    src
-}
-
 #[test]
 fn the_ladder_still_recovers_a_perspective_map() {
     // Similarity at the coarse levels (the default), homography at the finest: the perspective
@@ -195,18 +173,13 @@ fn the_ladder_still_recovers_a_perspective_map() {
     let big = scene(140, 110, 11);
     let (w, h) = (100, 70);
     let truth = Homography::new(1.03, 0.02, 14.0, -0.015, 0.99, 11.0, 2e-4, -1.5e-4, 1.0);
-    let src = through(&big, &truth, w, h);
-    let init = Homography::new(1.0, 0.0, 12.0, 0.0, 1.0, 12.0, 0.0, 0.0, 1.0);
-    let opts = DenseOptions {
-        min_confidence: 0.0,
-        min_margin: 0.0,
-        ..DenseOptions::default()
-    };
+    // src(p) = big(truth(p)): the warp's map goes from output pixels to input pixels.
+    let (src, _) = crate::cpu::warp::warp_bilinear(&big, &truth.to_f32().unwrap(), w, h);
+    let init = shift(12.0, 12.0);
+    let opts = ungated(Motion::Homography);
     assert_eq!(opts.coarse_model, Motion::Similarity);
     let r = register_dense(&src, &big, Some(&init), &opts).unwrap();
-    let e = r
-        .homography
-        .corner_error(&truth, (w, h), crate::geometry::ErrorUnit::Src);
+    let e = corner_err(&r.homography, &truth, (w, h));
     assert!(e < 0.5, "error {e}: {}", r.note);
 }
 
@@ -214,21 +187,16 @@ fn the_ladder_still_recovers_a_perspective_map() {
 fn the_similarity_model_steps_only_along_a_similarity() {
     let big = scene(120, 90, 3);
     let (w, h) = (100, 70);
-    let src = window(&big, 12, 9, w, h);
+    let src = big.crop(12, 9, w, h);
     let init = Homography::new(1.01, 0.0, 10.0, 0.0, 1.01, 10.0, 0.0, 0.0, 1.0);
-    let opts = DenseOptions {
-        model: Motion::Similarity,
-        min_confidence: 0.0,
-        min_margin: 0.0,
-        ..DenseOptions::default()
-    };
+    let opts = ungated(Motion::Similarity);
     let r = register_dense(&src, &big, Some(&init), &opts).unwrap();
     let m = r.homography;
     assert_eq!((m[(2, 0)], m[(2, 1)]), (0.0, 0.0));
     // Equal axis scales, opposite shears (up to the levels' rounding of their sizes).
     assert!((m[(0, 0)] - m[(1, 1)]).abs() < 2e-3, "{m:?}");
     assert!((m[(0, 1)] + m[(1, 0)]).abs() < 2e-3, "{m:?}");
-    let truth = Homography::new(1.0, 0.0, 12.0, 0.0, 1.0, 9.0, 0.0, 0.0, 1.0);
-    let e = m.corner_error(&truth, (w, h), crate::geometry::ErrorUnit::Src);
+    let truth = shift(12.0, 9.0);
+    let e = corner_err(&m, &truth, (w, h));
     assert!(e < 0.5, "error {e}: {}", r.note);
 }
