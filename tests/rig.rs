@@ -1,7 +1,10 @@
 //! The flight rig model of `irfuse batch` (docs/BATCH.md, "Rig model"): a synthetic 20-frame
 //! flight cut from one registered pair with a fixed rig, over a low-light street and a day road
 //! scene, registers every frame within 3 thermal px through the rig consensus and marks no
-//! wrong frame done; `--rig FILE` round-trips and a bad rig file is an exit-2 error.
+//! wrong frame done; over a low-light facade where too few confident pairs agree, the flight's
+//! pooled evidence picks the model instead ("Flight evidence"); a flight whose thermal and RGB
+//! frames show two different places gets no model; `--rig FILE` round-trips and a bad rig file
+//! is an exit-2 error.
 mod common;
 
 use common::rig_flight::{write_rig_flight, RigFlight, RigFlightSpec};
@@ -29,6 +32,18 @@ fn flight(dir: &Path, n: &str, low_light: bool) -> RigFlight {
 
 fn flight_of(dir: &Path, n: &str, low_light: bool, frames: usize) -> RigFlight {
     let (ir, vi, correction) = tno(n);
+    flight_over(dir, ir, vi, correction, low_light, frames)
+}
+
+/// The flight of infrared image `ir` and visible image `vi` (of one pair, or of two places).
+fn flight_over(
+    dir: &Path,
+    ir: PathBuf,
+    vi: PathBuf,
+    correction: [f64; 9],
+    low_light: bool,
+    frames: usize,
+) -> RigFlight {
     write_rig_flight(
         dir,
         &RigFlightSpec {
@@ -168,23 +183,31 @@ type Score = (usize, usize, usize);
 fn rig_flight(n: &str, low_light: bool) -> (Score, Score, serde_json::Value) {
     let tmp = tempfile::tempdir().unwrap();
     let f = flight(tmp.path(), n, low_light);
+    run_rig_flight(&tmp, &f, n)
+}
+
+fn run_rig_flight(
+    tmp: &tempfile::TempDir,
+    f: &RigFlight,
+    n: &str,
+) -> (Score, Score, serde_json::Value) {
     let out = tmp.path().join("out");
     let json = tmp.path().join("summary.json");
     let o = batch(
-        &f,
+        f,
         &out,
         &["--rig-consensus", "--json", json.to_str().unwrap()],
     );
     assert!(o.status.code().is_some_and(|c| c <= 1), "batch ran");
     let db = out.join("run.sqlite");
-    let after = outcomes(&db, &f);
+    let after = outcomes(&db, f);
     let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     let rig = s["rig"].clone();
     // Without a model the pass changes nothing: the pairs are their own registrations.
     let own = if rig["model"].is_null() {
         after.clone()
     } else {
-        own_outcomes(&db, &f)
+        own_outcomes(&db, f)
     };
     assert_eq!((own.len(), after.len()), (20, 20));
     print_rows(&format!("pair {n} own registrations"), &own);
@@ -206,20 +229,49 @@ fn a_day_road_flight_comes_out_within_3_px_through_the_rig() {
     assert!(before.0 < after.0, "the rig pass helped");
 }
 
-/// A low-light street: too few frames register confidently for a consensus. The pass must then
-/// say so and change nothing; if it does build a model, the flight must meet the target.
+/// A low-light street (visible ×0.3, noise σ 5): half the frames register on their own; the
+/// consensus of their confident pairs brings every frame within 3 thermal px.
 #[test]
-fn a_low_light_street_flight_never_gets_a_wrong_rig() {
+fn a_low_light_street_flight_comes_out_within_3_px_through_the_rig() {
     let (before, after, rig) = rig_flight("12", true);
     eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
-    if rig["model"].is_null() {
-        assert_eq!(rig["source"], "none");
-        assert!(rig["reason"].as_str().unwrap().contains("rig consensus"));
-        assert_eq!(before, after);
-    } else {
-        assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
-        assert_eq!(after.1, 0, "wrong frames marked done");
-    }
+    assert_eq!(rig["source"], "consensus", "{rig}");
+    assert!(before.0 <= 12, "single frames are poor here: {before:?}");
+    assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
+    assert_eq!(after.1, 0, "wrong frames marked done");
+}
+
+/// A low-light facade of long straight paths (TNO 21): the confident pairs scatter (2 of 5
+/// within 3 px of each other), so there is no consensus; the flight's pooled evidence picks
+/// the candidate every frame backs, and every frame comes out within 3 thermal px.
+#[test]
+fn the_flight_evidence_gives_a_model_where_the_consensus_has_too_few_pairs() {
+    let (before, after, rig) = rig_flight("21", true);
+    eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
+    assert_eq!(rig["source"], "flight", "{rig}");
+    let ev = &rig["model"]["flight"];
+    assert!(ev["confidence"].as_f64().unwrap() >= 5.0, "{ev}");
+    assert!(ev["backing"].as_u64().unwrap() >= 12, "{ev}");
+    assert!(before.0 < 20, "{before:?}");
+    assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
+    assert_eq!(after.1, 0, "wrong frames marked done");
+}
+
+/// Thermal frames of one place, RGB frames of another (TNO 17 and TNO 14, both 768×576, low
+/// light): nothing registers and the flight backs no candidate, so there is no model.
+#[test]
+fn a_flight_over_two_different_places_gets_no_rig_model() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (ir, _, correction) = tno("17");
+    let (_, vi, _) = tno("14");
+    let f = flight_over(tmp.path(), ir, vi, correction, true, 20);
+    let (_, after, rig) = run_rig_flight(&tmp, &f, "17 onto 14");
+    assert!(rig["model"].is_null(), "{rig}");
+    assert_eq!(rig["source"], "none");
+    let reason = rig["reason"].as_str().unwrap();
+    assert!(reason.contains("flight evidence"), "{reason}");
+    // Every frame is a wrong scene: none may be marked done.
+    assert_eq!(after.2, 0, "frames marked done: {after:?}");
 }
 
 #[test]

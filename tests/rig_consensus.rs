@@ -1,5 +1,8 @@
 //! The rig consensus (`irfuse::register::rig`): outliers rejected, spread computed, H(d) fitted
-//! when distances vary.
+//! when distances vary; and the flight evidence a model can be chosen by
+//! (`irfuse::register::flight_evidence`).
+mod common;
+
 use irfuse::geometry::Homography;
 use irfuse::register::rig::*;
 use irfuse::rng::SplitMix64;
@@ -124,4 +127,70 @@ fn a_bad_model_is_refused() {
     assert!(m.validate().is_err());
     m.homography = [[0.0; 3]; 3];
     assert!(m.validate().is_err());
+}
+
+/// Over a low-light flight's frames the true rig homography stands out of the pooled null and
+/// most frames back it; the same map moved by 12 RGB px does not; no frames give no evidence.
+#[test]
+fn the_flight_backs_the_true_rig_and_not_a_moved_one() {
+    use common::rig_flight::{write_rig_flight, RigFlightSpec};
+    use irfuse::register::flight_evidence::{pooled, FlightEvidence};
+    let tmp = tempfile::tempdir().unwrap();
+    let row = irfuse::eval::crossmodal::TNO_TRUTH
+        .iter()
+        .find(|r| r.0 == "17")
+        .unwrap();
+    let f = write_rig_flight(
+        tmp.path(),
+        &RigFlightSpec {
+            ir: common::shared_data("ivf/tno/ir/17.png"),
+            vi: common::shared_data("ivf/tno/vi/17.png"),
+            frames: 8,
+            thermal_size: SIZE,
+            rgb_size: (320, 240),
+            scale: 1.8,
+            rotation_deg: 1.0,
+            offset: (20.0, -14.0),
+            gain: 0.3,
+            noise: 5.0,
+            seed: 14,
+            correction: row.1,
+        },
+    );
+    let gray = |dir: &std::path::Path| -> Vec<irfuse::image::Gray8> {
+        let mut names: Vec<_> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        names.sort();
+        names
+            .iter()
+            .map(|p| irfuse::cpu::gray::gray_of(&irfuse::io::read::load_rgb(p).unwrap()))
+            .collect()
+    };
+    let (th, rgb) = (gray(&f.thermal), gray(&f.rgb));
+    assert_eq!((th.len(), rgb.len()), (8, 8));
+    let frames: Vec<_> = th.iter().zip(&rgb).collect();
+    let opts = irfuse::register::dense::DenseOptions::default();
+    let truth = Homography::from_rows(&f.truth);
+    let moved = Homography::new(1.0, 0.0, 12.0, 0.0, 1.0, -8.0, 0.0, 0.0, 1.0) * truth;
+    let cpu = irfuse::backend::CpuBackend;
+    let at_truth = pooled(&cpu, &frames, &truth, &opts);
+    let at_moved = pooled(&cpu, &frames, &moved, &opts);
+    eprintln!("truth {at_truth:?}\nmoved {at_moved:?}");
+    assert_eq!(at_truth.frames, 8);
+    assert!(
+        at_truth.confidence >= 5.0 && at_truth.margin > 0.0,
+        "{at_truth:?}"
+    );
+    assert!(2 * at_truth.backing >= at_truth.frames, "{at_truth:?}");
+    assert!(
+        at_moved.similarity < at_truth.similarity - 0.05,
+        "{at_moved:?}"
+    );
+    assert!(
+        at_moved.confidence < at_truth.confidence - 2.0,
+        "{at_moved:?}"
+    );
+    assert_eq!(pooled(&cpu, &[], &truth, &opts), FlightEvidence::default());
 }

@@ -8,6 +8,7 @@ mod html;
 pub mod plan;
 mod progress;
 pub mod rig;
+pub mod rig_flight;
 pub mod temporal;
 mod video;
 pub mod worker;

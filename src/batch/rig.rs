@@ -38,6 +38,8 @@ pub mod names {
     pub const VERDICT_FAILED: &str = "failed";
     /// `rig_model.source`.
     pub const SOURCE_CONSENSUS: &str = "consensus";
+    /// Chosen by the flight's pooled evidence after the consensus found too few agreeing pairs.
+    pub const SOURCE_FLIGHT: &str = "flight";
     pub const SOURCE_FILE: &str = "file";
     pub const SOURCE_NONE: &str = "none";
     /// Registrations that count as confident (the pipeline's own paths; not "prior", not
@@ -61,6 +63,8 @@ pub struct RigOptions {
     pub consensus: ConsensusOptions,
     /// Half-width of the window around the model, thermal px (`--rig-window`).
     pub window_px: f64,
+    /// The flight evidence tried when the consensus fails (`super::rig_flight`).
+    pub flight: super::rig_flight::FlightOptions,
 }
 
 impl Default for RigOptions {
@@ -69,6 +73,7 @@ impl Default for RigOptions {
             file: None,
             consensus: ConsensusOptions::default(),
             window_px: DEFAULT_WINDOW_PX,
+            flight: Default::default(),
         }
     }
 }
@@ -136,6 +141,14 @@ pub struct RigSummary {
     pub failed: usize,
     /// Pairs whose own confident registration disagreed with the model.
     pub disagreed: usize,
+}
+
+/// An error's own words, without the kind's prefix (to join two reasons in one).
+fn message(e: &Error) -> String {
+    match e {
+        Error::Processing(m) => m.clone(),
+        e => e.to_string(),
+    }
 }
 
 fn confident(o: &OwnRegistration) -> bool {
@@ -332,7 +345,16 @@ pub(super) fn apply(
                 })
                 .collect();
             match size {
-                Some(s) => consensus(&samples, s, &ro.consensus),
+                Some(s) => consensus(&samples, s, &ro.consensus).or_else(|e| {
+                    if ro.flight.min_confidence <= 0.0 {
+                        return Err(e);
+                    }
+                    super::rig_flight::flight_model(
+                        pipeline, template, &owns, confident, pairs, s, ro, streams,
+                    )
+                    .inspect(|_| summary.source = SOURCE_FLIGHT.into())
+                    .map_err(|f| Error::Processing(format!("{}; {}", message(&e), message(&f))))
+                }),
                 None => Err(Error::Processing(
                     "rig consensus: no pair has a report with the thermal frame size".into(),
                 )),
@@ -476,8 +498,25 @@ pub fn html_section(db: &RunDb) -> Result<String> {
     {
         row("H(d) over distances (m)", d.to_string());
     }
-    if let (Some(i), Some(n)) = (m.inliers, m.samples) {
-        row("inliers / confident pairs", format!("{i} / {n}"));
+    let flight = m
+        .model
+        .as_ref()
+        .and_then(|v| v.get("flight"))
+        .and_then(|v| {
+            serde_json::from_value::<crate::register::flight_evidence::FlightEvidence>(v.clone())
+                .ok()
+        });
+    match (&flight, m.inliers, m.samples) {
+        (Some(f), _, _) => row(
+            "flight evidence",
+            format!(
+                "best of {} candidates: mean ρ {:.3} over {} frames, pooled confidence {:.2}, \
+                 margin {:.3}, backed by {} frames",
+                f.candidates, f.similarity, f.frames, f.confidence, f.margin, f.backing
+            ),
+        ),
+        (None, Some(i), Some(n)) => row("inliers / confident pairs", format!("{i} / {n}")),
+        _ => {}
     }
     if let (Some(a), Some(b), Some(c)) = (m.spread_median_px, m.spread_rms_px, m.spread_max_px) {
         row(

@@ -517,6 +517,10 @@ pub struct BatchArgs {
     /// A confident pair within this many thermal px of the rig model agrees with it.
     #[arg(long, default_value_t = irfuse::register::rig::ConsensusOptions::default().inlier_px)]
     pub rig_inlier: f64,
+    /// When too few confident pairs agree: the pooled confidence over the flight's frames a
+    /// candidate homography needs to become the model (0: consensus only). docs/BATCH.md.
+    #[arg(long, default_value_t = irfuse::batch::rig_flight::FlightOptions::default().min_confidence)]
+    pub rig_flight_confidence: f64,
     #[command(flatten)]
     pub method: MethodArgs,
     #[command(flatten)]

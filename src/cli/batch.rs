@@ -123,7 +123,7 @@ pub(super) fn batch(a: &BatchArgs) -> Result<i32> {
     Ok(if s.failed > 0 { 1 } else { 0 })
 }
 
-/// `--rig-consensus`, `--rig FILE`, `--rig-window`, `--rig-inlier`.
+/// `--rig-consensus`, `--rig FILE`, `--rig-window`, `--rig-inlier`, `--rig-flight-confidence`.
 fn rig_options(a: &BatchArgs) -> Result<Option<irfuse::batch::rig::RigOptions>> {
     if !a.rig_consensus && a.rig.is_none() {
         return Ok(None);
@@ -138,11 +138,17 @@ fn rig_options(a: &BatchArgs) -> Result<Option<irfuse::batch::rig::RigOptions>> 
             )));
         }
     }
+    if !(a.rig_flight_confidence.is_finite() && a.rig_flight_confidence >= 0.0) {
+        return Err(Error::InvalidInput(
+            "--rig-flight-confidence must be a number ≥ 0 (0: consensus only)".into(),
+        ));
+    }
     let mut o = irfuse::batch::rig::RigOptions {
         file: a.rig.clone(),
         window_px: a.rig_window,
         ..Default::default()
     };
     o.consensus.inlier_px = a.rig_inlier;
+    o.flight.min_confidence = a.rig_flight_confidence;
     Ok(Some(o))
 }

@@ -2,4 +2,5 @@
 //! (similarity-driven) registration of cross-modal pairs, and the rig model of a flight.
 
 pub mod dense;
+pub mod flight_evidence;
 pub mod rig;

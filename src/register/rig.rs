@@ -72,6 +72,11 @@ pub struct RigModel {
     pub inliers: usize,
     pub samples: usize,
     pub inlier_px: f64,
+    /// Set when the model was chosen by the flight's pooled evidence rather than by agreeing
+    /// confident pairs (`crate::register::flight_evidence`): what the flight measured at it.
+    /// `inliers` / `samples` are then the frames backing it / the frames evaluated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flight: Option<crate::register::flight_evidence::FlightEvidence>,
 }
 
 fn frame_corners(size: (usize, usize)) -> [Point; 4] {
@@ -125,6 +130,29 @@ fn gap(a: &Corners, b: &Corners, scale: f64) -> f64 {
 }
 
 impl RigModel {
+    /// A one-H model (no distance term) of `h` for frames of `thermal_size`; None when a frame
+    /// corner goes to infinity under `h`.
+    pub fn single(
+        h: &Homography,
+        thermal_size: (usize, usize),
+        inlier_px: f64,
+    ) -> Option<RigModel> {
+        let c0 = corners_of(h, thermal_size)?;
+        Some(RigModel {
+            thermal_size: [thermal_size.0, thermal_size.1],
+            homography: h.rows(),
+            corners_c0: c0,
+            corners_c1: None,
+            distance_range_m: None,
+            reference_distance_m: None,
+            spread: Spread::default(),
+            inliers: 0,
+            samples: 0,
+            inlier_px,
+            flight: None,
+        })
+    }
+
     /// The model's corners at distance `d` (None, or no H(d): the reference homography's).
     fn corners_at(&self, d: Option<f64>) -> Corners {
         let d = d.or(self.reference_distance_m);
@@ -358,6 +386,7 @@ pub fn consensus(
         inliers: inl.len(),
         samples: n,
         inlier_px: o.inlier_px,
+        flight: None,
     })
 }
 

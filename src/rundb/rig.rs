@@ -33,9 +33,16 @@ CREATE TABLE IF NOT EXISTS rig_pairs (
     own_gap_px       REAL,
     verdict          TEXT NOT NULL,
     gap_px           REAL,
-    run              INTEGER
+    run              INTEGER,
+    own_weak_h       TEXT,
+    own_weak_confidence REAL
 );
 ";
+
+/// Columns added to `rig_pairs` after its first version, with their types: a table made by an
+/// earlier irfuse gets them on the next rig pass (`ALTER TABLE`; NULL in the old rows).
+const ADDED_RIG_PAIR_COLUMNS: [(&str, &str); 2] =
+    [("own_weak_h", "TEXT"), ("own_weak_confidence", "REAL")];
 
 /// A pair's own registration, as the rig pass keeps it.
 #[derive(Clone, Debug, PartialEq)]
@@ -51,6 +58,12 @@ pub struct OwnRegistration {
     pub thermal_size: Option<(usize, usize)>,
     /// What the last rig pass did with the pair (None: none did).
     pub verdict: Option<String>,
+    /// The pair's refused dense optimum and its confidence, when its own registration ran the
+    /// dense path from an independent start (no other pair's homography as prior) and the
+    /// optimum was not accepted: a candidate for the flight evidence (`register::flight_evidence`),
+    /// never a registration.
+    pub weak_h: Option<Rows3>,
+    pub weak_confidence: Option<f64>,
 }
 
 /// One run's rig model row.
@@ -80,10 +93,20 @@ pub struct RigPairRow {
     pub gap_px: Option<f64>,
 }
 
-/// The rangefinder distance and the thermal frame size in a pair's report.
-fn from_report(report: Option<&str>) -> (Option<f64>, Option<(usize, usize)>) {
+/// What the rig pass reads from a pair's report.
+#[derive(Default)]
+struct FromReport {
+    distance_m: Option<f64>,
+    thermal_size: Option<(usize, usize)>,
+    /// The dense optimum when it was not accepted, and its confidence.
+    refused: Option<(Rows3, f64)>,
+}
+
+/// The rangefinder distance, the thermal frame size and a refused dense optimum in a pair's
+/// report.
+fn from_report(report: Option<&str>) -> FromReport {
     let Some(v) = report.and_then(|r| serde_json::from_str::<serde_json::Value>(r).ok()) else {
-        return (None, None);
+        return FromReport::default();
     };
     let d = v
         .pointer("/inputs/metadata/thermal/rangefinder/distance_m")
@@ -92,7 +115,19 @@ fn from_report(report: Option<&str>) -> (Option<f64>, Option<(usize, usize)>) {
     let size = v
         .pointer("/inputs/src_size")
         .and_then(|s| Some((s.get(0)?.as_u64()? as usize, s.get(1)?.as_u64()? as usize)));
-    (d, size)
+    let refused = v
+        .get("dense")
+        .filter(|d| d.get("accepted").and_then(|a| a.as_bool()) == Some(false))
+        .and_then(|d| {
+            let h: Rows3 = serde_json::from_value(d.get("homography")?.clone()).ok()?;
+            let c = d.get("confidence")?.as_f64()?;
+            (h.iter().flatten().all(|x| x.is_finite()) && c.is_finite()).then_some((h, c))
+        });
+    FromReport {
+        distance_m: d,
+        thermal_size: size,
+        refused,
+    }
 }
 
 impl RunDb {
@@ -108,11 +143,27 @@ impl RunDb {
             .map_err(|e| db_err(&self.path, e))
     }
 
-    /// Creates the rig tables (idempotent).
+    /// Creates the rig tables, or adds the columns a table of an earlier version lacks
+    /// (idempotent).
     pub fn ensure_rig_tables(&self) -> Result<()> {
-        self.conn
-            .execute_batch(CREATE_RIG)
-            .map_err(|e| db_err(&self.path, e))
+        let e = |e| db_err(&self.path, e);
+        self.conn.execute_batch(CREATE_RIG).map_err(e)?;
+        let have: Vec<String> = {
+            let mut st = self
+                .conn
+                .prepare("SELECT name FROM pragma_table_info('rig_pairs')")
+                .map_err(e)?;
+            let rows = st.query_map([], |r| r.get(0)).map_err(e)?;
+            rows.collect::<rusqlite::Result<_>>().map_err(e)?
+        };
+        for (name, ty) in ADDED_RIG_PAIR_COLUMNS {
+            if !have.iter().any(|h| h == name) {
+                self.conn
+                    .execute_batch(&format!("ALTER TABLE rig_pairs ADD COLUMN {name} {ty}"))
+                    .map_err(e)?;
+            }
+        }
+        Ok(())
     }
 
     /// Each pair's own registration: the one kept in `rig_pairs` when a rig pass already
@@ -129,7 +180,7 @@ impl RunDb {
                     .conn
                     .prepare(
                         "SELECT pair_id, own_status, own_registration, own_h, distance_m,
-                                verdict
+                                verdict, own_weak_h, own_weak_confidence
                          FROM rig_pairs",
                     )
                     .map_err(e)?;
@@ -145,6 +196,10 @@ impl RunDb {
                             distance_m: r.get(4)?,
                             thermal_size: None,
                             verdict: r.get(5)?,
+                            weak_h: r
+                                .get::<_, Option<String>>(6)?
+                                .and_then(|s| serde_json::from_str(&s).ok()),
+                            weak_confidence: r.get(7)?,
                         })
                     })
                     .map_err(e)?;
@@ -164,16 +219,21 @@ impl RunDb {
             .query_map([], |r| {
                 let h: Option<String> = r.get(3)?;
                 let report: Option<String> = r.get(5)?;
-                let (distance_m, thermal_size) = from_report(report.as_deref());
+                let prior_from: Option<String> = r.get(4)?;
+                let rep = from_report(report.as_deref());
+                // Only an independent start's optimum is evidence of its own.
+                let weak = rep.refused.filter(|_| prior_from.is_none());
                 Ok(OwnRegistration {
                     id: r.get(0)?,
                     status: r.get(1)?,
                     registration: r.get(2)?,
                     h: h.and_then(|s| serde_json::from_str(&s).ok()),
-                    prior_from: r.get(4)?,
-                    distance_m,
-                    thermal_size,
+                    prior_from,
+                    distance_m: rep.distance_m,
+                    thermal_size: rep.thermal_size,
                     verdict: None,
+                    weak_h: weak.map(|w| w.0),
+                    weak_confidence: weak.map(|w| w.1),
                 })
             })
             .map_err(e)?;
@@ -227,8 +287,9 @@ impl RunDb {
         self.conn
             .execute(
                 "INSERT OR REPLACE INTO rig_pairs (pair_id, own_status, own_registration, own_h,
-                    distance_m, own_gap_px, verdict, gap_px, run)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+                    distance_m, own_gap_px, verdict, gap_px, run, own_weak_h,
+                    own_weak_confidence)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)",
                 params![
                     r.own.id,
                     r.own.status,
@@ -238,7 +299,9 @@ impl RunDb {
                     r.own_gap_px,
                     r.verdict,
                     r.gap_px,
-                    run
+                    run,
+                    r.own.weak_h.map(|h| serde_json::json!(h).to_string()),
+                    r.own.weak_confidence
                 ],
             )
             .map_err(|e| db_err(&self.path, e))?;

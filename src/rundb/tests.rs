@@ -199,3 +199,76 @@ fn pair_statuses_are_the_schemas_and_read_back() {
     let bad: rusqlite::Result<PairStatus> = conn.query_row("SELECT 'doen'", [], |r| r.get(0));
     assert!(bad.is_err());
 }
+
+/// A pair's refused dense optimum is a flight-evidence candidate only from an independent start;
+/// it round-trips through `rig_pairs`, and a `rig_pairs` table of the first layout gains the
+/// columns on the next rig pass with its rows kept.
+#[test]
+fn refused_optima_are_kept_for_the_flight_evidence_and_old_rig_tables_gain_the_columns() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.sqlite");
+    let mut db = RunDb::create_or_open(&path, &flight(3, "abc")).unwrap();
+    // The first layout of rig_pairs, with one row, as an earlier irfuse left it.
+    db.conn
+        .execute_batch(
+            "CREATE TABLE rig_pairs (pair_id TEXT PRIMARY KEY, own_status TEXT NOT NULL,
+                own_registration TEXT, own_h TEXT, distance_m REAL, own_gap_px REAL,
+                verdict TEXT NOT NULL, gap_px REAL, run INTEGER);
+             INSERT INTO rig_pairs VALUES ('p9', 'done', 'dense', NULL, NULL, NULL, 'agrees',
+                NULL, 1);",
+        )
+        .unwrap();
+    db.ensure_rig_tables().unwrap();
+    db.ensure_rig_tables().unwrap();
+    let n: i64 = db
+        .conn
+        .query_row(
+            "SELECT COUNT(*) FROM rig_pairs WHERE own_weak_h IS NULL AND verdict = 'agrees'",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap();
+    assert_eq!(n, 1);
+
+    let run = db.begin_run("batch", "cpu", "cpu", 1, None).unwrap();
+    let refused = [[1.8, 0.0, 20.0], [0.0, 1.8, 10.0], [0.0, 0.0, 1.0]];
+    let report = serde_json::json!({
+        "inputs": {"src_size": [160, 120]},
+        "dense": {"accepted": false, "homography": refused, "confidence": 4.2}
+    });
+    let failed = |id: &str, prior_from: Option<&str>| PairResult {
+        id: id.into(),
+        status: PairStatus::Done,
+        registration: Some("prior".into()),
+        h: Some(refused),
+        prior_from: prior_from.map(Into::into),
+        report: Some(report.clone()),
+        ..Default::default()
+    };
+    db.record(&failed("p0", None), run).unwrap();
+    db.record(&failed("p1", Some("p0")), run).unwrap();
+    let owns = db.own_registrations(&Default::default()).unwrap();
+    let by = |id: &str| owns.iter().find(|o| o.id == id).unwrap().clone();
+    assert_eq!(by("p0").weak_h, Some(refused));
+    assert_eq!(by("p0").weak_confidence, Some(4.2));
+    assert_eq!(by("p0").thermal_size, Some((160, 120)));
+    // Started from p0's homography: not evidence of its own.
+    assert_eq!(by("p1").weak_h, None);
+
+    // Kept in rig_pairs, it is what a later pass reads (the pairs row is then the rig's).
+    db.record_rig_pair(
+        &rig::RigPairRow {
+            own: by("p0"),
+            own_gap_px: None,
+            verdict: "rig".into(),
+            gap_px: Some(0.0),
+        },
+        run,
+    )
+    .unwrap();
+    db.record(&done("p0", 0), run).unwrap();
+    let again = db.own_registrations(&Default::default()).unwrap();
+    let p0 = again.iter().find(|o| o.id == "p0").unwrap();
+    assert_eq!(p0.weak_h, Some(refused));
+    assert_eq!(p0.weak_confidence, Some(4.2));
+}

@@ -35,7 +35,7 @@ pub const DEFAULT_MIN_CONFIDENCE: f64 = 5.0;
 /// The documented minimum margin `ρ* − max(null)`.
 pub const DEFAULT_MIN_MARGIN: f64 = 0.15;
 
-const STD_FLOOR: f64 = 0.02;
+pub(crate) const STD_FLOOR: f64 = 0.02;
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Judged {
@@ -48,6 +48,9 @@ pub struct Judged {
     pub margin: f64,
     /// ρ at each null alignment that was evaluated, in [`null_alignments`]' order.
     pub null: Vec<f64>,
+    /// ρ at every null alignment by its index in [`null_alignments`] (None: not evaluated or
+    /// too little overlap), so that the nulls of several frames can be pooled index by index.
+    pub null_at: Vec<Option<f64>>,
 }
 
 /// The null alignments around `h` (see the module doc).
@@ -111,12 +114,11 @@ pub fn judge(
     let similarity = rhos[0].map_or(0.0, |(_, r)| r);
     // Shifted alignments overlap less; a quarter of the source is still a fair sample.
     let need = 0.25 * lp.src_pixels();
-    let null: Vec<f64> = rhos[1..]
+    let null_at: Vec<Option<f64>> = rhos[1..]
         .iter()
-        .flatten()
-        .filter(|(n, _)| *n >= need && *n > 0.0)
-        .map(|(_, r)| *r)
+        .map(|v| v.filter(|(n, _)| *n >= need && *n > 0.0).map(|(_, r)| r))
         .collect();
+    let null: Vec<f64> = null_at.iter().flatten().copied().collect();
     if null.len() < 4 {
         return Ok(Judged {
             confidence: 0.0,
@@ -126,6 +128,7 @@ pub fn judge(
             null_max: 0.0,
             margin: 0.0,
             null,
+            null_at,
         });
     }
     let n = null.len() as f64;
@@ -149,5 +152,6 @@ pub fn judge(
             0.0
         },
         null,
+        null_at,
     })
 }

@@ -1,0 +1,244 @@
+//! The rig pass's second way to a model (docs/BATCH.md, "Flight evidence"): when too few
+//! confident pairs agree for a consensus, the flight as a whole is asked which of its candidate
+//! homographies holds. The candidates are the pairs' own confident registrations and the dense
+//! optima their gates refused (from independent starts only: a pair started from another pair's
+//! homography says nothing of its own). Each is scored on up to `max_frames` frames of the flight
+//! at once (`register::flight_evidence::pooled`); the best must stand out of the pooled null
+//! (confidence ≥ `min_confidence`, the single frame's threshold), be backed by most frames, and
+//! beat every candidate more than twice `inlier_px` away (candidates between one and two
+//! `inlier_px` away are poorer samples of the same peak: they were not refined on the flight). A refused optimum is never used as a pair's
+//! registration: it only proposes a model, which then goes through the same window and checks
+//! as a consensus model.
+use super::rig::RigOptions;
+use super::worker;
+use crate::flight::{FrameLoc, Pair};
+use crate::fuse::FuseJob;
+use crate::geometry::Homography;
+use crate::image::Gray8;
+use crate::pipeline::Pipeline;
+use crate::register::flight_evidence::{pooled, FlightEvidence};
+use crate::register::rig::{RigModel, Spread};
+use crate::rundb::rig::OwnRegistration;
+use crate::{Error, Result};
+
+/// The flight-evidence options (`--rig-flight-confidence`; the rest are fixed, documented).
+#[derive(Clone, Debug)]
+pub struct FlightOptions {
+    /// Pooled confidence the best candidate needs (0: no flight evidence, consensus only).
+    pub min_confidence: f64,
+    /// Share of the evaluated frames whose own ρ at the candidate must beat all their far
+    /// alignments.
+    pub min_backing: f64,
+    /// Frames evaluated (evenly spaced over the flight's pairs).
+    pub max_frames: usize,
+    /// Candidates scored (confident ones first, then refused optima by their confidence).
+    pub max_candidates: usize,
+    /// A candidate more than twice `inlier_px` from the best (a wrong map by the evaluation's
+    /// rule, not a poorer sample of the same peak) must score at least this much less.
+    pub rival_margin: f64,
+}
+
+impl Default for FlightOptions {
+    fn default() -> Self {
+        FlightOptions {
+            min_confidence: crate::register::dense::confidence::DEFAULT_MIN_CONFIDENCE,
+            min_backing: 0.6,
+            max_frames: 24,
+            max_candidates: 16,
+            rival_margin: 0.01,
+        }
+    }
+}
+
+/// A candidate homography and where it came from.
+struct Candidate {
+    h: Homography,
+    /// Sorting key: confident registrations first, then by the refused optimum's confidence.
+    rank: f64,
+}
+
+fn candidates(
+    owns: &[OwnRegistration],
+    confident: impl Fn(&OwnRegistration) -> bool,
+    size: (usize, usize),
+    o: &FlightOptions,
+    inlier_px: f64,
+) -> Vec<Candidate> {
+    let mut all: Vec<Candidate> = owns
+        .iter()
+        .filter_map(|r| {
+            if confident(r) {
+                r.h.map(|h| Candidate {
+                    h: Homography::from_rows(&h),
+                    rank: f64::INFINITY,
+                })
+            } else {
+                Some(Candidate {
+                    h: Homography::from_rows(&r.weak_h?),
+                    rank: r.weak_confidence.unwrap_or(0.0),
+                })
+            }
+        })
+        .filter(|c| c.h.inverse().is_some())
+        .collect();
+    // Stable: equal ranks keep the flight's order.
+    all.sort_by(|a, b| b.rank.total_cmp(&a.rank));
+    let mut kept: Vec<(Candidate, RigModel)> = Vec::new();
+    for c in all {
+        if kept.len() == o.max_candidates {
+            break;
+        }
+        // One of two candidates within a pixel of each other is enough.
+        if kept.iter().any(|(_, m)| m.distance_px(&c.h, None) <= 1.0) {
+            continue;
+        }
+        if let Some(m) = RigModel::single(&c.h, size, inlier_px) {
+            kept.push((c, m));
+        }
+    }
+    kept.into_iter().map(|(c, _)| c).collect()
+}
+
+/// Up to `n` of `pairs`, evenly spaced, in the flight's order.
+fn spaced(pairs: &[Pair], n: usize) -> Vec<&Pair> {
+    if pairs.len() <= n {
+        return pairs.iter().collect();
+    }
+    (0..n).map(|i| &pairs[i * pairs.len() / n]).collect()
+}
+
+/// The model the flight's evidence backs, or why there is none (`reason` of the consensus that
+/// failed first is the caller's).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn flight_model(
+    pipeline: &Pipeline,
+    template: &FuseJob,
+    owns: &[OwnRegistration],
+    confident: impl Fn(&OwnRegistration) -> bool,
+    pairs: &[Pair],
+    size: (usize, usize),
+    ro: &RigOptions,
+    streams: (&crate::flight::Stream, &crate::flight::Stream),
+) -> Result<RigModel> {
+    let o = &ro.flight;
+    let fail = |m: String| Err(Error::Processing(format!("flight evidence: {m}")));
+    // One H for the whole flight: frames at distances that differ need H(d).
+    let ds: Vec<f64> = owns.iter().filter_map(|r| r.distance_m).collect();
+    let (dmin, dmax) = ds
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &d| (a.min(d), b.max(d)));
+    if !ds.is_empty() && dmax >= ro.consensus.min_distance_ratio * dmin {
+        return fail(format!(
+            "the frames' distances span {dmin:.1}–{dmax:.1} m, which needs H(d); the flight \
+             evidence fits one H"
+        ));
+    }
+    let inlier_px = ro.consensus.inlier_px;
+    let cands = candidates(owns, &confident, size, o, inlier_px);
+    if cands.is_empty() {
+        return fail("no pair has a confident registration or a refused dense optimum".into());
+    }
+    let video = pairs.iter().any(|p| {
+        matches!(p.thermal.loc, FrameLoc::Video { .. })
+            || matches!(p.rgb.loc, FrameLoc::Video { .. })
+    });
+    let mut readers = video.then(|| super::StreamReaders::new(streams.0, streams.1));
+    let mut frames: Vec<(Gray8, Gray8)> = Vec::new();
+    let mut dense = None;
+    for p in spaced(pairs, o.max_frames) {
+        let loaded = match readers.as_mut() {
+            Some(r) => r.load(p, template),
+            None => worker::load_files(p, template),
+        };
+        // A frame that cannot be read is left out here; its pair reports the error itself.
+        let Ok(f) = loaded else { continue };
+        if (f.thermal.gray.width, f.thermal.gray.height) != size {
+            continue;
+        }
+        dense.get_or_insert_with(|| f.register.dense.clone());
+        frames.push((f.thermal.gray, crate::cpu::gray::gray_of(&f.rgb)));
+    }
+    let Some(dense) = dense else {
+        return fail("no frame of the flight could be read".into());
+    };
+    if frames.len() < ro.consensus.min_support.max(1) {
+        return fail(format!(
+            "{} readable frames, fewer than the {} needed",
+            frames.len(),
+            ro.consensus.min_support
+        ));
+    }
+    let refs: Vec<(&Gray8, &Gray8)> = frames.iter().map(|(a, b)| (a, b)).collect();
+    let scored: Vec<(Candidate, FlightEvidence)> = cands
+        .into_iter()
+        .map(|c| {
+            let e = pooled(pipeline.backend(), &refs, &c.h, &dense);
+            (c, e)
+        })
+        .collect();
+    // The best by pooled ρ (ties: the earlier candidate).
+    let best = scored.iter().enumerate().fold(0, |b, (i, s)| {
+        if s.1.similarity > scored[b].1.similarity {
+            i
+        } else {
+            b
+        }
+    });
+    let (bc, be) = &scored[best];
+    let Some(mut model) = RigModel::single(&bc.h, size, inlier_px) else {
+        return fail("the best candidate maps a frame corner to infinity".into());
+    };
+    let rival = scored
+        .iter()
+        .filter(|s| model.distance_px(&s.0.h, None) > 2.0 * inlier_px)
+        .map(|s| s.1.similarity)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let need_backing = (o.min_backing * be.frames as f64).ceil() as usize;
+    let measured = format!(
+        "best of {} candidates over {} frames: mean ρ {:.3}, pooled confidence {:.2} \
+         (threshold {:.2}), margin {:.3}, backed by {} of {} frames (need {need_backing})",
+        scored.len(),
+        be.frames,
+        be.similarity,
+        be.confidence,
+        o.min_confidence,
+        be.margin,
+        be.backing,
+        be.frames
+    );
+    if be.confidence < o.min_confidence || be.margin <= 0.0 {
+        return fail(format!(
+            "the flight does not back any candidate ({measured})"
+        ));
+    }
+    if be.backing < need_backing {
+        return fail(format!(
+            "too few frames back the best candidate ({measured})"
+        ));
+    }
+    if rival.is_finite() && rival >= be.similarity - o.rival_margin {
+        return fail(format!(
+            "a candidate more than {} thermal px away scores alike (ρ {rival:.3}; {measured})",
+            2.0 * inlier_px
+        ));
+    }
+    // The spread: the candidates that agree with the chosen one.
+    let mut gaps: Vec<f64> = scored
+        .iter()
+        .map(|s| model.distance_px(&s.0.h, None))
+        .filter(|g| *g <= inlier_px)
+        .collect();
+    gaps.sort_by(f64::total_cmp);
+    model.spread = Spread {
+        median_px: gaps[gaps.len() / 2],
+        rms_px: (gaps.iter().map(|g| g * g).sum::<f64>() / gaps.len() as f64).sqrt(),
+        max_px: gaps.last().copied().unwrap_or(0.0),
+    };
+    model.inliers = be.backing;
+    model.samples = be.frames;
+    model.flight = Some(FlightEvidence {
+        candidates: scored.len(),
+        ..be.clone()
+    });
+    Ok(model)
+}
