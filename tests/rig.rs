@@ -46,20 +46,7 @@ fn flight_over(
 ) -> RigFlight {
     write_rig_flight(
         dir,
-        &RigFlightSpec {
-            ir,
-            vi,
-            frames,
-            thermal_size: (160, 120),
-            rgb_size: (320, 240),
-            scale: 1.8,
-            rotation_deg: 1.0,
-            offset: (20.0, -14.0),
-            gain: if low_light { 0.3 } else { 1.0 },
-            noise: if low_light { 5.0 } else { 0.0 },
-            seed: 14,
-            correction,
-        },
+        &RigFlightSpec::standard(ir, vi, frames, low_light, correction),
     )
 }
 
@@ -279,22 +266,10 @@ fn a_rig_file_round_trips_and_a_bad_one_is_an_exit_2_error() {
     let tmp = tempfile::tempdir().unwrap();
     // The visible image on both sides: every pair registers (features), quickly.
     let vi = common::shared_data("ivf/tno/vi/17.png");
+    let identity = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
     let f = write_rig_flight(
         tmp.path(),
-        &RigFlightSpec {
-            ir: vi.clone(),
-            vi,
-            frames: 6,
-            thermal_size: (160, 120),
-            rgb_size: (320, 240),
-            scale: 1.8,
-            rotation_deg: 1.0,
-            offset: (20.0, -14.0),
-            gain: 1.0,
-            noise: 0.0,
-            seed: 14,
-            correction: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-        },
+        &RigFlightSpec::standard(vi.clone(), vi, 6, false, identity),
     );
     let rig = tmp.path().join("rig.json");
     let o = batch(&f, &tmp.path().join("a"), &["--rig", rig.to_str().unwrap()]);

@@ -142,20 +142,13 @@ fn the_flight_backs_the_true_rig_and_not_a_moved_one() {
         .unwrap();
     let f = write_rig_flight(
         tmp.path(),
-        &RigFlightSpec {
-            ir: common::shared_data("ivf/tno/ir/17.png"),
-            vi: common::shared_data("ivf/tno/vi/17.png"),
-            frames: 8,
-            thermal_size: SIZE,
-            rgb_size: (320, 240),
-            scale: 1.8,
-            rotation_deg: 1.0,
-            offset: (20.0, -14.0),
-            gain: 0.3,
-            noise: 5.0,
-            seed: 14,
-            correction: row.1,
-        },
+        &RigFlightSpec::standard(
+            common::shared_data("ivf/tno/ir/17.png"),
+            common::shared_data("ivf/tno/vi/17.png"),
+            8,
+            true,
+            row.1,
+        ),
     );
     let gray = |dir: &std::path::Path| -> Vec<irfuse::image::Gray8> {
         let mut names: Vec<_> = std::fs::read_dir(dir)

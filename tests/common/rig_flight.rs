@@ -30,6 +30,33 @@ pub struct RigFlightSpec {
     pub correction: [f64; 9],
 }
 
+impl RigFlightSpec {
+    /// The tests' rig: 160×120 thermal, 320×240 RGB, scale 1.8, 1°, the thermal centre 20, −14
+    /// RGB px off the RGB centre, seed 14; `low_light`: visible ×0.3 with noise σ 5.
+    pub fn standard(
+        ir: PathBuf,
+        vi: PathBuf,
+        frames: usize,
+        low_light: bool,
+        correction: [f64; 9],
+    ) -> RigFlightSpec {
+        RigFlightSpec {
+            ir,
+            vi,
+            frames,
+            thermal_size: (160, 120),
+            rgb_size: (320, 240),
+            scale: 1.8,
+            rotation_deg: 1.0,
+            offset: (20.0, -14.0),
+            gain: if low_light { 0.3 } else { 1.0 },
+            noise: if low_light { 5.0 } else { 0.0 },
+            seed: 14,
+            correction,
+        }
+    }
+}
+
 pub struct RigFlight {
     pub thermal: PathBuf,
     pub rgb: PathBuf,
