@@ -130,11 +130,12 @@ fn a_bad_model_is_refused() {
 }
 
 /// Over a low-light flight's frames the true rig homography stands out of the pooled null and
-/// most frames back it; the same map moved by 12 RGB px does not; no frames give no evidence.
+/// most frames back it; the same map moved by 12 RGB px does not; no frames give no evidence;
+/// polishing on the flight brings a map a few px off back towards the rig.
 #[test]
 fn the_flight_backs_the_true_rig_and_not_a_moved_one() {
     use common::rig_flight::{write_rig_flight, RigFlightSpec};
-    use irfuse::register::flight_evidence::{pooled, FlightEvidence};
+    use irfuse::register::flight_evidence::{pooled, refine_pooled, FlightEvidence};
     let tmp = tempfile::tempdir().unwrap();
     let row = irfuse::eval::crossmodal::TNO_TRUTH
         .iter()
@@ -186,4 +187,32 @@ fn the_flight_backs_the_true_rig_and_not_a_moved_one() {
         "{at_moved:?}"
     );
     assert_eq!(pooled(&cpu, &[], &truth, &opts), FlightEvidence::default());
+
+    // Polished on the flight, a map 3 RGB px off comes back towards the rig and scores higher;
+    // the corners stay within the bound.
+    let near = Homography::new(1.0, 0.0, 2.4, 0.0, 1.0, -1.8, 0.0, 0.0, 1.0) * truth;
+    let polished = refine_pooled(&cpu, &frames, &near, &opts, 5.4);
+    let err = |h: &Homography| h.corner_error(&truth, SIZE, irfuse::eval::ErrorUnit::Src);
+    eprintln!(
+        "near {:.2} px, polished {:.2} px",
+        err(&near),
+        err(&polished)
+    );
+    assert!(err(&polished) < 0.7 * err(&near), "{:.2}", err(&polished));
+    assert!(
+        pooled(&cpu, &frames, &polished, &opts).similarity
+            > pooled(&cpu, &frames, &near, &opts).similarity
+    );
+    let moved_by = |h: &Homography| {
+        let (a, b) = (
+            corners_of(h, SIZE).unwrap(),
+            corners_of(&near, SIZE).unwrap(),
+        );
+        a.iter()
+            .zip(&b)
+            .map(|(p, q)| (p[0] - q[0]).abs().max((p[1] - q[1]).abs()))
+            .fold(0.0, f64::max)
+    };
+    assert!(moved_by(&polished) <= 5.4 + 1e-9);
+    assert_eq!(refine_pooled(&cpu, &[], &near, &opts, 5.4), near);
 }

@@ -16,7 +16,7 @@ use crate::fuse::FuseJob;
 use crate::geometry::Homography;
 use crate::image::Gray8;
 use crate::pipeline::Pipeline;
-use crate::register::flight_evidence::{pooled, FlightEvidence};
+use crate::register::flight_evidence::{pooled, refine_pooled, FlightEvidence};
 use crate::register::rig::{RigModel, Spread};
 use crate::rundb::rig::OwnRegistration;
 use crate::{Error, Result};
@@ -185,7 +185,7 @@ pub(super) fn flight_model(
         }
     });
     let (bc, be) = &scored[best];
-    let Some(mut model) = RigModel::single(&bc.h, size, inlier_px) else {
+    let Some(model) = RigModel::single(&bc.h, size, inlier_px) else {
         return fail("the best candidate maps a frame corner to infinity".into());
     };
     let rival = scored
@@ -222,23 +222,35 @@ pub(super) fn flight_model(
             2.0 * inlier_px
         ));
     }
-    // The spread: the candidates that agree with the chosen one.
+    // Polished on the flight, within the consensus's inlier distance of the candidate.
+    let bound = inlier_px * model.scale(None);
+    let h = refine_pooled(pipeline.backend(), &refs, &bc.h, &dense, bound);
+    let refined_px = model.distance_px(&h, None);
+    let Some(mut model) = RigModel::single(&h, size, inlier_px) else {
+        return fail("the polished model maps a frame corner to infinity".into());
+    };
+    let ev = pooled(pipeline.backend(), &refs, &h, &dense);
+    // The spread: the candidates that agree with the model.
     let mut gaps: Vec<f64> = scored
         .iter()
         .map(|s| model.distance_px(&s.0.h, None))
         .filter(|g| *g <= inlier_px)
         .collect();
     gaps.sort_by(f64::total_cmp);
+    if gaps.is_empty() {
+        gaps.push(refined_px);
+    }
     model.spread = Spread {
         median_px: gaps[gaps.len() / 2],
         rms_px: (gaps.iter().map(|g| g * g).sum::<f64>() / gaps.len() as f64).sqrt(),
         max_px: gaps.last().copied().unwrap_or(0.0),
     };
-    model.inliers = be.backing;
-    model.samples = be.frames;
+    model.inliers = ev.backing;
+    model.samples = ev.frames;
     model.flight = Some(FlightEvidence {
         candidates: scored.len(),
-        ..be.clone()
+        refined_px,
+        ..ev
     });
     Ok(model)
 }
