@@ -211,6 +211,10 @@ fn a_day_road_flight_comes_out_within_3_px_through_the_rig() {
     eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
     assert_eq!(rig["source"], "consensus");
     assert!(rig["model"]["spread"]["max_px"].as_f64().unwrap() <= 3.0);
+    // The flight backs what the agreeing pairs said (reported, not a gate).
+    let check = &rig["model"]["flight_check"];
+    assert!(check["confidence"].as_f64().unwrap() >= 5.0, "{check}");
+    assert_eq!(check["frames"], 20);
     assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
     assert_eq!(after.1, 0, "wrong frames marked done");
     assert!(before.0 < after.0, "the rig pass helped");
@@ -223,6 +227,7 @@ fn a_low_light_street_flight_comes_out_within_3_px_through_the_rig() {
     let (before, after, rig) = rig_flight("12", true);
     eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
     assert_eq!(rig["source"], "consensus", "{rig}");
+    assert!(rig["model"]["flight_check"]["confidence"].as_f64().unwrap() >= 5.0);
     assert!(before.0 <= 12, "single frames are poor here: {before:?}");
     assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
     assert_eq!(after.1, 0, "wrong frames marked done");
@@ -239,6 +244,10 @@ fn the_flight_evidence_gives_a_model_where_the_consensus_has_too_few_pairs() {
     let ev = &rig["model"]["flight"];
     assert!(ev["confidence"].as_f64().unwrap() >= 5.0, "{ev}");
     assert!(ev["backing"].as_u64().unwrap() >= 12, "{ev}");
+    assert!(
+        rig["model"]["flight_check"].is_null(),
+        "the flight model is its own check"
+    );
     assert!(before.0 < 20, "{before:?}");
     assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
     assert_eq!(after.1, 0, "wrong frames marked done");

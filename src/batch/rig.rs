@@ -377,6 +377,11 @@ pub(super) fn apply(
             return Ok(summary);
         }
     };
+    let mut model = model;
+    if summary.source == SOURCE_CONSENSUS && ro.flight.min_confidence > 0.0 {
+        model.flight_check =
+            super::rig_flight::flight_check(pipeline, template, pairs, &model, ro, streams);
+    }
     let todo: Vec<(&Pair, &OwnRegistration)> = pairs
         .iter()
         .filter_map(|p| owns.iter().find(|r| r.id == p.id).map(|r| (p, r)))
@@ -517,6 +522,24 @@ pub fn html_section(db: &RunDb) -> Result<String> {
         ),
         (None, Some(i), Some(n)) => row("inliers / confident pairs", format!("{i} / {n}")),
         _ => {}
+    }
+    if let Some(f) = m
+        .model
+        .as_ref()
+        .and_then(|v| v.get("flight_check"))
+        .and_then(|v| {
+            serde_json::from_value::<crate::register::flight_evidence::FlightEvidence>(v.clone())
+                .ok()
+        })
+    {
+        row(
+            "flight check (reported, not a gate)",
+            format!(
+                "mean ρ {:.3} over {} frames, pooled confidence {:.2}, margin {:.3}, backed by \
+                 {} frames",
+                f.similarity, f.frames, f.confidence, f.margin, f.backing
+            ),
+        );
     }
     if let (Some(a), Some(b), Some(c)) = (m.spread_median_px, m.spread_rms_px, m.spread_max_px) {
         row(

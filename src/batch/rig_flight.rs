@@ -99,6 +99,61 @@ fn candidates(
     kept.into_iter().map(|(c, _)| c).collect()
 }
 
+/// The thermal and RGB gray frames of up to `max` of `pairs` (evenly spaced) as the registration
+/// sees them, and the dense options of the first one read. Frames that cannot be read or have
+/// another thermal size are left out (their pairs report the error themselves).
+fn load_frames(
+    template: &FuseJob,
+    pairs: &[Pair],
+    size: (usize, usize),
+    max: usize,
+    streams: (&crate::flight::Stream, &crate::flight::Stream),
+) -> (
+    Vec<(Gray8, Gray8)>,
+    Option<crate::register::dense::DenseOptions>,
+) {
+    let video = pairs.iter().any(|p| {
+        matches!(p.thermal.loc, FrameLoc::Video { .. })
+            || matches!(p.rgb.loc, FrameLoc::Video { .. })
+    });
+    let mut readers = video.then(|| super::StreamReaders::new(streams.0, streams.1));
+    let mut frames: Vec<(Gray8, Gray8)> = Vec::new();
+    let mut dense = None;
+    for p in spaced(pairs, max) {
+        let loaded = match readers.as_mut() {
+            Some(r) => r.load(p, template),
+            None => worker::load_files(p, template),
+        };
+        let Ok(f) = loaded else { continue };
+        if (f.thermal.gray.width, f.thermal.gray.height) != size {
+            continue;
+        }
+        dense.get_or_insert_with(|| f.register.dense.clone());
+        frames.push((f.thermal.gray, crate::cpu::gray::gray_of(&f.rgb)));
+    }
+    (frames, dense)
+}
+
+/// What the flight says about a consensus model (one H; None for an H(d) model or when no frame
+/// can be read): the same pooled measures, reported, not a gate (the consensus already agreed).
+pub(super) fn flight_check(
+    pipeline: &Pipeline,
+    template: &FuseJob,
+    pairs: &[Pair],
+    model: &RigModel,
+    ro: &RigOptions,
+    streams: (&crate::flight::Stream, &crate::flight::Stream),
+) -> Option<FlightEvidence> {
+    if model.corners_c1.is_some() {
+        return None;
+    }
+    let size = (model.thermal_size[0], model.thermal_size[1]);
+    let (frames, dense) = load_frames(template, pairs, size, ro.flight.max_frames, streams);
+    let refs: Vec<(&Gray8, &Gray8)> = frames.iter().map(|(a, b)| (a, b)).collect();
+    let h = Homography::from_rows(&model.homography);
+    Some(pooled(pipeline.backend(), &refs, &h, &dense?)).filter(|e| e.frames > 0)
+}
+
 /// Up to `n` of `pairs`, evenly spaced, in the flight's order.
 fn spaced(pairs: &[Pair], n: usize) -> Vec<&Pair> {
     if pairs.len() <= n {
@@ -138,26 +193,7 @@ pub(super) fn flight_model(
     if cands.is_empty() {
         return fail("no pair has a confident registration or a refused dense optimum".into());
     }
-    let video = pairs.iter().any(|p| {
-        matches!(p.thermal.loc, FrameLoc::Video { .. })
-            || matches!(p.rgb.loc, FrameLoc::Video { .. })
-    });
-    let mut readers = video.then(|| super::StreamReaders::new(streams.0, streams.1));
-    let mut frames: Vec<(Gray8, Gray8)> = Vec::new();
-    let mut dense = None;
-    for p in spaced(pairs, o.max_frames) {
-        let loaded = match readers.as_mut() {
-            Some(r) => r.load(p, template),
-            None => worker::load_files(p, template),
-        };
-        // A frame that cannot be read is left out here; its pair reports the error itself.
-        let Ok(f) = loaded else { continue };
-        if (f.thermal.gray.width, f.thermal.gray.height) != size {
-            continue;
-        }
-        dense.get_or_insert_with(|| f.register.dense.clone());
-        frames.push((f.thermal.gray, crate::cpu::gray::gray_of(&f.rgb)));
-    }
+    let (frames, dense) = load_frames(template, pairs, size, o.max_frames, streams);
     let Some(dense) = dense else {
         return fail("no frame of the flight could be read".into());
     };

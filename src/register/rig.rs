@@ -77,6 +77,10 @@ pub struct RigModel {
     /// `inliers` / `samples` are then the frames backing it / the frames evaluated.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub flight: Option<crate::register::flight_evidence::FlightEvidence>,
+    /// For a consensus model: the same pooled measures of the flight at it, reported (not a
+    /// gate): how strongly the flight's frames back what the agreeing pairs said.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flight_check: Option<crate::register::flight_evidence::FlightEvidence>,
 }
 
 fn frame_corners(size: (usize, usize)) -> [Point; 4] {
@@ -150,6 +154,7 @@ impl RigModel {
             samples: 0,
             inlier_px,
             flight: None,
+            flight_check: None,
         })
     }
 
@@ -387,6 +392,7 @@ pub fn consensus(
         samples: n,
         inlier_px: o.inlier_px,
         flight: None,
+        flight_check: None,
     })
 }
 
