@@ -14,6 +14,7 @@ use crate::flight::{FrameLoc, Pair};
 use crate::fuse::{FuseJob, LoadedPair};
 use crate::geometry::Homography;
 use crate::pipeline::{Pipeline, Prior, RegisterOptions};
+use crate::register::flight_evidence::FlightEvidence;
 use crate::register::rig::{consensus, ConsensusOptions, RigModel, RigSample};
 use crate::rundb::rig::{OwnRegistration, RigModelRow, RigPairRow};
 use crate::rundb::{PairResult, RunDb};
@@ -199,7 +200,16 @@ fn forced(base: &RegisterOptions, h: Homography) -> RegisterOptions {
     r
 }
 
-fn load_frames(
+/// Whether any pair of the flight reads from a video (then frames are read in order, one
+/// reader per stream, not in parallel).
+pub(super) fn is_video(pairs: &[Pair]) -> bool {
+    pairs.iter().any(|p| {
+        matches!(p.thermal.loc, FrameLoc::Video { .. })
+            || matches!(p.rgb.loc, FrameLoc::Video { .. })
+    })
+}
+
+pub(super) fn load_frames(
     pair: &Pair,
     template: &FuseJob,
     readers: Option<&mut super::StreamReaders>,
@@ -408,11 +418,7 @@ pub(super) fn apply(
             work.push((p, own));
         }
     }
-    let video = pairs.iter().any(|p| {
-        matches!(p.thermal.loc, FrameLoc::Video { .. })
-            || matches!(p.rgb.loc, FrameLoc::Video { .. })
-    });
-    let results: Vec<(Option<PairResult>, RigPairRow)> = if video {
+    let results: Vec<(Option<PairResult>, RigPairRow)> = if is_video(pairs) {
         let mut readers = super::StreamReaders::new(streams.0, streams.1);
         work.iter()
             .map(|(p, own)| {
@@ -503,43 +509,23 @@ pub fn html_section(db: &RunDb) -> Result<String> {
     {
         row("H(d) over distances (m)", d.to_string());
     }
-    let flight = m
-        .model
-        .as_ref()
-        .and_then(|v| v.get("flight"))
-        .and_then(|v| {
-            serde_json::from_value::<crate::register::flight_evidence::FlightEvidence>(v.clone())
-                .ok()
-        });
-    match (&flight, m.inliers, m.samples) {
+    // The pooled measures the model carries, by field ("flight" or "flight_check").
+    let evidence = |field: &str| {
+        m.model
+            .as_ref()
+            .and_then(|v| v.get(field))
+            .and_then(|v| serde_json::from_value::<FlightEvidence>(v.clone()).ok())
+    };
+    match (evidence("flight"), m.inliers, m.samples) {
         (Some(f), _, _) => row(
             "flight evidence",
-            format!(
-                "best of {} candidates: mean ρ {:.3} over {} frames, pooled confidence {:.2}, \
-                 margin {:.3}, backed by {} frames",
-                f.candidates, f.similarity, f.frames, f.confidence, f.margin, f.backing
-            ),
+            format!("best of {} candidates: {}", f.candidates, f.describe()),
         ),
         (None, Some(i), Some(n)) => row("inliers / confident pairs", format!("{i} / {n}")),
         _ => {}
     }
-    if let Some(f) = m
-        .model
-        .as_ref()
-        .and_then(|v| v.get("flight_check"))
-        .and_then(|v| {
-            serde_json::from_value::<crate::register::flight_evidence::FlightEvidence>(v.clone())
-                .ok()
-        })
-    {
-        row(
-            "flight check (reported, not a gate)",
-            format!(
-                "mean ρ {:.3} over {} frames, pooled confidence {:.2}, margin {:.3}, backed by \
-                 {} frames",
-                f.similarity, f.frames, f.confidence, f.margin, f.backing
-            ),
-        );
+    if let Some(f) = evidence("flight_check") {
+        row("flight check (reported, not a gate)", f.describe());
     }
     if let (Some(a), Some(b), Some(c)) = (m.spread_median_px, m.spread_rms_px, m.spread_max_px) {
         row(

@@ -6,12 +6,12 @@
 //! at once (`register::flight_evidence::pooled`); the best must stand out of the pooled null
 //! (confidence ≥ `min_confidence`, the single frame's threshold), be backed by most frames, and
 //! beat every candidate more than twice `inlier_px` away (candidates between one and two
-//! `inlier_px` away are poorer samples of the same peak: they were not refined on the flight). A refused optimum is never used as a pair's
-//! registration: it only proposes a model, which then goes through the same window and checks
-//! as a consensus model.
+//! `inlier_px` away are poorer samples of the same peak: they were not refined on the flight).
+//! The winner is then polished on the flight (`refine_pooled`). A refused optimum is never used
+//! as a pair's registration: it only proposes a model, which then goes through the same window
+//! and checks as a consensus model.
 use super::rig::RigOptions;
-use super::worker;
-use crate::flight::{FrameLoc, Pair};
+use crate::flight::Pair;
 use crate::fuse::FuseJob;
 use crate::geometry::Homography;
 use crate::image::Gray8;
@@ -112,19 +112,14 @@ fn load_frames(
     Vec<(Gray8, Gray8)>,
     Option<crate::register::dense::DenseOptions>,
 ) {
-    let video = pairs.iter().any(|p| {
-        matches!(p.thermal.loc, FrameLoc::Video { .. })
-            || matches!(p.rgb.loc, FrameLoc::Video { .. })
-    });
-    let mut readers = video.then(|| super::StreamReaders::new(streams.0, streams.1));
+    let mut readers =
+        super::rig::is_video(pairs).then(|| super::StreamReaders::new(streams.0, streams.1));
     let mut frames: Vec<(Gray8, Gray8)> = Vec::new();
     let mut dense = None;
     for p in spaced(pairs, max) {
-        let loaded = match readers.as_mut() {
-            Some(r) => r.load(p, template),
-            None => worker::load_files(p, template),
+        let Ok(f) = super::rig::load_frames(p, template, readers.as_mut()) else {
+            continue;
         };
-        let Ok(f) = loaded else { continue };
         if (f.thermal.gray.width, f.thermal.gray.height) != size {
             continue;
         }
@@ -272,15 +267,10 @@ pub(super) fn flight_model(
         .map(|s| model.distance_px(&s.0.h, None))
         .filter(|g| *g <= inlier_px)
         .collect();
-    gaps.sort_by(f64::total_cmp);
     if gaps.is_empty() {
         gaps.push(refined_px);
     }
-    model.spread = Spread {
-        median_px: gaps[gaps.len() / 2],
-        rms_px: (gaps.iter().map(|g| g * g).sum::<f64>() / gaps.len() as f64).sqrt(),
-        max_px: gaps.last().copied().unwrap_or(0.0),
-    };
+    model.spread = Spread::of(&gaps);
     model.inliers = ev.backing;
     model.samples = ev.frames;
     model.flight = Some(FlightEvidence {

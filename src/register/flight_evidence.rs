@@ -55,6 +55,17 @@ pub struct FlightEvidence {
     pub refined_px: f64,
 }
 
+impl FlightEvidence {
+    /// One line for the report: mean ρ, frames, pooled confidence, margin, backing frames.
+    pub fn describe(&self) -> String {
+        format!(
+            "mean ρ {:.3} over {} frames, pooled confidence {:.2}, margin {:.3}, backed by {} \
+             frames",
+            self.similarity, self.frames, self.confidence, self.margin, self.backing
+        )
+    }
+}
+
 /// Pools the frames' evidence for `h` (see the module doc). Frames whose judgement fails (too
 /// small, no overlap) are left out; with none left the evidence is all zero.
 pub fn pooled(

@@ -51,6 +51,22 @@ pub struct Spread {
     pub max_px: f64,
 }
 
+impl Spread {
+    /// Median, rms and max of `gaps` (thermal px; empty: all zero).
+    pub fn of(gaps: &[f64]) -> Spread {
+        let mut g = gaps.to_vec();
+        g.sort_by(f64::total_cmp);
+        if g.is_empty() {
+            return Spread::default();
+        }
+        Spread {
+            median_px: g[g.len() / 2],
+            rms_px: (g.iter().map(|v| v * v).sum::<f64>() / g.len() as f64).sqrt(),
+            max_px: g[g.len() - 1],
+        }
+    }
+}
+
 /// Images of the thermal frame's corners: `c0 + c1 / d`, RGB px (`c1` absent: one H).
 pub type Corners = [[f64; 2]; 4];
 
@@ -359,13 +375,8 @@ pub fn consensus(
         model = fit(&pts, &inl, with_d);
     }
     let r = residuals(&model);
-    let mut ri: Vec<f64> = inl.iter().map(|&i| r[i]).collect();
-    ri.sort_by(f64::total_cmp);
-    let spread = Spread {
-        median_px: ri[ri.len() / 2],
-        rms_px: (ri.iter().map(|v| v * v).sum::<f64>() / ri.len() as f64).sqrt(),
-        max_px: ri.last().copied().unwrap_or(0.0),
-    };
+    let ri: Vec<f64> = inl.iter().map(|&i| r[i]).collect();
+    let spread = Spread::of(&ri);
     let inlier_d: Vec<f64> = inl.iter().filter_map(|&i| pts[i].1).collect();
     let reference = with_d.then(|| {
         let mut v = inlier_d.clone();
