@@ -3,8 +3,9 @@
 //! scene, registers every frame within 3 thermal px through the rig consensus and marks no
 //! wrong frame done; over a low-light facade where too few confident pairs agree, the flight's
 //! pooled evidence picks the model instead ("Flight evidence"); a flight whose thermal and RGB
-//! frames show two different places gets no model; `--rig FILE` round-trips and a bad rig file
-//! is an exit-2 error.
+//! frames show two different places gets no model; without a model, the frames done only with
+//! a carried-forward homography are withdrawn; the 2 px window keeps every pair near the
+//! model; `--rig FILE` round-trips and a bad rig file is an exit-2 error.
 mod common;
 
 use common::rig_flight::{write_rig_flight, RigFlight, RigFlightSpec};
@@ -119,14 +120,17 @@ fn score(rows: &[(String, String, Option<f64>)]) -> (usize, usize, usize) {
     (within, wrong, rows.iter().filter(done).count())
 }
 
-/// The pairs' own registrations (before the rig pass), from `rig_pairs`.
+/// The pairs' own registrations (before the rig pass): the `rig_pairs` row of a pair the pass
+/// saw, else the `pairs` row (without a model it sees only the pairs it withdraws).
 fn own_outcomes(db: &Path, f: &RigFlight) -> Vec<(String, String, Option<f64>)> {
     let truth = Homography::from_rows(&f.truth);
     let c = rusqlite::Connection::open(db).unwrap();
     let mut st = c
         .prepare(
-            "SELECT own_status, COALESCE(own_registration, ''), own_h FROM rig_pairs r \
-             JOIN pairs p ON p.id = r.pair_id ORDER BY p.seq",
+            "SELECT COALESCE(r.own_status, p.status), \
+                    COALESCE(r.own_registration, p.registration, ''), \
+                    CASE WHEN r.pair_id IS NULL THEN p.h ELSE r.own_h END \
+             FROM pairs p LEFT JOIN rig_pairs r ON p.id = r.pair_id ORDER BY p.seq",
         )
         .unwrap();
     st.query_map([], |r| {
@@ -190,12 +194,7 @@ fn run_rig_flight(
     let after = outcomes(&db, f);
     let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     let rig = s["rig"].clone();
-    // Without a model the pass changes nothing: the pairs are their own registrations.
-    let own = if rig["model"].is_null() {
-        after.clone()
-    } else {
-        own_outcomes(&db, f)
-    };
+    let own = own_outcomes(&db, f);
     assert_eq!((own.len(), after.len()), (20, 20));
     print_rows(&format!("pair {n} own registrations"), &own);
     print_rows(&format!("pair {n} after the rig pass"), &after);
@@ -351,4 +350,90 @@ fn a_rig_file_round_trips_and_a_bad_one_is_an_exit_2_error() {
         assert_eq!(std::fs::read_to_string(&path).unwrap(), *bad);
         assert!(!out.join("composites").exists(), "no pair was processed");
     }
+}
+
+/// A low-light flight over a dark square (TNO 16) where no model is found: single frames
+/// register 3 of 20; the temporal rule gave the failed frames after them their predecessor's
+/// homography, one of them 6.3 px off, and so copied that wrong claim to five more frames. With
+/// no model to confirm them, the rig pass withdraws every such carried frame: failed at stage
+/// `rig`, no composite left, fewer wrong frames marked done than the pairs claimed on their own.
+#[test]
+fn without_a_model_the_frames_given_a_carried_homography_are_withdrawn() {
+    let tmp = tempfile::tempdir().unwrap();
+    let f = flight(tmp.path(), "16", true);
+    let (before, after, rig) = run_rig_flight(&tmp, &f, "16");
+    eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
+    assert!(rig["model"].is_null(), "{rig}");
+    let withdrawn = rig["withdrawn"].as_u64().unwrap() as usize;
+    assert!(withdrawn >= 1, "{rig}");
+    assert_eq!(
+        after.2 + withdrawn,
+        before.2,
+        "only the carried frames change"
+    );
+    assert!(
+        after.1 < before.1,
+        "wrong frames done: {before:?} -> {after:?}"
+    );
+    let db = tmp.path().join("out/run.sqlite");
+    let pairs = irfuse::rundb::RunDb::open(&db).unwrap().pairs().unwrap();
+    assert!(
+        pairs
+            .iter()
+            .all(|p| p.status.name() != "done" || p.registration.as_deref() != Some("prior")),
+        "a carried homography is still marked done"
+    );
+    let c = rusqlite::Connection::open(&db).unwrap();
+    let rows: Vec<(String, Option<String>, Option<String>, String)> = c
+        .prepare(
+            "SELECT p.id, p.stage, p.h, r.own_registration FROM pairs p \
+             JOIN rig_pairs r ON p.id = r.pair_id WHERE r.verdict = 'withdrawn'",
+        )
+        .unwrap()
+        .query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect();
+    assert_eq!(rows.len(), withdrawn);
+    for (id, stage, h, own) in &rows {
+        assert_eq!(
+            (stage.as_deref(), h.as_deref(), own.as_str()),
+            (Some("rig"), None, "prior"),
+            "{id}"
+        );
+    }
+    // The composites left are exactly the done pairs'.
+    let composites = std::fs::read_dir(tmp.path().join("out/composites"))
+        .unwrap()
+        .count();
+    assert_eq!(composites, after.2);
+    let html = std::fs::read_to_string(tmp.path().join("out/report.html")).unwrap();
+    assert!(html.contains("pairs: withdrawn"), "the report lists them");
+}
+
+/// A low-light flight over a small garden (TNO 07, 256×256): most frames register on their own,
+/// a few 3–9 px off. A pair stays off the truth by up to the model's error plus the window, so
+/// the window (2 thermal px by default) leaves the 3 px target a budget for the model: every
+/// pair kept with its own or re-registered homography lies within it, and ≥ 19 of 20 frames
+/// come out within 3 px (with the whole target as the window, 3 px, 17 did).
+#[test]
+fn the_rig_window_keeps_each_pair_within_the_target() {
+    let tmp = tempfile::tempdir().unwrap();
+    let f = flight(tmp.path(), "07", true);
+    let (before, after, rig) = run_rig_flight(&tmp, &f, "07");
+    eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
+    assert_eq!(rig["source"], "consensus", "{rig}");
+    assert_eq!(rig["window_px"], 2.0);
+    let c = rusqlite::Connection::open(tmp.path().join("out/run.sqlite")).unwrap();
+    let gaps: Vec<f64> = c
+        .prepare("SELECT gap_px FROM rig_pairs WHERE verdict IN ('agrees', 'window')")
+        .unwrap()
+        .query_map([], |r| r.get(0))
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect();
+    assert!(!gaps.is_empty());
+    assert!(gaps.iter().all(|g| *g <= 2.0), "{gaps:?}");
+    assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
+    assert_eq!(after.1, 0, "wrong frames marked done");
 }

@@ -37,6 +37,9 @@ pub mod names {
     pub const VERDICT_RIG: &str = "rig";
     /// … the pair could not be processed again (decode or encode failure).
     pub const VERDICT_FAILED: &str = "failed";
+    /// … no model, and the pair had only another pair's homography, carried forward by the
+    /// temporal rule: withdrawn (failed, its outputs removed).
+    pub const VERDICT_WITHDRAWN: &str = "withdrawn";
     /// `rig_model.source`.
     pub const SOURCE_CONSENSUS: &str = "consensus";
     /// Chosen by the flight's pooled evidence after the consensus found too few agreeing pairs.
@@ -79,8 +82,12 @@ impl Default for RigOptions {
     }
 }
 
-/// Default window: the 3 thermal px accuracy target itself (docs/BATCH.md).
-pub const DEFAULT_WINDOW_PX: f64 = 3.0;
+/// Default window, thermal px. A pair kept inside the window is off the truth by up to the
+/// model's own error plus the window, so the window is the 3 px accuracy target less a budget
+/// for the model: 1 px, above the model errors measured on the tuning flights (0.26–1.20 px;
+/// docs/BATCH.md). With the whole target as the window (3 px, before 2026-12-22) a pair could
+/// stay up to 3 px from a model 1.2 px off.
+pub const DEFAULT_WINDOW_PX: f64 = 2.0;
 
 /// The `--rig FILE` format.
 #[derive(serde::Serialize, serde::Deserialize)]
@@ -142,6 +149,8 @@ pub struct RigSummary {
     pub failed: usize,
     /// Pairs whose own confident registration disagreed with the model.
     pub disagreed: usize,
+    /// Pairs withdrawn because no model confirms the homography carried forward to them.
+    pub withdrawn: usize,
 }
 
 /// An error's own words, without the kind's prefix (to join two reasons in one).
@@ -239,7 +248,9 @@ fn check_pair(
     let own_gap = own
         .h
         .map(|h| model.distance_px(&Homography::from_rows(&h), d));
-    let disagreed = confident(own) && own_gap.is_some_and(|g| g > ro.window_px);
+    // Disagreeing is the consensus's own test (beyond its inlier distance), not the window's:
+    // a pair a little outside a tight window is re-registered, not flagged.
+    let disagreed = confident(own) && own_gap.is_some_and(|g| g > ro.consensus.inlier_px);
     let mut row = RigPairRow {
         own: own.clone(),
         own_gap_px: own_gap,
@@ -296,6 +307,58 @@ fn check_pair(
         r.flag = own_note.map(|n| format!("{n}; the rig model used"));
     }
     (Some(r), row)
+}
+
+/// Whether a pair was done with another pair's homography as it is: its own registration
+/// failed and the temporal rule's fallback gave it the previous pair's H (registration "prior",
+/// `prior_from` that pair). Nothing of its own stands behind that H.
+fn carried(o: &OwnRegistration) -> bool {
+    o.status == crate::rundb::PairStatus::Done
+        && o.registration.as_deref() == Some("prior")
+        && o.prior_from.as_deref().is_some_and(|f| f != PRIOR_FROM_RIG)
+}
+
+/// Without a rig model, the pairs done with a carried-forward homography are withdrawn: with
+/// `--rig-consensus` the flight was asked to confirm its pairs, and it confirmed none. One
+/// wrong claim would otherwise be copied to every failed pair after it (on the low-light
+/// flights measured, most wrong frames marked done were such copies). Each becomes failed at
+/// stage `rig`, its composite and thumbnail removed after the database says so (a crash in
+/// between leaves an orphan file, never a done pair without its file).
+fn withdraw_carried(
+    db: &mut RunDb,
+    o: &BatchOptions,
+    owns: &[OwnRegistration],
+    run_id: i64,
+) -> Result<usize> {
+    let mut n = 0;
+    for own in owns.iter().filter(|r| carried(r)) {
+        let from = own.prior_from.as_deref().unwrap_or("?");
+        let reason = format!(
+            "withdrawn by the rig pass: its own registration failed and pair {from}'s \
+             homography, carried forward by the temporal rule, is confirmed by no rig model"
+        );
+        let (output, thumb) = db.withdraw_pair(&own.id, &reason, run_id)?;
+        db.record_rig_pair(
+            &RigPairRow {
+                own: own.clone(),
+                own_gap_px: None,
+                verdict: VERDICT_WITHDRAWN.into(),
+                gap_px: None,
+            },
+            run_id,
+        )?;
+        for rel in [output, thumb].into_iter().flatten() {
+            let path = o.outputs.dir.join(rel);
+            match std::fs::remove_file(&path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(Error::io(&path, e))
+                }
+                _ => {}
+            }
+        }
+        n += 1;
+    }
+    Ok(n)
 }
 
 /// The rig pass over `pairs` (the shard's pairs; `redone`: those registered on their own in
@@ -376,6 +439,7 @@ pub(super) fn apply(
         Err(e) => {
             summary.source = SOURCE_NONE.into();
             summary.reason = Some(e.to_string());
+            summary.withdrawn = withdraw_carried(db, o, &owns, run_id)?;
             db.record_rig_model(&RigModelRow {
                 run: run_id,
                 source: SOURCE_NONE.into(),
@@ -448,7 +512,7 @@ pub(super) fn apply(
             VERDICT_RIG => summary.rig += 1,
             _ => summary.failed += 1,
         }
-        if confident(&row.own) && row.own_gap_px.is_some_and(|g| g > ro.window_px) {
+        if confident(&row.own) && row.own_gap_px.is_some_and(|g| g > ro.consensus.inlier_px) {
             summary.disagreed += 1;
         }
     }

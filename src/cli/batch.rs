@@ -112,8 +112,14 @@ pub(super) fn batch(a: &BatchArgs) -> Result<i32> {
                 r.disagreed
             ),
             None => eprintln!(
-                "batch: no rig model: {}",
-                r.reason.as_deref().unwrap_or("?")
+                "batch: no rig model: {}{}",
+                r.reason.as_deref().unwrap_or("?"),
+                match r.withdrawn {
+                    0 => String::new(),
+                    n => format!(
+                        "; {n} pairs done with a carried-forward homography withdrawn (failed)"
+                    ),
+                }
             ),
         }
     }

@@ -308,6 +308,45 @@ impl RunDb {
         Ok(())
     }
 
+    /// Withdraws a done pair the rig pass cannot stand behind: it becomes failed at stage `rig`
+    /// with `reason`, its homography and output paths cleared; its report, flag and
+    /// `prior_from` stay (they say what it had been). Returns the output and thumbnail paths it
+    /// had (relative to the output folder), for the caller to remove once this is recorded.
+    pub fn withdraw_pair(
+        &mut self,
+        id: &str,
+        reason: &str,
+        run: i64,
+    ) -> Result<(Option<String>, Option<String>)> {
+        let path = self.path.clone();
+        let e = |e| db_err(&path, e);
+        let tx = self.conn.transaction().map_err(e)?;
+        let had: (Option<String>, Option<String>) = tx
+            .query_row(
+                "SELECT output, thumbnail FROM pairs WHERE id = ?1 AND status = 'done'",
+                params![id],
+                |r| Ok((r.get(0)?, r.get(1)?)),
+            )
+            .optional()
+            .map_err(e)?
+            .ok_or_else(|| {
+                crate::Error::Processing(format!(
+                    "{}: no done pair {id} to withdraw",
+                    path.display()
+                ))
+            })?;
+        tx.execute(
+            "UPDATE pairs SET status = 'failed', stage = 'rig', reason = ?2,
+                registration = 'failed', h = NULL, output = NULL, thumbnail = NULL, run = ?3,
+                updated_at = ?4
+             WHERE id = ?1",
+            params![id, reason, run, now_s()],
+        )
+        .map_err(e)?;
+        tx.commit().map_err(e)?;
+        Ok(had)
+    }
+
     /// The latest run's rig model, if any run had one.
     pub fn latest_rig_model(&self) -> Result<Option<RigModelRow>> {
         if !self.has_table("rig_model")? {

@@ -272,3 +272,50 @@ fn refused_optima_are_kept_for_the_flight_evidence_and_old_rig_tables_gain_the_c
     assert_eq!(p0.weak_h, Some(refused));
     assert_eq!(p0.weak_confidence, Some(4.2));
 }
+
+/// Withdrawing a done pair makes it failed at stage `rig` with the reason, clears its
+/// homography and output paths (returned for the caller to remove), keeps its report and
+/// `prior_from`; a pair that is not done cannot be withdrawn.
+#[test]
+fn a_withdrawn_pair_is_failed_without_its_outputs_and_keeps_its_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.sqlite");
+    let mut db = RunDb::create_or_open(&path, &flight(3, "abc")).unwrap();
+    let run = db.begin_run("batch", "cpu", "cpu", 1, None).unwrap();
+    let carried = PairResult {
+        registration: Some("prior".into()),
+        prior_from: Some("p0".into()),
+        thumbnail: Some("thumbs/p1.jpg".into()),
+        report: Some(serde_json::json!({"note": "kept"})),
+        ..done("p1", 0)
+    };
+    db.record(&carried, run).unwrap();
+    let had = db.withdraw_pair("p1", "no model", run).unwrap();
+    assert_eq!(
+        had,
+        (
+            Some("composites/p1.png".into()),
+            Some("thumbs/p1.jpg".into())
+        )
+    );
+    let row: Vec<Option<String>> = db
+        .conn
+        .query_row(
+            "SELECT status, stage, reason, h, output, thumbnail, prior_from, report
+             FROM pairs WHERE id = 'p1'",
+            [],
+            |r| (0..8).map(|i| r.get(i)).collect(),
+        )
+        .unwrap();
+    let [status, stage, reason, h, output, thumb, prior_from, report]: [Option<String>; 8] =
+        row.try_into().unwrap();
+    assert_eq!(status.as_deref(), Some("failed"));
+    assert_eq!(stage.as_deref(), Some("rig"));
+    assert_eq!(reason.as_deref(), Some("no model"));
+    assert_eq!((h, output, thumb), (None, None, None));
+    assert_eq!(prior_from.as_deref(), Some("p0"));
+    assert!(report.unwrap().contains("kept"));
+    // Failed now, and p2 was never done: neither can be withdrawn.
+    assert!(db.withdraw_pair("p1", "again", run).is_err());
+    assert!(db.withdraw_pair("p2", "never done", run).is_err());
+}
