@@ -324,6 +324,21 @@ impl Pipeline {
                         )
                     ));
                 }
+                if opts.method == RegisterMethod::Auto
+                    && (opts.prior.is_some() || opts.dense.scale_hint.is_some())
+                {
+                    // Auto with a rig (a scale hint or a prior: a thermal/RGB pair): the feature
+                    // estimate must be confirmed by the dense registration started from it (the
+                    // same gates as any dense optimum, the rig's bounds included), else the
+                    // dense path runs from its own start. Across modalities a feature consensus
+                    // is rare and poor (on the evaluation set's tuning part 4 claims, 1.6–41 px
+                    // off where the dense path got 0.3–1.8 px; on flight frames 1 in 10 more
+                    // than 6 px off). Without a rig (two photos) the features stand as they are.
+                    return match self.confirm_features(src, dst, opts, &mut reg) {
+                        Ok(()) => Ok(reg),
+                        Err(why) => self.register_dense_path(src, dst, opts, reg, why),
+                    };
+                }
                 if opts.dense_refine {
                     self.refine_features_densely(src, dst, opts, &mut reg);
                 }
@@ -420,6 +435,48 @@ impl Pipeline {
     }
 
     /// `--dense-refine`: the feature estimate as the dense start; kept only when confident.
+    /// Auto mode's check of a feature estimate: the dense registration started from it alone
+    /// (no spread of starts), judged by the dense gates. Confirmed, `reg` becomes its optimum
+    /// (`features+dense`); refused, the reason (`reg` keeps the features' matches for the report).
+    fn confirm_features(
+        &self,
+        src: &Gray8,
+        dst: &Gray8,
+        opts: &RegisterOptions,
+        reg: &mut Registration,
+    ) -> std::result::Result<(), String> {
+        let t = Instant::now();
+        let dopts = DenseOptions {
+            start_spread: 0.0,
+            ..opts.dense.clone()
+        };
+        let outcome =
+            dense::register_dense_on(self.backend(), src, dst, Some(&reg.homography), &dopts);
+        reg.timings.dense = ms(t);
+        match outcome {
+            Ok(r) => {
+                reg.dense = Some(dense_report(&DenseStart::Features, true, &r, &dopts));
+                reg.homography = r.homography;
+                // Guided by a prior it stays `features+prior` (the temporal rule's re-registration
+                // asks for that path); the dense confirmation is in the note and the report.
+                if opts.prior.is_none() {
+                    reg.path = RegistrationPath::FeaturesDense;
+                }
+                let note = format!("features confirmed densely: {}", r.note);
+                reg.note = Some(match reg.note.take() {
+                    Some(n) => format!("{n}; {note}"),
+                    None => note,
+                });
+                Ok(())
+            }
+            Err(f) => Err(format!(
+                "the feature estimate ({} inliers) is not confirmed by the dense registration \
+                 started from it: {}",
+                reg.inlier_count, f.reason
+            )),
+        }
+    }
+
     fn refine_features_densely(
         &self,
         src: &Gray8,

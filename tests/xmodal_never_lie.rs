@@ -3,7 +3,8 @@
 //! second one; `src/eval/xmodal.rs`), from the scale hint and from the prior off by 3% (and the
 //! wrong-scene pairs from a global search too), with the default
 //! options, false successes (claimed, > 6 thermal px) stay within 1%, i.e. none on these few
-//! dozen registrations.
+//! dozen registrations; and the pipeline's `auto` path keeps a feature estimate only when the
+//! dense registration started from it confirms it.
 use irfuse::eval::crossmodal::CrossModalOptions;
 use irfuse::eval::xmodal::{load_scenes, make_xmodal_set, XPair, FALSE_SUCCESS_PX};
 use irfuse::eval::ErrorUnit;
@@ -113,4 +114,82 @@ fn night_and_low_light_pairs_claim_no_wrong_alignment() {
          ({claimed} claimed):\n{}",
         lines.join("\n")
     );
+}
+
+/// The pipeline's `auto` path with a scale hint: a feature estimate is kept only when the dense
+/// registration started from it passes the dense gates. On the low-texture pair of TNO 10 the
+/// features alone claim a homography 41 thermal px off (a false success of the feature path);
+/// through `auto` that estimate is refused and nothing wrong is claimed. On the low-texture pair
+/// of TNO 07 the features' 1.6 px is confirmed and refined (`features+dense`). Without a rig
+/// (no hint, no prior: two photos) the feature estimate stands as it is.
+#[test]
+fn auto_keeps_a_feature_estimate_only_when_the_dense_registration_confirms_it() {
+    use irfuse::pipeline::{RegisterMethod, RegisterOptions};
+    use irfuse::report::RegistrationPath;
+    let pairs = set(&["low-texture"]);
+    let pipeline = irfuse::Pipeline::new(irfuse::BackendChoice::Cpu).unwrap();
+    let pair = |name: &str| {
+        &pairs
+            .iter()
+            .find(|p| p.pair.name == name)
+            .unwrap_or_else(|| panic!("no pair {name}"))
+            .pair
+    };
+    let err = |x: &irfuse::eval::crossmodal::CrossModalPair, h: &irfuse::geometry::Homography| {
+        h.corner_error(
+            &x.truth,
+            (x.thermal.width, x.thermal.height),
+            ErrorUnit::Src,
+        )
+    };
+    let with_hint = |x: &irfuse::eval::crossmodal::CrossModalPair, method| {
+        let mut o = RegisterOptions {
+            method,
+            ..RegisterOptions::default()
+        };
+        o.dense.scale_hint = Some(x.shrink);
+        o
+    };
+
+    let wrong = pair("tno/10~lowtexture#0");
+    let features = pipeline
+        .register(
+            &wrong.thermal,
+            &wrong.visible,
+            &with_hint(wrong, RegisterMethod::Features),
+        )
+        .expect("the features claim this pair");
+    assert!(err(wrong, &features.homography) > FALSE_SUCCESS_PX);
+    match pipeline.register(
+        &wrong.thermal,
+        &wrong.visible,
+        &with_hint(wrong, RegisterMethod::Auto),
+    ) {
+        Ok(r) => assert!(
+            err(wrong, &r.homography) <= 3.0,
+            "auto claimed {:.1} px ({:?})",
+            err(wrong, &r.homography),
+            r.path
+        ),
+        Err(f) => assert!(f.reason.contains("not confirmed"), "{}", f.reason),
+    }
+
+    let right = pair("tno/07~lowtexture#0");
+    let r = pipeline
+        .register(
+            &right.thermal,
+            &right.visible,
+            &with_hint(right, RegisterMethod::Auto),
+        )
+        .expect("confirmed");
+    assert_eq!(r.path, RegistrationPath::FeaturesDense);
+    assert!(
+        err(right, &r.homography) <= 1.0,
+        "{:.2} px",
+        err(right, &r.homography)
+    );
+    let bare = pipeline
+        .register(&right.thermal, &right.visible, &RegisterOptions::default())
+        .expect("the features alone");
+    assert_eq!(bare.path, RegistrationPath::Features);
 }
