@@ -347,18 +347,27 @@ fn withdraw_carried(
             },
             run_id,
         )?;
-        for rel in [output, thumb].into_iter().flatten() {
-            let path = o.outputs.dir.join(rel);
-            match std::fs::remove_file(&path) {
-                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                    return Err(Error::io(&path, e))
-                }
-                _ => {}
-            }
-        }
+        remove_outputs(o, [output, thumb].into_iter().flatten());
         n += 1;
     }
     Ok(n)
+}
+
+/// Removes a pair's outputs (paths relative to the output folder) once the database no longer
+/// lists them: a failed pair must not leave a composite behind as if it had succeeded. A file
+/// that cannot be removed is reported on stderr and the pass goes on (the database already
+/// says the pair failed; a rerun redoes it).
+fn remove_outputs(o: &BatchOptions, rels: impl IntoIterator<Item = String>) {
+    for rel in rels {
+        let path = o.outputs.dir.join(rel);
+        match std::fs::remove_file(&path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => eprintln!(
+                "irfuse: warning: {} belongs to a failed pair and could not be removed: {e}",
+                path.display()
+            ),
+            _ => {}
+        }
+    }
 }
 
 /// The rig pass over `pairs` (the shard's pairs; `redone`: those registered on their own in
@@ -505,6 +514,13 @@ pub(super) fn apply(
     for (r, row) in &results {
         if let Some(r) = r {
             db.record(r, run_id)?;
+            // Processed again and failed (decode, compose or encode): its first composite goes.
+            if r.status == crate::rundb::PairStatus::Failed {
+                remove_outputs(
+                    o,
+                    [o.outputs.composite_rel(&r.id), o.outputs.thumb_rel(&r.id)],
+                );
+            }
         }
         db.record_rig_pair(row, run_id)?;
         match row.verdict.as_str() {
