@@ -25,7 +25,7 @@ import sys
 import cv2
 import numpy as np
 
-from nmi_criteria import corners_apart, grad_mag, nmi, quantise, similarity
+from nmi_criteria import corners_apart, grad_mag, mind, nmi, quantise, similarity
 
 ROOT = sys.argv[1] if len(sys.argv) > 1 else "../shared/data/ivf"
 PAIRS = [("msrs", n) for n in ["00537D", "00556D", "00633D", "00858N", "00881N", "01023N"]]
@@ -37,20 +37,6 @@ SCALES_HALF = np.arange(0.955, 1.0251, 0.005)
 RADIUS_HALF = 8
 # How far the affine stage may move a corner from the criterion's similarity (visible px).
 AFFINE_BOUND = 12
-
-
-def mind(a, patch_sigma=1.5):
-    """Four MIND channels (one per neighbour direction), float32, values in (0, 1]."""
-    a = a.astype(np.float32)
-    d = []
-    for dx, dy in [(1, 0), (-1, 0), (0, 1), (0, -1)]:
-        shifted = np.roll(np.roll(a, dy, axis=0), dx, axis=1)
-        d.append(cv2.GaussianBlur((a - shifted) ** 2, (0, 0), patch_sigma))
-    d = np.stack(d, axis=-1)
-    v = d.mean(axis=-1, keepdims=True)
-    v = np.maximum(v, 1e-3 * v.mean() + 1e-6)
-    m = np.exp(-d / v)
-    return (m / m.max(axis=-1, keepdims=True)).astype(np.float32)
 
 
 class Criterion:

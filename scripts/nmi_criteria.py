@@ -1,6 +1,6 @@
-"""The criteria the MSRS/M3FD truth scripts share (scripts/msrs-rig-consensus.py,
-scripts/msrs-truth-mind.py): gradient magnitudes, their quantisation and NMI, and the
-similarity map (scale about the centre, x, y) and the corner distance of two of them. Nothing here comes from src/register/dense.
+"""The criteria the truth scripts share (scripts/msrs-rig-consensus.py,
+scripts/msrs-truth-mind.py, scripts/flight-truth-check.py): gradient magnitudes, their
+quantisation and NMI, MIND descriptors, and the similarity map (scale about the centre, x, y) and the corner distance of two of them. Nothing here comes from src/register/dense.
 
 Needs opencv-python-headless (a comparison tool, not a dependency of irfuse).
 """
@@ -48,3 +48,17 @@ def corners_apart(a, b, size):
         pb = np.array([b[0] * (x - c[0]) + c[0] + b[1], b[0] * (y - c[1]) + c[1] + b[2]])
         d.append(np.linalg.norm(pa - pb))
     return float(np.mean(d))
+
+
+def mind(a, patch_sigma=1.5):
+    """Four MIND channels (one per neighbour direction), float32, values in (0, 1]."""
+    a = a.astype(np.float32)
+    d = []
+    for dx, dy in [(1, 0), (-1, 0), (0, 1), (0, -1)]:
+        shifted = np.roll(np.roll(a, dy, axis=0), dx, axis=1)
+        d.append(cv2.GaussianBlur((a - shifted) ** 2, (0, 0), patch_sigma))
+    d = np.stack(d, axis=-1)
+    v = d.mean(axis=-1, keepdims=True)
+    v = np.maximum(v, 1e-3 * v.mean() + 1e-6)
+    m = np.exp(-d / v)
+    return (m / m.max(axis=-1, keepdims=True)).astype(np.float32)
