@@ -38,10 +38,15 @@ fn main() {
     }
     let tno = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ivf/tno");
     for s in &specs {
-        let Some((name, spec)) = s.split_once('=') else { usage() };
+        let Some((name, spec)) = s.split_once('=') else {
+            usage()
+        };
         let p: Vec<&str> = spec.split(':').collect();
         let [ir, vi, light] = p[..] else { usage() };
-        let Some(row) = irfuse::eval::crossmodal::TNO_TRUTH.iter().find(|r| r.0 == ir) else {
+        let Some(row) = irfuse::eval::crossmodal::TNO_TRUTH
+            .iter()
+            .find(|r| r.0 == ir)
+        else {
             eprintln!("rig_flights: no TNO pair {ir}");
             std::process::exit(2)
         };
