@@ -2,7 +2,8 @@
 //! flight cut from one registered pair with a fixed rig, over a low-light street and a day road
 //! scene, registers every frame within 3 thermal px through the rig consensus and marks no
 //! wrong frame done; over a low-light facade where too few confident pairs agree, the flight's
-//! pooled evidence picks the model instead ("Flight evidence"); a flight whose thermal and RGB
+//! pooled evidence picks the model instead ("Flight evidence"), as over a dark square where
+//! single frames register 1 of 20 within 3 px; a flight whose thermal and RGB
 //! frames show two different places gets no model; without a model, the frames done only with
 //! a carried-forward homography are withdrawn; the 2 px window keeps every pair near the
 //! model; `--rig FILE` round-trips and a bad rig file is an exit-2 error.
@@ -182,13 +183,20 @@ fn run_rig_flight(
     f: &RigFlight,
     n: &str,
 ) -> (Score, Score, serde_json::Value) {
+    run_rig_flight_with(tmp, f, n, &[])
+}
+
+fn run_rig_flight_with(
+    tmp: &tempfile::TempDir,
+    f: &RigFlight,
+    n: &str,
+    extra: &[&str],
+) -> (Score, Score, serde_json::Value) {
     let out = tmp.path().join("out");
     let json = tmp.path().join("summary.json");
-    let o = batch(
-        f,
-        &out,
-        &["--rig-consensus", "--json", json.to_str().unwrap()],
-    );
+    let mut args = vec!["--rig-consensus", "--json", json.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let o = batch(f, &out, &args);
     assert!(o.status.code().is_some_and(|c| c <= 1), "batch ran");
     let db = out.join("run.sqlite");
     let after = outcomes(&db, f);
@@ -352,16 +360,33 @@ fn a_rig_file_round_trips_and_a_bad_one_is_an_exit_2_error() {
     }
 }
 
-/// A low-light flight over a dark square (TNO 16) where no model is found: single frames
-/// register 3 of 20; the temporal rule gave the failed frames after them their predecessor's
-/// homography, one of them 6.3 px off, and so copied that wrong claim to five more frames. With
-/// no model to confirm them, the rig pass withdraws every such carried frame: failed at stage
-/// `rig`, no composite left, fewer wrong frames marked done than the pairs claimed on their own.
+/// A low-light flight over a dark square (TNO 16): single frames register 3 of 20 (one within
+/// 3 px) and only 2 confidently, too few for a consensus; the flight's pooled evidence still
+/// backs one candidate (every frame), and every frame comes out within 3 thermal px.
+#[test]
+fn a_dark_square_where_single_frames_fail_comes_out_through_the_flight_evidence() {
+    let (before, after, rig) = rig_flight("16", true);
+    eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
+    assert_eq!(rig["source"], "flight", "{rig}");
+    let ev = &rig["model"]["flight"];
+    assert!(ev["confidence"].as_f64().unwrap() >= 3.0, "{ev}");
+    assert!(ev["backing"].as_u64().unwrap() >= 12, "{ev}");
+    assert!(before.0 <= 3, "single frames are poor here: {before:?}");
+    assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
+    assert_eq!(after.1, 0, "wrong frames marked done");
+}
+
+/// The same flight with the consensus only (`--rig-flight-confidence 0`): no model. The temporal
+/// rule gave the failed frames after the pairs' few claims their predecessor's homography, one
+/// of them 6.3 px off, and so copied that wrong claim to five more frames. With no model to
+/// confirm them, the rig pass withdraws every such carried frame: failed at stage `rig`, no
+/// composite left, fewer wrong frames marked done than the pairs claimed on their own.
 #[test]
 fn without_a_model_the_frames_given_a_carried_homography_are_withdrawn() {
     let tmp = tempfile::tempdir().unwrap();
     let f = flight(tmp.path(), "16", true);
-    let (before, after, rig) = run_rig_flight(&tmp, &f, "16");
+    let (before, after, rig) =
+        run_rig_flight_with(&tmp, &f, "16", &["--rig-flight-confidence", "0"]);
     eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
     assert!(rig["model"].is_null(), "{rig}");
     let withdrawn = rig["withdrawn"].as_u64().unwrap() as usize;

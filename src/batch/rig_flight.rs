@@ -4,7 +4,7 @@
 //! optima their gates refused (from independent starts only: a pair started from another pair's
 //! homography says nothing of its own). Each is scored on up to `max_frames` frames of the flight
 //! at once (`register::flight_evidence::pooled`); the best must stand out of the pooled null
-//! (confidence ≥ `min_confidence`, the single frame's threshold), be backed by most frames, and
+//! (confidence ≥ `min_confidence`, [`DEFAULT_FLIGHT_CONFIDENCE`]), be backed by most frames, and
 //! beat every candidate more than twice `inlier_px` away (candidates between one and two
 //! `inlier_px` away are poorer samples of the same peak: they were not refined on the flight).
 //! The winner is then polished on the flight (`refine_pooled`). A refused optimum is never used
@@ -20,6 +20,14 @@ use crate::register::flight_evidence::{pooled, refine_pooled, FlightEvidence};
 use crate::register::rig::{RigModel, Spread};
 use crate::rundb::rig::OwnRegistration;
 use crate::{Error, Result};
+
+/// The default pooled confidence a flight-evidence model needs. The pooled null does not
+/// narrow with more frames (its spread is the scene's structure, not noise), so a flight reads
+/// the levels a single frame does: a flight of one place and frames of another best 0.36–1.20,
+/// a right flight's best candidate 4.14–6.56 on the tuning flights (docs/BATCH.md). 3 sits
+/// midway, rounded; the single frame's threshold (5, the default before 2026-12-22) refused
+/// three right flights of four there. Wrong candidates of a right flight are the rival test's.
+pub const DEFAULT_FLIGHT_CONFIDENCE: f64 = 3.0;
 
 /// The flight-evidence options (`--rig-flight-confidence`; the rest are fixed, documented).
 #[derive(Clone, Debug)]
@@ -41,7 +49,7 @@ pub struct FlightOptions {
 impl Default for FlightOptions {
     fn default() -> Self {
         FlightOptions {
-            min_confidence: crate::register::dense::confidence::DEFAULT_MIN_CONFIDENCE,
+            min_confidence: DEFAULT_FLIGHT_CONFIDENCE,
             min_backing: 0.6,
             max_frames: 24,
             max_candidates: 16,
