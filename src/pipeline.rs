@@ -435,9 +435,9 @@ impl Pipeline {
     }
 
     /// `--dense-refine`: the feature estimate as the dense start; kept only when confident.
-    /// Auto mode's check of a feature estimate: the dense registration started from it alone
-    /// (no spread of starts), judged by the dense gates. Confirmed, `reg` becomes its optimum
-    /// (`features+dense`); refused, the reason (`reg` keeps the features' matches for the report).
+    /// Auto mode's check of a feature estimate: the dense registration started from it alone,
+    /// judged by the dense gates. Confirmed, `reg` becomes its optimum (`features+dense`);
+    /// refused, the reason (`reg` keeps the features' matches for the report).
     fn confirm_features(
         &self,
         src: &Gray8,
@@ -445,38 +445,26 @@ impl Pipeline {
         opts: &RegisterOptions,
         reg: &mut Registration,
     ) -> std::result::Result<(), String> {
-        let t = Instant::now();
-        let dopts = DenseOptions {
-            start_spread: 0.0,
-            ..opts.dense.clone()
-        };
-        let outcome =
-            dense::register_dense_on(self.backend(), src, dst, Some(&reg.homography), &dopts);
-        reg.timings.dense = ms(t);
-        match outcome {
+        match self.dense_from_features(src, dst, opts, reg) {
             Ok(r) => {
-                reg.dense = Some(dense_report(&DenseStart::Features, true, &r, &dopts));
-                reg.homography = r.homography;
                 // Guided by a prior it stays `features+prior` (the temporal rule's re-registration
                 // asks for that path); the dense confirmation is in the note and the report.
                 if opts.prior.is_none() {
                     reg.path = RegistrationPath::FeaturesDense;
                 }
-                let note = format!("features confirmed densely: {}", r.note);
-                reg.note = Some(match reg.note.take() {
-                    Some(n) => format!("{n}; {note}"),
-                    None => note,
-                });
+                append_note(reg, format!("features confirmed densely: {}", r.note));
                 Ok(())
             }
-            Err(f) => Err(format!(
+            Err(reason) => Err(format!(
                 "the feature estimate ({} inliers) is not confirmed by the dense registration \
-                 started from it: {}",
-                reg.inlier_count, f.reason
+                 started from it: {reason}",
+                reg.inlier_count
             )),
         }
     }
 
+    /// `--dense-refine`: the dense optimum from the feature estimate replaces it when confident;
+    /// otherwise the features stand and the note says why.
     fn refine_features_densely(
         &self,
         src: &Gray8,
@@ -484,6 +472,21 @@ impl Pipeline {
         opts: &RegisterOptions,
         reg: &mut Registration,
     ) {
+        match self.dense_from_features(src, dst, opts, reg) {
+            Ok(_) => reg.path = RegistrationPath::FeaturesDense,
+            Err(reason) => append_note(reg, format!("dense refinement not kept: {reason}")),
+        }
+    }
+
+    /// The dense registration started from the feature estimate alone (no spread of starts), its
+    /// report in `reg` either way; on success `reg` takes its homography.
+    fn dense_from_features(
+        &self,
+        src: &Gray8,
+        dst: &Gray8,
+        opts: &RegisterOptions,
+        reg: &mut Registration,
+    ) -> std::result::Result<dense::DenseResult, String> {
         let t = Instant::now();
         let dopts = DenseOptions {
             start_spread: 0.0,
@@ -496,17 +499,13 @@ impl Pipeline {
             Ok(r) => {
                 reg.dense = Some(dense_report(&DenseStart::Features, true, &r, &dopts));
                 reg.homography = r.homography;
-                reg.path = RegistrationPath::FeaturesDense;
+                Ok(r)
             }
             Err(f) => {
                 if let Some(p) = &f.partial {
                     reg.dense = Some(dense_report(&DenseStart::Features, false, p, &dopts));
                 }
-                let note = format!("dense refinement not kept: {}", f.reason);
-                reg.note = Some(match reg.note.take() {
-                    Some(n) => format!("{n}; {note}"),
-                    None => note,
-                });
+                Err(f.reason)
             }
         }
     }
@@ -602,6 +601,14 @@ struct Estimate {
 }
 
 type EstimateError = (String, Vec<bool>, usize);
+
+/// Adds `note` after the registration's note (if any), `; `-separated.
+fn append_note(reg: &mut Registration, note: String) {
+    reg.note = Some(match reg.note.take() {
+        Some(n) => format!("{n}; {note}"),
+        None => note,
+    });
+}
 
 fn estimate(
     ks: &[Keypoint],

@@ -192,4 +192,28 @@ fn auto_keeps_a_feature_estimate_only_when_the_dense_registration_confirms_it() 
         .register(&right.thermal, &right.visible, &RegisterOptions::default())
         .expect("the features alone");
     assert_eq!(bare.path, RegistrationPath::Features);
+
+    // `--register features --dense-refine`: the same dense run refines a feature success and
+    // keeps it only when confident; a refused refinement leaves the features as they were.
+    let refine = |x: &irfuse::eval::crossmodal::CrossModalPair| RegisterOptions {
+        dense_refine: true,
+        ..with_hint(x, RegisterMethod::Features)
+    };
+    let r = pipeline
+        .register(&right.thermal, &right.visible, &refine(right))
+        .expect("refined");
+    assert_eq!(r.path, RegistrationPath::FeaturesDense);
+    assert!(err(right, &r.homography) <= 1.0);
+    let r = pipeline
+        .register(&wrong.thermal, &wrong.visible, &refine(wrong))
+        .expect("the features stand");
+    assert_eq!(r.path, RegistrationPath::Features);
+    assert_eq!(r.homography, features.homography);
+    assert!(
+        r.note
+            .as_deref()
+            .is_some_and(|n| n.contains("dense refinement not kept")),
+        "{:?}",
+        r.note
+    );
 }
