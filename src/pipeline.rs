@@ -332,7 +332,7 @@ impl Pipeline {
                     // same gates as any dense optimum, the rig's bounds included), else the
                     // dense path runs from its own start. Across modalities a feature consensus
                     // is rare and poor (on the evaluation set's tuning part 4 claims, 1.6–41 px
-                    // off where the dense path got 0.3–1.8 px; on flight frames 1 in 10 more
+                    // off where the dense path got 0.3–1.8 px; on flight frames 8 of 53 more
                     // than 6 px off). Without a rig (two photos) the features stand as they are.
                     return match self.confirm_features(src, dst, opts, &mut reg) {
                         Ok(()) => Ok(reg),
@@ -434,7 +434,6 @@ impl Pipeline {
         }
     }
 
-    /// `--dense-refine`: the feature estimate as the dense start; kept only when confident.
     /// Auto mode's check of a feature estimate: the dense registration started from it alone,
     /// judged by the dense gates. Confirmed, `reg` becomes its optimum (`features+dense`);
     /// refused, the reason (`reg` keeps the features' matches for the report).

@@ -210,6 +210,23 @@ fn run_rig_flight_with(
     (score(&own), score(&after), rig)
 }
 
+/// The rig target of the issue: at least 19 of 20 frames within 3 thermal px, no wrong frame
+/// (more than 6 px off) marked done.
+fn assert_meets_the_target(after: Score) {
+    assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
+    assert_eq!(after.1, 0, "wrong frames marked done");
+}
+
+/// The measures of a flight-evidence model, once the summary says the model is one: pooled
+/// confidence at least `min_confidence`, at least 12 of the frames backing it.
+fn flight_evidence_of(rig: &serde_json::Value, min_confidence: f64) -> &serde_json::Value {
+    assert_eq!(rig["source"], "flight", "{rig}");
+    let ev = &rig["model"]["flight"];
+    assert!(ev["confidence"].as_f64().unwrap() >= min_confidence, "{ev}");
+    assert!(ev["backing"].as_u64().unwrap() >= 12, "{ev}");
+    ev
+}
+
 /// A day road scene: single frames register a third of the flight and claim wrong ones; the rig
 /// pass brings every frame within 3 thermal px and marks no wrong frame done.
 #[test]
@@ -222,8 +239,7 @@ fn a_day_road_flight_comes_out_within_3_px_through_the_rig() {
     let check = &rig["model"]["flight_check"];
     assert!(check["confidence"].as_f64().unwrap() >= 5.0, "{check}");
     assert_eq!(check["frames"], 20);
-    assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
-    assert_eq!(after.1, 0, "wrong frames marked done");
+    assert_meets_the_target(after);
     assert!(before.0 < after.0, "the rig pass helped");
 }
 
@@ -236,8 +252,7 @@ fn a_low_light_street_flight_comes_out_within_3_px_through_the_rig() {
     assert_eq!(rig["source"], "consensus", "{rig}");
     assert!(rig["model"]["flight_check"]["confidence"].as_f64().unwrap() >= 5.0);
     assert!(before.0 <= 12, "single frames are poor here: {before:?}");
-    assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
-    assert_eq!(after.1, 0, "wrong frames marked done");
+    assert_meets_the_target(after);
 }
 
 /// A low-light facade of long straight paths (TNO 21): the confident pairs scatter (2 of 5
@@ -247,17 +262,13 @@ fn a_low_light_street_flight_comes_out_within_3_px_through_the_rig() {
 fn the_flight_evidence_gives_a_model_where_the_consensus_has_too_few_pairs() {
     let (before, after, rig) = rig_flight("21", true);
     eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
-    assert_eq!(rig["source"], "flight", "{rig}");
-    let ev = &rig["model"]["flight"];
-    assert!(ev["confidence"].as_f64().unwrap() >= 5.0, "{ev}");
-    assert!(ev["backing"].as_u64().unwrap() >= 12, "{ev}");
+    flight_evidence_of(&rig, 5.0);
     assert!(
         rig["model"]["flight_check"].is_null(),
         "the flight model is its own check"
     );
     assert!(before.0 < 20, "{before:?}");
-    assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
-    assert_eq!(after.1, 0, "wrong frames marked done");
+    assert_meets_the_target(after);
 }
 
 /// Thermal frames of one place, RGB frames of another (TNO 17 and TNO 14, both 768×576, low
@@ -367,13 +378,9 @@ fn a_rig_file_round_trips_and_a_bad_one_is_an_exit_2_error() {
 fn a_dark_square_where_single_frames_fail_comes_out_through_the_flight_evidence() {
     let (before, after, rig) = rig_flight("16", true);
     eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
-    assert_eq!(rig["source"], "flight", "{rig}");
-    let ev = &rig["model"]["flight"];
-    assert!(ev["confidence"].as_f64().unwrap() >= 3.0, "{ev}");
-    assert!(ev["backing"].as_u64().unwrap() >= 12, "{ev}");
+    flight_evidence_of(&rig, 3.0);
     assert!(before.0 <= 3, "single frames are poor here: {before:?}");
-    assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
-    assert_eq!(after.1, 0, "wrong frames marked done");
+    assert_meets_the_target(after);
 }
 
 /// The same flight with the consensus only (`--rig-flight-confidence 0`): no model. The temporal
@@ -459,6 +466,5 @@ fn the_rig_window_keeps_each_pair_within_the_target() {
         .collect();
     assert!(!gaps.is_empty());
     assert!(gaps.iter().all(|g| *g <= 2.0), "{gaps:?}");
-    assert!(after.0 >= 19, "{} of 20 within 3 px", after.0);
-    assert_eq!(after.1, 0, "wrong frames marked done");
+    assert_meets_the_target(after);
 }

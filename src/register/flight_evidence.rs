@@ -24,7 +24,7 @@
 //!
 //! [`refine_pooled`] then polishes the chosen H on the flight: a candidate is one frame's
 //! optimum, off by that frame's error; the mean ρ over all frames peaks nearer the rig.
-use super::dense::confidence::{judge, null_alignments, STD_FLOOR};
+use super::dense::confidence::{judge, STD_FLOOR};
 use super::dense::refine::LevelPair;
 use super::dense::terms::{Eval, Photometric};
 use super::dense::DenseOptions;
@@ -88,7 +88,8 @@ pub fn pooled(
     }
     let similarity = judged.iter().map(|j| j.similarity).sum::<f64>() / f as f64;
     let backing = judged.iter().filter(|j| j.margin > 0.0).count();
-    let k_count = null_alignments(frames[0].0, h).len();
+    // Every judgement lists all of `null_alignments` by index (None where not evaluated).
+    let k_count = judged[0].null_at.len();
     // A far alignment counts when at least half the frames overlap it enough.
     let null: Vec<f64> = (0..k_count)
         .filter_map(|k| {
