@@ -8,8 +8,11 @@
 use irfuse::eval::crossmodal::CrossModalOptions;
 use irfuse::eval::xmodal::{load_scenes, make_xmodal_set, XPair, FALSE_SUCCESS_PX};
 use irfuse::eval::ErrorUnit;
+use irfuse::geometry::Homography;
 use irfuse::register::dense::{register_dense, DenseOptions};
 use std::path::Path;
+
+mod common;
 
 const IVF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/ivf");
 
@@ -216,4 +219,58 @@ fn auto_keeps_a_feature_estimate_only_when_the_dense_registration_confirms_it() 
         "{:?}",
         r.note
     );
+}
+
+/// On small frames the finest level's 8 parameters can settle in a bent basin while the
+/// similarity through it scores higher; the homography refined from that similarity then
+/// competes (`register/dense/through.rs`). Frames 2 and 8 of the tests' rig over TNO 10 in
+/// daylight (160×120 thermal) were claimed 9.3 thermal px off the truth (perspective 22–24%)
+/// before; the similarity through those optima lay 0.6–0.7 px from it.
+#[test]
+fn the_similarity_through_a_bent_optimum_competes_with_it() {
+    let row = irfuse::eval::crossmodal::TNO_TRUTH
+        .iter()
+        .find(|r| r.0 == "10")
+        .expect("TNO pair 10");
+    let tmp = tempfile::tempdir().unwrap();
+    let f = common::rig_flight::write_rig_flight(
+        tmp.path(),
+        &common::rig_flight::RigFlightSpec::standard(
+            Path::new(IVF).join("tno/ir/10.png"),
+            Path::new(IVF).join("tno/vi/10.png"),
+            20,
+            false,
+            row.1,
+        ),
+    );
+    let truth = Homography::from_rows(&f.truth);
+    for k in [2, 8] {
+        let report = tmp.path().join(format!("r{k}.json"));
+        let out = std::process::Command::new(common::bin())
+            .args(["fuse", "--register", "dense", "--backend", "cpu"])
+            .args(["--scale-hint", "1.8", "--max-hint-move", "0.15"])
+            .arg("--rgb")
+            .arg(f.rgb.join(format!("V_{k:05}.png")))
+            .arg("--thermal")
+            .arg(f.thermal.join(format!("T_{k:05}.png")))
+            .arg("-o")
+            .arg(tmp.path().join(format!("c{k}.png")))
+            .arg("--report")
+            .arg(&report)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        let note = r["registration_note"].as_str().unwrap_or("");
+        assert_eq!(r["registration"], "dense", "frame {k}: {note}");
+        let rows: [[f64; 3]; 3] = serde_json::from_value(r["homography"].clone()).unwrap();
+        let e = Homography::from_rows(&rows).corner_error(&truth, f.thermal_size, ErrorUnit::Src);
+        assert!(e <= 3.0, "frame {k}: {e:.2} thermal px off; {note}");
+        assert!(note.contains("refined from"), "frame {k}: {note}");
+    }
 }

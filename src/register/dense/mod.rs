@@ -33,6 +33,7 @@ pub mod plausible;
 pub mod refine;
 pub mod search;
 pub mod starts;
+pub mod through;
 // The per-pixel halves (gradient fields, similarity terms) are the CPU reference of the dense
 // shader and live in `crate::cpu`; these names keep their dense paths.
 pub use crate::cpu::{dense_field as field, dense_terms as terms};
@@ -603,6 +604,32 @@ pub fn register_dense_on(
         }
         fines.sort_by(|a, b| b.0.similarity.total_cmp(&a.0.similarity));
     }
+    // The similarity through the best optimum, refined at the finest level: where it scores
+    // higher, the homography refined from it joins the candidates (`through.rs`). Only where a
+    // rig is known (a hint or a prior), whose map is close to a similarity: after a global
+    // search it changed no result of the evaluation set and cost 12% of the time.
+    let searched = init.is_none() && opts.search;
+    let through = if searched {
+        None
+    } else {
+        through::similarity_rival(
+            engine,
+            src,
+            dst,
+            &fines[0].0.homography,
+            finest,
+            opts,
+            region,
+        )?
+    };
+    let mut rebased = false;
+    if let Some(t) = through.filter(|t| t.similarity > fines[0].0.similarity) {
+        let f = refine_level(&t.homography, finest)?;
+        let it = fines[0].2 + f.iterations;
+        fines.push((f, fines[0].1, it));
+        fines.sort_by(|a, b| b.0.similarity.total_cmp(&a.0.similarity));
+        rebased = true;
+    }
     let (fine, start, iterations) = fines.remove(0);
     // A different optimum that scores nearly as well: the data cannot tell them apart.
     let rival = fines
@@ -620,7 +647,6 @@ pub fn register_dense_on(
     let implausible = plausible::implausible(&fine.homography, size, &reference, &opts.bounds);
     let cross = crosscheck::cross_check(src, dst, &fine.homography, finest);
     let need_agree = opts.min_agree.min(coarse_done.len());
-    let searched = init.is_none() && opts.search;
     let min_nmi_z = if searched {
         opts.min_nmi_z.max(opts.min_nmi_z_search)
     } else {
@@ -641,7 +667,7 @@ pub fn register_dense_on(
             "dense: from {how}; {agree} of {} starts agree; ρ {:.3} → {:.3}; overlap {:.0}%; \
              null ρ mean {:.3} max {:.3}; confidence {:.2} (threshold {:.2}); \
              margin {:.3} (threshold {:.3}); gradient-magnitude NMI {:.4} null max {:.4} z {:.2} \
-             ({}), its peak {:.1} px ({:.1} level px) away ({}); {hops_fine} of {hops_tried} hops refined at the finest level{}{}",
+             ({}), its peak {:.1} px ({:.1} level px) away ({}); {hops_fine} of {hops_tried} hops refined at the finest level{}{}{}",
             coarse_done.len(),
             initial_similarity,
             fine.similarity,
@@ -672,6 +698,12 @@ pub fn register_dense_on(
             } else {
                 String::new()
             },
+            through.map_or(String::new(), |r| format!(
+                "; similarity through the best ρ {:.3}, {:.1} px away{}",
+                r.similarity,
+                r.gap_px,
+                if rebased { ", refined from" } else { "" }
+            )),
             implausible
                 .as_ref()
                 .map_or(String::new(), |w| format!("; implausible: {w}"))
