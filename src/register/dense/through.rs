@@ -5,7 +5,7 @@
 //! bent basin (perspective or shear fitted to chance edges) while the similarity through it,
 //! refined on its own at the same level, scores higher: on the 160×120 thermal frames of the
 //! flights of docs/BATCH.md it did so on 52 of 331 claims, two of them 9.3 thermal px off the
-//! truth where the similarity lay 0.6–0.7 px from it (TNO 10 low light). The
+//! truth where the similarity lay 0.6–0.7 px from it (TNO 10 in daylight). The
 //! homography refined from that similarity then joins the finest level's candidates, so the
 //! registration keeps whichever scores best; nothing new is judged and nothing is thresholded.
 use super::refine::{self, Region};
@@ -18,7 +18,7 @@ use crate::image::Gray8;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SimilarityRival {
     pub homography: Homography,
-    /// ρ of the refined similarity at the level of the comparison.
+    /// ρ of the refined similarity at the level it was refined at.
     pub similarity: f64,
     /// Mean corner distance from the homography, source px.
     pub gap_px: f64,
@@ -54,15 +54,14 @@ pub fn fit_similarity(h: &Homography, src: (usize, usize)) -> Option<Homography>
         return None;
     }
     let (a, b) = (sa / sxx, sb / sxx);
-    // u = a (x' ) − b (y') + mu with x' = x − cx: back to uncentred source coordinates.
+    // u = a x' − b y' + mu with x' = x − cx, y' = y − cy: back to uncentred coordinates.
     let tx = mu - a * cx + b * cy;
     let ty = mv - b * cx - a * cy;
     Some(Homography::new(a, -b, tx, b, a, ty, 0.0, 0.0, 1.0))
 }
 
 /// Refines the similarity through `h` at source long side `side` (inside `region` when it
-/// holds there), with the finest level's options otherwise.
-#[allow(clippy::too_many_arguments)]
+/// holds there), with `opts` but a similarity model.
 pub(crate) fn similarity_rival(
     engine: &dyn Backend,
     src: &Gray8,
