@@ -1,15 +1,17 @@
 //! Writes the cross-modal evaluation set (`src/eval/xmodal.rs`) for `irfuse eval-register`.
 //!
-//! `cargo run --release --example xmodal_set -- OUT_DIR [--draws N] [--seed S] [--ivf DIR]`
+//! `cargo run --release --example xmodal_set -- OUT_DIR [--draws N] [--seed S] [--ivf DIR]
+//!  [--more DIR]` (`--more`: the further held-out TNO scenes of `scripts/tno-more-pairs.py`)
 //! then `irfuse eval-register OUT_DIR/TRUTH.json --unit src --modes hint,prior,search`.
 use irfuse::eval::crossmodal::CrossModalOptions;
-use irfuse::eval::xmodal::{load_scenes, make_xmodal_set, write_xmodal_set};
+use irfuse::eval::xmodal::{load_more_scenes, load_scenes, make_xmodal_set, write_xmodal_set};
 use std::path::PathBuf;
 
 fn main() -> irfuse::Result<()> {
     let mut args = std::env::args().skip(1);
     let mut ivf = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/ivf"));
     let mut out = None;
+    let mut more = None;
     let mut opts = CrossModalOptions {
         draws: 2,
         ..CrossModalOptions::default()
@@ -20,11 +22,16 @@ fn main() -> irfuse::Result<()> {
             "--draws" => opts.draws = num(2) as usize,
             "--seed" => opts.seed = num(7),
             "--ivf" => ivf = PathBuf::from(args.next().unwrap_or_default()),
+            "--more" => more = Some(PathBuf::from(args.next().unwrap_or_default())),
             _ => out = Some(PathBuf::from(a)),
         }
     }
     let out = out.ok_or_else(|| irfuse::Error::InvalidInput("usage: xmodal_set OUT_DIR".into()))?;
-    let scenes = load_scenes(&ivf, &irfuse::eval::xmodal::extra_corrections()?)?;
+    let extra = irfuse::eval::xmodal::extra_corrections()?;
+    let mut scenes = load_scenes(&ivf, &extra)?;
+    if let Some(dir) = &more {
+        scenes.extend(load_more_scenes(dir, &extra)?);
+    }
     let pairs = make_xmodal_set(&scenes, &opts);
     write_xmodal_set(&pairs, &out)?;
     let mut counts: Vec<(String, String, usize)> = Vec::new();

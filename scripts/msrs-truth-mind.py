@@ -19,7 +19,10 @@ descent of three corners) and the comment gives how far the two affine maps end 
 
 Needs opencv-python-headless (a comparison tool, not a dependency of irfuse).
 Usage: python3 scripts/msrs-truth-mind.py [../shared/data/ivf [scene ...]]
+       python3 scripts/msrs-truth-mind.py DIR_WITH_ir_AND_vi   (the further TNO scenes of
+       scripts/tno-more-pairs.py: DIR/{ir,vi}/NAME.png, scene ids tno-more/NAME)
 """
+import os
 import sys
 
 import cv2
@@ -30,6 +33,10 @@ from nmi_criteria import corners_apart, grad_mag, mind, nmi, quantise, similarit
 ROOT = sys.argv[1] if len(sys.argv) > 1 else "../shared/data/ivf"
 PAIRS = [("msrs", n) for n in ["00537D", "00556D", "00633D", "00858N", "00881N", "01023N"]]
 PAIRS.append(("m3fd", "M3FD_00471"))
+# The layout of scripts/tno-more-pairs.py: ROOT/ir/NAME.png and ROOT/vi/NAME.png.
+FLAT = os.path.isdir(os.path.join(ROOT, "ir"))
+if FLAT:
+    PAIRS = [("tno-more", n[:-4]) for n in sorted(os.listdir(os.path.join(ROOT, "ir"))) if n.endswith(".png")]
 if len(sys.argv) > 2:  # only the scenes named (e.g. msrs/00633D)
     PAIRS = [p for p in PAIRS if f"{p[0]}/{p[1]}" in sys.argv[2:]]
 TOL = 1.5
@@ -151,8 +158,12 @@ def apart_maps(a, b, size):
 
 print("# scene verified h11 h12 h13 h21 h22 h23 h31 h32 h33   (B, C, B-C px, bounds)")
 for src, name in PAIRS:
-    ir = cv2.imread(f"{ROOT}/{src}/ir_{name}.png", cv2.IMREAD_GRAYSCALE)
-    vi = cv2.imread(f"{ROOT}/{src}/vi_{name}.png", cv2.IMREAD_GRAYSCALE)
+    if FLAT:
+        ir = cv2.imread(f"{ROOT}/ir/{name}.png", cv2.IMREAD_GRAYSCALE)
+        vi = cv2.imread(f"{ROOT}/vi/{name}.png", cv2.IMREAD_GRAYSCALE)
+    else:
+        ir = cv2.imread(f"{ROOT}/{src}/ir_{name}.png", cv2.IMREAD_GRAYSCALE)
+        vi = cv2.imread(f"{ROOT}/{src}/vi_{name}.png", cv2.IMREAD_GRAYSCALE)
     if ir is None or vi is None:
         sys.exit(f"missing ir_{name}.png or vi_{name}.png in {ROOT}/{src}")
     size = (vi.shape[1], vi.shape[0])

@@ -194,6 +194,36 @@ pub fn load_scenes(ivf: &Path, extra: &[Correction]) -> Result<Vec<Scene>> {
     Ok(out)
 }
 
+/// Loads the further TNO scenes written by `scripts/tno-more-pairs.py` (`dir/{ir,vi}/NAME.png`,
+/// scene ids `tno-more/NAME`), sorted by name. Each takes its correction from `extra` (verified
+/// by `examples/tno_truth.rs`, the rule of the 25 TNO truths); one without a verified correction
+/// is `tno-more-unverified` and serves only as the other scene of wrong-scene pairs. They are
+/// all held out (`docs/xmodal_split.txt`): nothing was tuned on them.
+pub fn load_more_scenes(dir: &Path, extra: &[Correction]) -> Result<Vec<Scene>> {
+    let table = split_table();
+    let mut out = Vec::new();
+    for (name, ir, vi) in crate::eval::crossmodal::load_registered(dir)? {
+        let id = format!("tno-more/{name}");
+        let (correction, verified) = extra_correction(extra, &id);
+        out.push(Scene {
+            part: part_of(&table, &id)?,
+            subset: if verified {
+                "tno-more".into()
+            } else {
+                "tno-more-unverified".into()
+            },
+            id,
+            ir,
+            vi,
+            correction,
+            verified,
+            // Night and dusk frames of image intensifiers mostly; none is darkened again.
+            day: false,
+        });
+    }
+    Ok(out)
+}
+
 /// One pair of the set.
 #[derive(Clone, Debug)]
 pub struct XPair {
@@ -646,6 +676,59 @@ mod tests {
                 .unwrap()
         };
         assert_ne!(first(&both, "tno/01"), first(&both, "tno/02"));
+    }
+
+    #[test]
+    fn the_further_tno_scenes_are_held_out_and_take_their_verified_corrections() {
+        let extra = extra_corrections().unwrap();
+        let table = split_table();
+        let more: Vec<&Correction> = extra
+            .iter()
+            .filter(|(id, ..)| id.starts_with("tno-more/"))
+            .collect();
+        assert_eq!(more.len(), 11);
+        for (id, ..) in &more {
+            assert_eq!(part_of(&table, id).unwrap(), "heldout", "{id}");
+        }
+        let verified: Vec<&str> = more
+            .iter()
+            .filter(|(.., ok)| *ok)
+            .map(|(id, ..)| id.as_str())
+            .collect();
+        assert_eq!(
+            verified,
+            [
+                "tno-more/tank",
+                "tno-more/triclobs_Kaptein_1654",
+                "tno-more/triclobs_barbed_wire_2"
+            ]
+        );
+
+        let dir = std::env::temp_dir().join(format!("irfuse-xmodal-more-{}", std::process::id()));
+        let save = |kind: &str, name: &str, g: &Gray8| {
+            std::fs::create_dir_all(dir.join(kind)).unwrap();
+            image::GrayImage::from_raw(g.width as u32, g.height as u32, g.data.clone())
+                .unwrap()
+                .save(dir.join(kind).join(format!("{name}.png")))
+                .unwrap();
+        };
+        for name in ["tank", "dhv_bench"] {
+            save("ir", name, &texture(64, 48, 0.0));
+            save("vi", name, &texture(64, 48, 0.5));
+        }
+        let scenes = load_more_scenes(&dir, &extra).unwrap();
+        let ids: Vec<&str> = scenes.iter().map(|s| s.id.as_str()).collect();
+        assert_eq!(ids, ["tno-more/dhv_bench", "tno-more/tank"]);
+        let (bench, tank) = (&scenes[0], &scenes[1]);
+        assert!(!bench.verified && bench.subset == "tno-more-unverified");
+        assert!(tank.verified && tank.subset == "tno-more" && tank.part == "heldout");
+        assert_eq!(tank.correction.rows()[0][2], 0.5);
+        // A scene the split table does not place is an error, not a silent tuning scene.
+        save("ir", "unlisted", &texture(64, 48, 0.0));
+        save("vi", "unlisted", &texture(64, 48, 0.5));
+        let err = load_more_scenes(&dir, &extra).unwrap_err().to_string();
+        std::fs::remove_dir_all(&dir).ok();
+        assert!(err.contains("tno-more/unlisted"), "{err}");
     }
 
     #[test]
