@@ -2,8 +2,10 @@
 //! pair (`tests/common/rig_flight.rs`), its truth in `truth.json`, a `wrong_scene` marker when
 //! the thermal and visible frames come from two places.
 //!
-//! `rig_flights OUT [--rig first|second] NAME=IR:VI:L|D ...`, e.g. `16L=16:16:L W17_14L=17:14:L`
-//! (`L`: visible ×0.3 with noise σ 5; `D`: as it is). `first` is the tests' rig (scale 1.8, 1°,
+//! `rig_flights OUT [--rig first|second] [--more DIR] NAME=IR:VI:L|D ...`, e.g. `16L=16:16:L
+//! W17_14L=17:14:L` (`L`: visible ×0.3 with noise σ 5; `D`: as it is). With `--more DIR` (the
+//! further held-out TNO scenes of `scripts/tno-more-pairs.py`), `IR` or `VI` may name one of them
+//! as `more/NAME` (its verified correction from `docs/xmodal_truth.txt`), e.g. `tankD=more/tank:more/tank:D`. `first` is the tests' rig (scale 1.8, 1°,
 //! thermal centre 20, −14 RGB px off, noise seed 14; `--scale-hint 1.8`), `second` the held-out
 //! rig (scale 2.0, −1.5°, −18, +10, seed 31; `--scale-hint 2.0`). Then
 //! `scripts/rig-flights.sh` runs and scores them.
@@ -16,11 +18,12 @@ use std::path::{Path, PathBuf};
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let usage = || -> ! {
-        eprintln!("usage: rig_flights OUT [--rig first|second] NAME=IR:VI:L|D ...");
+        eprintln!("usage: rig_flights OUT [--rig first|second] [--more DIR] NAME=IR:VI:L|D ...");
         std::process::exit(2)
     };
     let Some(out) = args.first() else { usage() };
     let mut second = false;
+    let mut more: Option<PathBuf> = None;
     let mut specs = Vec::new();
     let mut it = args[1..].iter();
     while let Some(a) = it.next() {
@@ -29,6 +32,10 @@ fn main() {
                 Some("first") => second = false,
                 Some("second") => second = true,
                 _ => usage(),
+            },
+            "--more" => match it.next() {
+                Some(d) => more = Some(PathBuf::from(d)),
+                None => usage(),
             },
             s => specs.push(s.to_string()),
         }
@@ -43,25 +50,25 @@ fn main() {
         };
         let p: Vec<&str> = spec.split(':').collect();
         let [ir, vi, light] = p[..] else { usage() };
-        let Some(row) = irfuse::eval::crossmodal::TNO_TRUTH
-            .iter()
-            .find(|r| r.0 == ir)
-        else {
-            eprintln!("rig_flights: no TNO pair {ir}");
+        let Some((ir_path, correction)) = source(&tno, more.as_deref(), ir, true) else {
             std::process::exit(2)
         };
-        if !row.2 {
-            eprintln!("rig_flights: TNO pair {ir}'s correction is not verified");
+        let Some((vi_path, _)) = source(&tno, more.as_deref(), vi, false) else {
             std::process::exit(2)
-        }
+        };
+        // A wrong-scene flight over frames of another size: the other place's visible image is
+        // resampled to the infrared one's size (the cutting assumes one registered frame size).
+        let vi_path = if ir != vi {
+            fit_to(
+                &vi_path,
+                &ir_path,
+                &PathBuf::from(out).join(format!("{name}.vi.png")),
+            )
+        } else {
+            vi_path
+        };
         let low = light == "L";
-        let mut f = RigFlightSpec::standard(
-            tno.join(format!("ir/{ir}.png")),
-            tno.join(format!("vi/{vi}.png")),
-            20,
-            low,
-            row.1,
-        );
+        let mut f = RigFlightSpec::standard(ir_path, vi_path, 20, low, correction);
         if second {
             f.scale = 2.0;
             f.rotation_deg = -1.5;
@@ -82,4 +89,62 @@ fn main() {
         }
         println!("{name}: {}", dir.display());
     }
+}
+
+/// The image of scene `id` (`NN`: a TNO pair of the set; `more/NAME`: a further TNO scene under
+/// `more`) and its verified correction; `None` after saying why.
+fn source(
+    tno: &Path,
+    more: Option<&Path>,
+    id: &str,
+    infrared: bool,
+) -> Option<(PathBuf, [f64; 9])> {
+    let kind = if infrared { "ir" } else { "vi" };
+    if let Some(name) = id.strip_prefix("more/") {
+        let Some(dir) = more else {
+            eprintln!("rig_flights: {id} needs --more DIR");
+            return None;
+        };
+        let extra = irfuse::eval::xmodal::extra_corrections().ok()?;
+        let Some((_, h, true)) = extra
+            .iter()
+            .find(|(n, ..)| *n == format!("tno-more/{name}"))
+        else {
+            eprintln!("rig_flights: {id} has no verified correction");
+            return None;
+        };
+        let r = h.rows();
+        return Some((
+            dir.join(format!("{kind}/{name}.png")),
+            [r[0], r[1], r[2]].concat().try_into().ok()?,
+        ));
+    }
+    let Some(row) = irfuse::eval::crossmodal::TNO_TRUTH
+        .iter()
+        .find(|r| r.0 == id)
+    else {
+        eprintln!("rig_flights: no TNO pair {id}");
+        return None;
+    };
+    if !row.2 {
+        eprintln!("rig_flights: TNO pair {id}'s correction is not verified");
+        return None;
+    }
+    Some((tno.join(format!("{kind}/{id}.png")), row.1))
+}
+
+/// `vi` resampled to the size of `like` (written to `to`), or `vi` itself when the sizes agree.
+fn fit_to(vi: &Path, like: &Path, to: &Path) -> PathBuf {
+    let (a, b) = (
+        image::open(vi).expect("visible image"),
+        image::image_dimensions(like).expect("infrared image"),
+    );
+    if (a.width(), a.height()) == b {
+        return vi.to_path_buf();
+    }
+    std::fs::create_dir_all(to.parent().expect("a folder")).expect("output folder");
+    a.resize_exact(b.0, b.1, image::imageops::FilterType::Triangle)
+        .save(to)
+        .expect("resampled visible image");
+    to.to_path_buf()
 }

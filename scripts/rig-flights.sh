@@ -6,7 +6,9 @@
 # Usage: scripts/rig-flights.sh first|second OUT [NAME=IR:VI:L|D ...]
 # Without names: the nine verified TNO scenes in L and D and four wrong-scene flights (the
 # second rig's held-out set). BASELINE=path/to/irfuse also runs that binary (alternated per
-# flight, into OUT/NAME/base) for a before/after comparison on the same load.
+# flight, into OUT/NAME/base) for a before/after comparison on the same load. MORE=DIR passes
+# `--more DIR` to examples/rig_flights.rs (names `more/NAME`: the further held-out TNO scenes of
+# scripts/tno-more-pairs.py).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 rig=${1:?first or second}
@@ -21,7 +23,9 @@ else
 fi
 case $rig in first) hint=1.8 ;; second) hint=2.0 ;; *) echo "rig: first or second" >&2; exit 2 ;; esac
 cargo build --release --quiet --bin irfuse --example rig_flights
-target/release/examples/rig_flights "$out" --rig "$rig" "${specs[@]}" >/dev/null
+more=()
+if [ -n "${MORE:-}" ]; then more=(--more "$MORE"); fi
+target/release/examples/rig_flights "$out" --rig "$rig" "${more[@]}" "${specs[@]}" >/dev/null
 names=()
 for s in "${specs[@]}"; do names+=("${s%%=*}"); done
 run() { # BIN NAME OUTNAME
