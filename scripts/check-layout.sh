@@ -3,4 +3,4 @@
 # library's top-level modules), checked by tests/layout.rs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-exec cargo test --test layout "$@"
+exec cargo test --test suite layout:: "$@"

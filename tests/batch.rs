@@ -1,6 +1,6 @@
 //! Flights through `irfuse batch`: pairing, resume, kill, bad frames, shards, video, the HTML
 //! report in a real browser, and memory that does not grow with the flight.
-mod common;
+use crate::common;
 
 use common::synth::{write_flight, FlightSpec, FlightTruth, SynthTimes};
 use irfuse::geometry::Homography;

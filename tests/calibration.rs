@@ -317,8 +317,8 @@ fn real_stereo_on_opencv_corners_matches_stereo_calibrate() {
 mod calibrate_cli;
 
 mod cli {
+    use super::calibrate_cli::CalibrateArgs;
     use super::*;
-    use crate::calibrate_cli::CalibrateArgs;
     use clap::Parser;
     use irfuse::calib::Rig;
 
@@ -367,7 +367,7 @@ mod cli {
         v.extend([
             "--board", "9x6", "--square", "0.025", "-o", &o, "--yaml", &y,
         ]);
-        crate::calibrate_cli::run(&args(&v)).unwrap();
+        super::calibrate_cli::run(&args(&v)).unwrap();
         let rig: Rig = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
         assert_eq!(rig.schema, "irfuse.rig/1");
         assert_eq!(rig.views_used.len(), 13);
@@ -421,7 +421,7 @@ mod cli {
             out.to_string_lossy().into_owned(),
             yml.to_string_lossy().into_owned(),
         );
-        crate::calibrate_cli::run(&args(&["--observations", &ps, "-o", &o, "--yaml", &y])).unwrap();
+        super::calibrate_cli::run(&args(&["--observations", &ps, "-o", &o, "--yaml", &y])).unwrap();
         let cal: irfuse::calib::CameraCalibration =
             serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
         assert_eq!(cal.views_used.len(), 12);
@@ -441,22 +441,22 @@ mod cli {
         let l1 = shared("opencv/left01.jpg").to_string_lossy().into_owned();
         let l2 = shared("opencv/left02.jpg").to_string_lossy().into_owned();
         let r1 = shared("opencv/right01.jpg").to_string_lossy().into_owned();
-        let e = crate::calibrate_cli::run(&args(&["--rgb", &l1, &l2, "--thermal", &r1, "-o", &o]))
+        let e = super::calibrate_cli::run(&args(&["--rgb", &l1, &l2, "--thermal", &r1, "-o", &o]))
             .unwrap_err();
         assert!(
             matches!(e, irfuse::Error::InvalidInput(ref m) if m.contains("paired")),
             "{e}"
         );
-        let e = crate::calibrate_cli::run(&args(&["-o", &o])).unwrap_err();
+        let e = super::calibrate_cli::run(&args(&["-o", &o])).unwrap_err();
         assert!(matches!(e, irfuse::Error::InvalidInput(_)), "{e}");
-        let e = crate::calibrate_cli::run(&args(&["--images", "/nonexistent/dir", "-o", &o]))
+        let e = super::calibrate_cli::run(&args(&["--images", "/nonexistent/dir", "-o", &o]))
             .unwrap_err();
         assert!(e.to_string().contains("/nonexistent/dir"), "{e}");
-        let e = crate::calibrate_cli::run(&args(&["--images", &l1, "--board", "9by6", "-o", &o]))
+        let e = super::calibrate_cli::run(&args(&["--images", &l1, "--board", "9by6", "-o", &o]))
             .unwrap_err();
         assert!(matches!(e, irfuse::Error::InvalidInput(_)), "{e}");
         // One image: the board is found, but one view is too few.
-        let e = crate::calibrate_cli::run(&args(&["--images", &l1, "--square", "0.025", "-o", &o]))
+        let e = super::calibrate_cli::run(&args(&["--images", &l1, "--square", "0.025", "-o", &o]))
             .unwrap_err();
         assert!(
             matches!(e, irfuse::Error::InvalidInput(ref m) if m.contains("at least 2")),
@@ -466,7 +466,7 @@ mod cli {
         let bad = dir.path().join("bad.json");
         std::fs::write(&bad, "{\"cameras\": 3}").unwrap();
         let e =
-            crate::calibrate_cli::run(&args(&["--observations", &bad.to_string_lossy(), "-o", &o]))
+            super::calibrate_cli::run(&args(&["--observations", &bad.to_string_lossy(), "-o", &o]))
                 .unwrap_err();
         assert!(
             matches!(e, irfuse::Error::InvalidInput(ref m) if m.contains("bad.json")),

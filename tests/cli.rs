@@ -1,5 +1,5 @@
 //! The command line as a user meets it: exit codes, error messages, outputs, help.
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::{Command, Output};

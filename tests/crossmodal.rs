@@ -8,7 +8,7 @@ use irfuse::register::dense::{register_dense, DenseOptions};
 use std::path::Path;
 use std::process::Command;
 
-mod common;
+use crate::common;
 
 const TNO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/ivf/tno");
 

@@ -4,7 +4,7 @@
 //! measurement parameters, `tests/fixtures/dji/make_fixtures.py`).
 #![cfg(all(target_os = "linux", target_arch = "x86_64"))]
 
-mod common;
+use crate::common;
 
 use common::{bin, shared_data};
 use irfuse::io::dji_sdk::{self, Overrides};

@@ -1,6 +1,6 @@
 //! Flights: frame times from CSV, EXIF, file names and video timestamps; pairing by time with a
 //! given or estimated clock offset; dropped and duplicated frames; video decoding.
-mod common;
+use crate::common;
 
 use common::synth::{
     write_flight, write_jpeg_with_exif, ExifStamp, FlightSpec, FlightTruth, SynthTimes,

@@ -264,8 +264,8 @@ fn random_byte_flips_never_panic() {
     assert!(ok > 0 && ok < 5_000, "{ok} of 5000 parsed");
 }
 
-/// The long fuzz run (docs/RADIOMETRY.md): `IRFUSE_FUZZ_ITERS=1000000 cargo test --test flir
-/// -- --ignored fuzz_loop --nocapture`.
+/// The long fuzz run (docs/RADIOMETRY.md): `IRFUSE_FUZZ_ITERS=1000000 cargo test --test suite
+/// -- --ignored flir::fuzz_loop --nocapture`.
 #[test]
 #[ignore]
 fn fuzz_loop() {

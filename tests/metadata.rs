@@ -2,7 +2,7 @@
 //! files built here with known values (the bundled samples have their GPS stripped), on the
 //! one DJI sample that kept its XMP, and on malformed and truncated packets.
 
-mod common;
+use crate::common;
 
 use common::{bin, shared_data};
 use exif::{Field, In, Rational, Tag, Value};

@@ -1,7 +1,7 @@
 //! The composite options on the command line: fusion modes, span, isotherm, legend and the
 //! metrics block of the report, on the bundled pairs (a FLIR file fused with its own visible
 //! photo, a TNO pair with its construction truth as the prior).
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

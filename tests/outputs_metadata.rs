@@ -4,7 +4,7 @@
 //! metadata and the ground sample distance. Read back with exiftool when it is installed, and
 //! always with kamadak-exif and the tiff decoder (readers separate from the writers).
 
-mod common;
+use crate::common;
 
 use common::{bin, shared_data};
 use std::path::Path;

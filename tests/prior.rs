@@ -1,6 +1,6 @@
 //! The registration prior: where features fail across modalities, the camera's own alignment
 //! (FLIR metadata) or a rig calibration still registers the frames, and the report says so.
-mod common;
+use crate::common;
 
 use std::process::Command;
 

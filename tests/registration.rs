@@ -1,6 +1,6 @@
 //! Registration accuracy on real photos moved by known random homographies (4 corners moved up
 //! to ±20% of the size, rotation up to ±20°, gain, gamma and noise).
-mod common;
+use crate::common;
 
 use irfuse::eval::{random_homography, synth_pair, ErrorUnit, SynthOptions};
 use irfuse::pipeline::{Pipeline, RegisterOptions};

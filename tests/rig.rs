@@ -7,7 +7,7 @@
 //! frames show two different places gets no model; without a model, the frames done only with
 //! a carried-forward homography are withdrawn; the 2 px window keeps every pair near the
 //! model; `--rig FILE` round-trips and a bad rig file is an exit-2 error.
-mod common;
+use crate::common;
 
 use common::rig_flight::{write_rig_flight, RigFlight, RigFlightSpec};
 use irfuse::geometry::Homography;

@@ -1,7 +1,7 @@
 //! The rig consensus (`irfuse::register::rig`): outliers rejected, spread computed, H(d) fitted
 //! when distances vary; and the flight evidence a model can be chosen by
 //! (`irfuse::register::flight_evidence`).
-mod common;
+use crate::common;
 
 use irfuse::geometry::Homography;
 use irfuse::register::rig::*;

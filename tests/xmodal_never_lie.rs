@@ -12,7 +12,7 @@ use irfuse::geometry::Homography;
 use irfuse::register::dense::{register_dense, DenseOptions};
 use std::path::Path;
 
-mod common;
+use crate::common;
 
 const IVF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/ivf");
 

@@ -2,8 +2,7 @@
 //! registered warp pairs (against the true homography), round trips, borders and bad label
 //! files; per-box temperatures on a FLIR radiometric file against `irfuse temps`; hot spots;
 //! and a YOLO dataset from a batch run, read back by a reader written here.
-#[path = "../common/mod.rs"]
-mod common;
+use crate::common;
 
 use common::synth::{write_flight, FlightSpec, SynthTimes};
 use std::collections::BTreeMap;
