@@ -4,8 +4,9 @@
 //!
 //! `rig_flights OUT [--rig first|second] [--more DIR] NAME=IR:VI:L|D ...`, e.g. `16L=16:16:L
 //! W17_14L=17:14:L` (`L`: visible ×0.3 with noise σ 5; `D`: as it is). With `--more DIR` (the
-//! further held-out TNO scenes of `scripts/tno-more-pairs.py`), `IR` or `VI` may name one of them
-//! as `more/NAME` (its verified correction from `docs/xmodal_truth.txt`), e.g. `tankD=more/tank:more/tank:D`. `first` is the tests' rig (scale 1.8, 1°,
+//! further held-out TNO scenes of `scripts/tno-more-pairs.py`), `IR` or `VI` may name one of
+//! them as `more/NAME` (its verified correction from `docs/xmodal_truth.txt`), e.g.
+//! `tankD=more/tank:more/tank:D`. `first` is the tests' rig (scale 1.8, 1°,
 //! thermal centre 20, −14 RGB px off, noise seed 14; `--scale-hint 1.8`), `second` the held-out
 //! rig (scale 2.0, −1.5°, −18, +10, seed 31; `--scale-hint 2.0`). Then
 //! `scripts/rig-flights.sh` runs and scores them.
@@ -105,7 +106,13 @@ fn source(
             eprintln!("rig_flights: {id} needs --more DIR");
             return None;
         };
-        let extra = irfuse::eval::xmodal::extra_corrections().ok()?;
+        let extra = match irfuse::eval::xmodal::extra_corrections() {
+            Ok(e) => e,
+            Err(e) => {
+                eprintln!("rig_flights: {e}");
+                return None;
+            }
+        };
         let Some((_, h, true)) = extra
             .iter()
             .find(|(n, ..)| *n == format!("tno-more/{name}"))

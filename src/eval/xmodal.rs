@@ -196,9 +196,10 @@ pub fn load_scenes(ivf: &Path, extra: &[Correction]) -> Result<Vec<Scene>> {
 
 /// Loads the further TNO scenes written by `scripts/tno-more-pairs.py` (`dir/{ir,vi}/NAME.png`,
 /// scene ids `tno-more/NAME`), sorted by name. Each takes its correction from `extra` (verified
-/// by `examples/tno_truth.rs`, the rule of the 25 TNO truths); one without a verified correction
-/// is `tno-more-unverified` and serves only as the other scene of wrong-scene pairs. They are
-/// all held out (`docs/xmodal_split.txt`): nothing was tuned on them.
+/// by the TNO rule, `examples/tno_truth.rs`, or the MSRS rule, `scripts/msrs-truth-mind.py`:
+/// `docs/xmodal_truth.txt`); one without a verified correction is `tno-more-unverified` and
+/// serves only as the other scene of wrong-scene pairs. They are all held out
+/// (`docs/xmodal_split.txt`): nothing was tuned on them.
 pub fn load_more_scenes(dir: &Path, extra: &[Correction]) -> Result<Vec<Scene>> {
     let table = split_table();
     let mut out = Vec::new();
@@ -217,7 +218,7 @@ pub fn load_more_scenes(dir: &Path, extra: &[Correction]) -> Result<Vec<Scene>> 
             vi,
             correction,
             verified,
-            // Night and dusk frames of image intensifiers mostly; none is darkened again.
+            // Mostly night frames of image intensifiers; TNO does not label day and night.
             day: false,
         });
     }
