@@ -10,7 +10,7 @@ same place as, one of the 25 (the rule below, fixed before any pair was verified
 registered), keeps one scene per place, and writes OUT/{ir,vi}/NAME.png for
 `examples/tno_truth.rs` (the truth check) and `examples/xmodal_set.rs --more OUT`.
 
-Dropped (docs/CROSSMODAL.md, "Evaluation set"):
+Dropped (docs/CROSSMODAL.md, "Held-out part widened"):
 - a pair equal to one of the 25 (normalised cross-correlation of 64x48 thumbnails >= 0.99 on
   the infrared or on the visible frame): 19 of them, which is how the 25 were identified;
 - a near view of one of the 25 (thumbnail NCC >= 0.8 on either frame), another frame of a
