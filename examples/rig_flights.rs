@@ -142,15 +142,16 @@ fn source(
 
 /// `vi` resampled to the size of `like` (written to `to`), or `vi` itself when the sizes agree.
 fn fit_to(vi: &Path, like: &Path, to: &Path) -> PathBuf {
-    let (a, b) = (
-        image::open(vi).expect("visible image"),
-        image::image_dimensions(like).expect("infrared image"),
-    );
-    if (a.width(), a.height()) == b {
+    let size = |p: &Path| image::image_dimensions(p).expect("an image");
+    let b = size(like);
+    // Decoded only when it must be resampled: the TNO pairs all share one size.
+    if size(vi) == b {
         return vi.to_path_buf();
     }
     std::fs::create_dir_all(to.parent().expect("a folder")).expect("output folder");
-    a.resize_exact(b.0, b.1, image::imageops::FilterType::Triangle)
+    image::open(vi)
+        .expect("visible image")
+        .resize_exact(b.0, b.1, image::imageops::FilterType::Triangle)
         .save(to)
         .expect("resampled visible image");
     to.to_path_buf()

@@ -6,7 +6,6 @@ use irfuse::eval::crossmodal::{load_registered, make_set, CrossModalOptions, Cro
 use irfuse::eval::ErrorUnit;
 use irfuse::register::dense::{register_dense, DenseOptions};
 use std::path::Path;
-use std::process::Command;
 
 use crate::common;
 
@@ -139,26 +138,6 @@ fn write_pair(dir: &Path, p: &CrossModalPair, visible: &irfuse::image::Gray8) ->
     (t.display().to_string(), v.display().to_string())
 }
 
-fn fuse(args: &[&str]) -> (i32, serde_json::Value, String) {
-    let dir = tempfile::tempdir().unwrap();
-    let report = dir.path().join("r.json");
-    let out = Command::new(common::bin())
-        .args(args)
-        .args(["--backend", "cpu", "--no-metrics", "--report"])
-        .arg(&report)
-        .output()
-        .unwrap();
-    let rep = std::fs::read_to_string(&report)
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or(serde_json::Value::Null);
-    (
-        out.status.code().unwrap_or(-1),
-        rep,
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
 /// `fuse` on a cross-modal pair: the features fail, the dense path registers it, the report
 /// says so with its confidence, and the result is where the truth is.
 #[test]
@@ -169,7 +148,7 @@ fn fuse_registers_a_crossmodal_pair_densely() {
     let (t, v) = write_pair(dir.path(), p, &p.visible);
     let out = dir.path().join("c.png");
     let hint = format!("{}", p.shrink);
-    let (code, rep, err) = fuse(&[
+    let (code, rep, err) = common::fuse(&[
         "fuse",
         "--thermal",
         &t,
@@ -213,7 +192,7 @@ fn fuse_fails_honestly_on_a_wrong_scene() {
     let (t, v) = write_pair(dir.path(), p, &other.visible);
     let out = dir.path().join("c.png");
     let hint = format!("{}", p.shrink);
-    let (code, rep, err) = fuse(&[
+    let (code, rep, err) = common::fuse(&[
         "fuse",
         "--thermal",
         &t,
@@ -244,7 +223,7 @@ fn fuse_fails_honestly_on_a_wrong_scene() {
         serde_json::json!({ "homography": rows }).to_string(),
     )
     .unwrap();
-    let (code, rep, err) = fuse(&[
+    let (code, rep, err) = common::fuse(&[
         "fuse",
         "--thermal",
         &t,

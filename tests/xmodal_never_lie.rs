@@ -245,27 +245,27 @@ fn the_similarity_through_a_bent_optimum_competes_with_it() {
     );
     let truth = Homography::from_rows(&f.truth);
     for k in [2, 8] {
-        let report = tmp.path().join(format!("r{k}.json"));
-        let out = std::process::Command::new(common::bin())
-            .args(["fuse", "--register", "dense", "--backend", "cpu"])
-            .args(["--scale-hint", "1.8", "--max-hint-move", "0.15"])
-            .arg("--rgb")
-            .arg(f.rgb.join(format!("V_{k:05}.png")))
-            .arg("--thermal")
-            .arg(f.thermal.join(format!("T_{k:05}.png")))
-            .arg("-o")
-            .arg(tmp.path().join(format!("c{k}.png")))
-            .arg("--report")
-            .arg(&report)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        let (rgb, thermal) = (
+            f.rgb.join(format!("V_{k:05}.png")),
+            f.thermal.join(format!("T_{k:05}.png")),
         );
-        let r: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        let composite = tmp.path().join(format!("c{k}.png"));
+        let (code, r, err) = common::fuse(&[
+            "fuse",
+            "--register",
+            "dense",
+            "--scale-hint",
+            "1.8",
+            "--max-hint-move",
+            "0.15",
+            "--rgb",
+            rgb.to_str().unwrap(),
+            "--thermal",
+            thermal.to_str().unwrap(),
+            "-o",
+            composite.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{err}");
         let note = r["registration_note"].as_str().unwrap_or("");
         assert_eq!(r["registration"], "dense", "frame {k}: {note}");
         let rows: [[f64; 3]; 3] = serde_json::from_value(r["homography"].clone()).unwrap();
