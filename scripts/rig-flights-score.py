@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Scores rig flights (scripts/rig-flights.sh): per flight, the frames done within 3 thermal px
 of the construction's truth, the wrong frames done (more than 6 px off; on a wrong-scene flight
-every frame done is wrong), the model and its error, and whether the flight meets the target
+every frame done is wrong), the pairs withdrawn without a model (carried + contradicted), the
+model and its error, and whether the flight meets the target
 (>= 95% within 3 px and no wrong frame done; a wrong-scene flight: nothing done); then the
 pairs' own claims (before the rig pass) by path, with how many are more than 6 px off.
 
@@ -68,7 +69,8 @@ for n in sys.argv[3:]:
     total += 1
     print(
         f"{n:9s} within 3 px {within:2d}  wrong done {wrong:2d}  done {done:2d}  "
-        f"withdrawn {rig.get('withdrawn', 0):2d}  model {rig['source']:9s} {me:9s} "
+        f"withdrawn {rig.get('withdrawn', 0):2d}+{rig.get('contradicted', 0):<2d} "
+        f"model {rig['source']:9s} {me:9s} "
         f"{'meets' if ok else '-'}"
     )
 print(f"{meets} of {total} flights meet the target")

@@ -387,9 +387,12 @@ fn a_dark_square_where_single_frames_fail_comes_out_through_the_flight_evidence(
 /// rule gave the failed frames after the pairs' few claims their predecessor's homography, one
 /// of them 6.3 px off, and so copied that wrong claim to five more frames. With no model to
 /// confirm them, the rig pass withdraws every such carried frame: failed at stage `rig`, no
-/// composite left, fewer wrong frames marked done than the pairs claimed on their own.
+/// composite left. The two confident pairs lie more than 3 thermal px apart (a fixed rig cannot
+/// give both): neither is backed by the other, so both are withdrawn as contradicted, and so is
+/// the temporal retry that started from one of them and landed 6.3 px off (backed by no other
+/// confident pair): no wrong frame is left done.
 #[test]
-fn without_a_model_the_frames_given_a_carried_homography_are_withdrawn() {
+fn without_a_model_the_carried_and_the_contradicted_frames_are_withdrawn() {
     let tmp = tempfile::tempdir().unwrap();
     let f = flight(tmp.path(), "16", true);
     let (before, after, rig) =
@@ -397,16 +400,19 @@ fn without_a_model_the_frames_given_a_carried_homography_are_withdrawn() {
     eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
     assert!(rig["model"].is_null(), "{rig}");
     let withdrawn = rig["withdrawn"].as_u64().unwrap() as usize;
+    let contradicted = rig["contradicted"].as_u64().unwrap() as usize;
     assert!(withdrawn >= 1, "{rig}");
+    assert!(contradicted >= 2, "{rig}");
     assert_eq!(
-        after.2 + withdrawn,
+        after.2 + withdrawn + contradicted,
         before.2,
-        "only the carried frames change"
+        "only the carried and the contradicted frames change"
     );
     assert!(
-        after.1 < before.1,
-        "wrong frames done: {before:?} -> {after:?}"
+        before.1 > 0,
+        "the pairs' own results had wrong frames: {before:?}"
     );
+    assert_eq!(after.1, 0, "wrong frames done: {before:?} -> {after:?}");
     let db = tmp.path().join("out/run.sqlite");
     let pairs = irfuse::rundb::RunDb::open(&db).unwrap().pairs().unwrap();
     assert!(
@@ -434,6 +440,42 @@ fn without_a_model_the_frames_given_a_carried_homography_are_withdrawn() {
             "{id}"
         );
     }
+    // The contradicted ones: confident registrations of their own, each more than 3 px from
+    // the nearest other confident pair (recorded as its gap), now failed without a homography.
+    type Row = (String, Option<String>, Option<String>, String, f64, String);
+    let rows: Vec<Row> = c
+        .prepare(
+            "SELECT p.id, p.stage, p.h, r.own_registration, r.own_gap_px, p.reason FROM pairs p \
+             JOIN rig_pairs r ON p.id = r.pair_id WHERE r.verdict = 'contradicted'",
+        )
+        .unwrap()
+        .query_map([], |r| {
+            Ok((
+                r.get(0)?,
+                r.get(1)?,
+                r.get(2)?,
+                r.get(3)?,
+                r.get(4)?,
+                r.get(5)?,
+            ))
+        })
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect();
+    assert_eq!(rows.len(), contradicted);
+    for (id, stage, h, own, gap, reason) in &rows {
+        assert_eq!(
+            (stage.as_deref(), h.as_deref()),
+            (Some("rig"), None),
+            "{id}"
+        );
+        assert!(
+            own.starts_with("dense") || own.starts_with("features"),
+            "{id}: {own}"
+        );
+        assert!(*gap > 3.0, "{id}: nearest other confident pair {gap} px");
+        assert!(reason.contains("none of which backs it"), "{id}: {reason}");
+    }
     // The composites left are exactly the done pairs'.
     let composites = std::fs::read_dir(tmp.path().join("out/composites"))
         .unwrap()
@@ -441,6 +483,10 @@ fn without_a_model_the_frames_given_a_carried_homography_are_withdrawn() {
     assert_eq!(composites, after.2);
     let html = std::fs::read_to_string(tmp.path().join("out/report.html")).unwrap();
     assert!(html.contains("pairs: withdrawn"), "the report lists them");
+    assert!(
+        html.contains("pairs: contradicted"),
+        "the report lists them"
+    );
 }
 
 /// A low-light flight over a small garden (TNO 07, 256×256): most frames register on their own,

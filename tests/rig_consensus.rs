@@ -216,3 +216,55 @@ fn the_flight_backs_the_true_rig_and_not_a_moved_one() {
     assert!(moved_by(&polished) <= 5.4 + 1e-9);
     assert_eq!(refine_pooled(&cpu, &[], &near, &opts, 5.4), near);
 }
+
+/// Without a model, a confident pair that agrees with none of the flight's other comparable
+/// pairs is contradicted; one that agrees with another is not, nor is one with nothing to
+/// compare with (alone, or at a distance no other pair shares).
+#[test]
+fn a_pair_that_no_other_pair_backs_is_contradicted() {
+    let mut r = SplitMix64::new(11);
+    let truth = rig_at(None);
+    let off = |dx: f64| Homography::new(1.0, 0.0, dx, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0) * truth;
+    // Five pairs, each 10+ RGB px (5+ thermal px) from every other: all contradicted.
+    let scattered: Vec<RigSample> = (0..5)
+        .map(|i| sample(i, off(12.0 * i as f64), None))
+        .collect();
+    let c = contradicted(&scattered, SIZE, 3.0);
+    assert_eq!(
+        c.iter().map(|x| x.0).collect::<Vec<_>>(),
+        vec![0, 1, 2, 3, 4]
+    );
+    for (_, g) in &c {
+        assert!(
+            (*g - 6.0).abs() < 0.01,
+            "nearest other 12 RGB px = 6 thermal px: {g}"
+        );
+    }
+    // Two that agree (within 1 RGB px) and one 20 RGB px off: only the odd one.
+    let mixed = vec![
+        sample(0, jitter(&truth, 1.0, &mut r), None),
+        sample(1, off(20.0), None),
+        sample(2, jitter(&truth, 1.0, &mut r), None),
+    ];
+    let c = contradicted(&mixed, SIZE, 3.0);
+    assert_eq!(c.len(), 1, "{c:?}");
+    assert_eq!(c[0].0, 1);
+    assert!(c[0].1 > 9.0 && c[0].1 < 11.0, "{c:?}");
+    // Alone: nothing contradicts it.
+    assert!(contradicted(&[sample(0, off(30.0), None)], SIZE, 3.0).is_empty());
+    // At distances 10 m and 20 m H(d) differs by 5 RGB px: not comparable, nothing returned;
+    // at 10 m and 10.1 m (1%) they are, and 30 RGB px apart they contradict each other.
+    let far = vec![
+        sample(0, rig_at(Some(10.0)), Some(10.0)),
+        sample(1, off(30.0), Some(20.0)),
+    ];
+    assert!(contradicted(&far, SIZE, 3.0).is_empty());
+    let near = vec![
+        sample(0, rig_at(Some(10.0)), Some(10.0)),
+        sample(1, off(30.0), Some(10.1)),
+    ];
+    assert_eq!(contradicted(&near, SIZE, 3.0).len(), 2);
+    // A sample without a distance is not compared with one that has one.
+    let mixed_d = vec![sample(0, truth, None), sample(1, off(30.0), Some(10.0))];
+    assert!(contradicted(&mixed_d, SIZE, 3.0).is_empty());
+}

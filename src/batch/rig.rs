@@ -40,6 +40,9 @@ pub mod names {
     /// … no model, and the pair had only another pair's homography, carried forward by the
     /// temporal rule: withdrawn (failed, its outputs removed).
     pub const VERDICT_WITHDRAWN: &str = "withdrawn";
+    /// … no model, and its own confident registration agrees with none of the flight's other
+    /// confident pairs (`register::rig::contradicted`): withdrawn (failed, its outputs removed).
+    pub const VERDICT_CONTRADICTED: &str = "contradicted";
     /// `rig_model.source`.
     pub const SOURCE_CONSENSUS: &str = "consensus";
     /// Chosen by the flight's pooled evidence after the consensus found too few agreeing pairs.
@@ -151,6 +154,9 @@ pub struct RigSummary {
     pub disagreed: usize,
     /// Pairs withdrawn because no model confirms the homography carried forward to them.
     pub withdrawn: usize,
+    /// Pairs withdrawn because, without a model, the flight's other confident pairs contradict
+    /// their own registration and none backs it.
+    pub contradicted: usize,
 }
 
 /// An error's own words, without the kind's prefix (to join two reasons in one).
@@ -353,6 +359,86 @@ fn withdraw_carried(
     Ok(n)
 }
 
+/// Whether a pair was done with a registration of its own that started from another pair's
+/// homography (the temporal rule's retry: registration `dense+prior` etc., `prior_from` that
+/// pair): not independent of it, so never a consensus sample, but its own result.
+fn seeded(o: &OwnRegistration) -> bool {
+    o.status == crate::rundb::PairStatus::Done
+        && o.h.is_some()
+        && o.prior_from.as_deref().is_some_and(|f| f != PRIOR_FROM_RIG)
+        && o.registration
+            .as_deref()
+            .is_some_and(|r| CONFIDENT.contains(&r))
+}
+
+/// Without a rig model, the pairs that the flight's confident pairs contradict are withdrawn like
+/// the carried ones: a fixed rig gives every pair one homography, so of two registrations more
+/// than the consensus's inlier distance apart at least one is wrong, and a pair that no other
+/// pair backs cannot be told from a wrong one (on a 3-D trench, every confident pair of a flight
+/// lay 3+ px from every other). The confident pairs are judged against each other
+/// (`register::rig::contradicted`); a temporal retry ([`seeded`]) against the confident pairs
+/// other than the one it started from (agreeing with its own start is no evidence).
+fn withdraw_contradicted(
+    db: &mut RunDb,
+    o: &BatchOptions,
+    owns: &[OwnRegistration],
+    samples: &[RigSample],
+    size: (usize, usize),
+    inlier_px: f64,
+    run_id: i64,
+) -> Result<usize> {
+    let mut out: Vec<(&OwnRegistration, f64, usize)> = Vec::new();
+    let others = samples.len().saturating_sub(1);
+    for (i, nearest) in crate::register::rig::contradicted(samples, size, inlier_px) {
+        if let Some(own) = owns.iter().find(|r| r.id == samples[i].id) {
+            out.push((own, nearest, others));
+        }
+    }
+    for own in owns.iter().filter(|r| seeded(r)) {
+        let Some(h) = own.h else { continue };
+        let subject = RigSample {
+            id: own.id.clone(),
+            h: Homography::from_rows(&h),
+            distance_m: own.distance_m,
+        };
+        let witnesses: Vec<&RigSample> = samples
+            .iter()
+            .filter(|s| s.id != own.id && Some(s.id.as_str()) != own.prior_from.as_deref())
+            .collect();
+        if let Some(g) = crate::register::rig::nearest_comparable(&subject, &witnesses, size)
+            .filter(|g| *g > inlier_px)
+        {
+            out.push((own, g, witnesses.len()));
+        }
+    }
+    let n = out.len();
+    for (own, nearest, others) in out {
+        let start = match (seeded(own), own.prior_from.as_deref()) {
+            (true, Some(f)) => format!(", started from pair {f}'s homography,"),
+            _ => String::new(),
+        };
+        let reason = format!(
+            "withdrawn by the rig pass: no rig model, and its own {} registration{start} lies \
+             {nearest:.1} thermal px from the nearest of the flight's {others} other confident \
+             pairs (more than {inlier_px} px: a fixed rig cannot give both), none of which \
+             backs it",
+            own.registration.as_deref().unwrap_or("?")
+        );
+        let (output, thumb) = db.withdraw_pair(&own.id, &reason, run_id)?;
+        db.record_rig_pair(
+            &RigPairRow {
+                own: own.clone(),
+                own_gap_px: Some(nearest),
+                verdict: VERDICT_CONTRADICTED.into(),
+                gap_px: None,
+            },
+            run_id,
+        )?;
+        remove_outputs(o, [output, thumb].into_iter().flatten());
+    }
+    Ok(n)
+}
+
 /// Removes a pair's outputs (paths relative to the output folder) once the database no longer
 /// lists them: a failed pair must not leave a composite behind as if it had succeeded. A file
 /// that cannot be removed is reported on stderr and the pass goes on (the database already
@@ -399,6 +485,17 @@ pub(super) fn apply(
         ..Default::default()
     };
     let from_file = loaded.is_some();
+    let samples: Vec<RigSample> = owns
+        .iter()
+        .filter(|r| confident(r))
+        .filter_map(|r| {
+            Some(RigSample {
+                id: r.id.clone(),
+                h: Homography::from_rows(&r.h?),
+                distance_m: r.distance_m,
+            })
+        })
+        .collect();
     let model = match loaded {
         Some(m) => {
             if let Some(s) = size.filter(|s| [s.0, s.1] != m.thermal_size) {
@@ -415,17 +512,6 @@ pub(super) fn apply(
         }
         None => {
             summary.source = SOURCE_CONSENSUS.into();
-            let samples: Vec<RigSample> = owns
-                .iter()
-                .filter(|r| confident(r))
-                .filter_map(|r| {
-                    Some(RigSample {
-                        id: r.id.clone(),
-                        h: Homography::from_rows(&r.h?),
-                        distance_m: r.distance_m,
-                    })
-                })
-                .collect();
             match size {
                 Some(s) => consensus(&samples, s, &ro.consensus).or_else(|e| {
                     if ro.flight.min_confidence <= 0.0 {
@@ -449,6 +535,17 @@ pub(super) fn apply(
             summary.source = SOURCE_NONE.into();
             summary.reason = Some(e.to_string());
             summary.withdrawn = withdraw_carried(db, o, &owns, run_id)?;
+            if let Some(s) = size {
+                summary.contradicted = withdraw_contradicted(
+                    db,
+                    o,
+                    &owns,
+                    &samples,
+                    s,
+                    ro.consensus.inlier_px,
+                    run_id,
+                )?;
+            }
             db.record_rig_model(&RigModelRow {
                 run: run_id,
                 source: SOURCE_NONE.into(),

@@ -112,12 +112,19 @@ pub(super) fn batch(a: &BatchArgs) -> Result<i32> {
                 r.disagreed
             ),
             None => eprintln!(
-                "batch: no rig model: {}{}",
+                "batch: no rig model: {}{}{}",
                 r.reason.as_deref().unwrap_or("?"),
                 match r.withdrawn {
                     0 => String::new(),
                     n => format!(
                         "; {n} pairs done with a carried-forward homography withdrawn (failed)"
+                    ),
+                },
+                match r.contradicted {
+                    0 => String::new(),
+                    n => format!(
+                        "; {n} pairs whose own registration the flight's other confident pairs \
+                         contradict withdrawn (failed)"
                     ),
                 }
             ),

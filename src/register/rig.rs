@@ -408,3 +408,59 @@ pub fn consensus(
 }
 
 // Tests: tests/rig_consensus.rs (the consensus), tests/rig.rs (the batch rig pass).
+
+/// How far `subject`'s registration lies from the nearest comparable one of `others` (thermal
+/// px at their mean scale; None: nothing comparable, or a frame corner at infinity). Two
+/// registrations are comparable when neither has a distance or their distances are within 2% of
+/// each other (at different distances H(d) legitimately differs).
+pub fn nearest_comparable(
+    subject: &RigSample,
+    others: &[&RigSample],
+    thermal_size: (usize, usize),
+) -> Option<f64> {
+    let dist = |s: &RigSample| s.distance_m.filter(|d| d.is_finite() && *d > 0.0);
+    let comparable = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (None, None) => true,
+        (Some(a), Some(b)) => (a / b - 1.0).abs() <= 0.02,
+        _ => false,
+    };
+    let ci = corners_of(&subject.h, thermal_size)?;
+    let di = dist(subject);
+    others
+        .iter()
+        .filter(|o| comparable(di, dist(o)))
+        .filter_map(|o| corners_of(&o.h, thermal_size))
+        .map(|cj| {
+            let s = 0.5 * (scale_of(&ci, thermal_size) + scale_of(&cj, thermal_size));
+            gap(&ci, &cj, s)
+        })
+        .filter(|g| !g.is_nan())
+        .reduce(f64::min)
+}
+
+/// Without a model: the confident samples that the flight's other confident samples contradict,
+/// each with the gap (thermal px) to the nearest of them. A fixed rig gives every pair one H, so
+/// two pairs whose own registrations lie more than `inlier_px` apart cannot both be right; a
+/// pair that agrees with none of the others while at least one other is comparable
+/// ([`nearest_comparable`]) has nothing but itself behind it, and where the data cannot say
+/// which one is right, none is kept as a success. A sample that agrees with at least one other,
+/// or has none comparable, is not returned.
+pub fn contradicted(
+    samples: &[RigSample],
+    thermal_size: (usize, usize),
+    inlier_px: f64,
+) -> Vec<(usize, f64)> {
+    (0..samples.len())
+        .filter_map(|i| {
+            let others: Vec<&RigSample> = samples
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, s)| s)
+                .collect();
+            nearest_comparable(&samples[i], &others, thermal_size)
+                .filter(|g| *g > inlier_px)
+                .map(|g| (i, g))
+        })
+        .collect()
+}
