@@ -69,13 +69,11 @@ fn main() {
             vi_path
         };
         let low = light == "L";
-        let mut f = RigFlightSpec::standard(ir_path, vi_path, 20, low, correction);
-        if second {
-            f.scale = 2.0;
-            f.rotation_deg = -1.5;
-            f.offset = (-18.0, 10.0);
-            f.seed = 31;
-        }
+        let f = if second {
+            RigFlightSpec::second(ir_path, vi_path, 20, low, correction)
+        } else {
+            RigFlightSpec::standard(ir_path, vi_path, 20, low, correction)
+        };
         let dir = PathBuf::from(out).join(name);
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("output folder");

@@ -5,7 +5,9 @@
 //! pooled evidence picks the model instead ("Flight evidence"), as over a dark square where
 //! single frames register 1 of 20 within 3 px; a flight whose thermal and RGB
 //! frames show two different places gets no model; without a model, the frames done only with
-//! a carried-forward homography are withdrawn; the 2 px window keeps every pair near the
+//! a carried-forward homography are withdrawn, and so are the pairs the flight's other confident
+//! pairs contradict (the held-out rig over TNO 03's trench: no frame left done); the 2 px window
+//! keeps every pair near the
 //! model; `--rig FILE` round-trips and a bad rig file is an exit-2 error.
 use crate::common;
 
@@ -66,7 +68,7 @@ fn batch(f: &RigFlight, out: &Path, extra: &[&str]) -> Output {
         .arg("--out")
         .arg(out)
         .args(["--backend", "cpu", "--offset-ms", "0", "--jobs", "2"])
-        .args(["--thumb-width", "0", "--scale-hint", "1.8"])
+        .args(["--thumb-width", "0", "--scale-hint", &f.scale.to_string()])
         // This rig's thermal frame sits 8.5% of its footprint off the RGB frame's centre (the
         // spec's `offset`), beyond the 7% a scale hint alone is trusted with: its owner says so.
         .args(["--max-hint-move", "0.15"])
@@ -487,6 +489,29 @@ fn without_a_model_the_carried_and_the_contradicted_frames_are_withdrawn() {
         html.contains("pairs: contradicted"),
         "the report lists them"
     );
+}
+
+/// The held-out rig over TNO 03's trench in daylight (a 3-D scene: each 160×120 crop aligns a
+/// little elsewhere): its confident pairs lie 3–13 px from one another, so no model is made and
+/// each is contradicted by the others. None of them, nor any frame carried from them, may be
+/// left done; before the contradicted pairs were withdrawn 3 wrong frames were.
+#[test]
+fn a_flight_whose_confident_pairs_all_disagree_leaves_no_frame_done() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (ir, vi, correction) = tno("03");
+    let f = write_rig_flight(
+        tmp.path(),
+        &RigFlightSpec::second(ir, vi, 20, false, correction),
+    );
+    let (before, after, rig) = run_rig_flight(&tmp, &f, "03");
+    eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
+    assert!(rig["model"].is_null(), "{rig}");
+    assert!(
+        before.1 > 0,
+        "the pairs' own results had wrong frames: {before:?}"
+    );
+    assert!(rig["contradicted"].as_u64().unwrap() >= 2, "{rig}");
+    assert_eq!(after.1, 0, "wrong frames done: {before:?} -> {after:?}");
 }
 
 /// A low-light flight over a small garden (TNO 07, 256×256): most frames register on their own,

@@ -55,6 +55,24 @@ impl RigFlightSpec {
             correction,
         }
     }
+
+    /// The held-out rig of docs/BATCH.md: as [`RigFlightSpec::standard`] but scale 2.0, −1.5°,
+    /// the thermal centre −18, +10 RGB px off, seed 31.
+    pub fn second(
+        ir: PathBuf,
+        vi: PathBuf,
+        frames: usize,
+        low_light: bool,
+        correction: [f64; 9],
+    ) -> RigFlightSpec {
+        RigFlightSpec {
+            scale: 2.0,
+            rotation_deg: -1.5,
+            offset: (-18.0, 10.0),
+            seed: 31,
+            ..RigFlightSpec::standard(ir, vi, frames, low_light, correction)
+        }
+    }
 }
 
 pub struct RigFlight {
@@ -65,6 +83,8 @@ pub struct RigFlight {
     /// The true thermal -> RGB homography of every pair, row-major.
     pub truth: [[f64; 3]; 3],
     pub thermal_size: (usize, usize),
+    /// The rig's scale, RGB px per thermal px: the flight's `--scale-hint`.
+    pub scale: f64,
 }
 
 struct Rng(u64);
@@ -199,5 +219,6 @@ pub fn write_rig_flight(dir: &Path, s: &RigFlightSpec) -> RigFlight {
         rgb_times: rc,
         truth: g,
         thermal_size: (tw, th),
+        scale: s.scale,
     }
 }
