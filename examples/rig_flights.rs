@@ -69,11 +69,8 @@ fn main() {
             vi_path
         };
         let low = light == "L";
-        let f = if second {
-            RigFlightSpec::second(ir_path, vi_path, 20, low, correction)
-        } else {
-            RigFlightSpec::standard(ir_path, vi_path, 20, low, correction)
-        };
+        let f = RigFlightSpec::standard(ir_path, vi_path, 20, low, correction);
+        let f = if second { f.on_second_rig() } else { f };
         let dir = PathBuf::from(out).join(name);
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("output folder");

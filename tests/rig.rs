@@ -501,7 +501,7 @@ fn a_flight_whose_confident_pairs_all_disagree_leaves_no_frame_done() {
     let (ir, vi, correction) = tno("03");
     let f = write_rig_flight(
         tmp.path(),
-        &RigFlightSpec::second(ir, vi, 20, false, correction),
+        &RigFlightSpec::standard(ir, vi, 20, false, correction).on_second_rig(),
     );
     let (before, after, rig) = run_rig_flight(&tmp, &f, "03");
     eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");

@@ -56,21 +56,15 @@ impl RigFlightSpec {
         }
     }
 
-    /// The held-out rig of docs/BATCH.md: as [`RigFlightSpec::standard`] but scale 2.0, −1.5°,
-    /// the thermal centre −18, +10 RGB px off, seed 31.
-    pub fn second(
-        ir: PathBuf,
-        vi: PathBuf,
-        frames: usize,
-        low_light: bool,
-        correction: [f64; 9],
-    ) -> RigFlightSpec {
+    /// The same flight through the held-out rig of docs/BATCH.md: scale 2.0, −1.5°, the thermal
+    /// centre −18, +10 RGB px off, seed 31.
+    pub fn on_second_rig(self) -> RigFlightSpec {
         RigFlightSpec {
             scale: 2.0,
             rotation_deg: -1.5,
             offset: (-18.0, 10.0),
             seed: 31,
-            ..RigFlightSpec::standard(ir, vi, frames, low_light, correction)
+            ..self
         }
     }
 }
