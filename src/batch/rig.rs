@@ -343,20 +343,36 @@ fn withdraw_carried(
             "withdrawn by the rig pass: its own registration failed and pair {from}'s \
              homography, carried forward by the temporal rule, is confirmed by no rig model"
         );
-        let (output, thumb) = db.withdraw_pair(&own.id, &reason, run_id)?;
-        db.record_rig_pair(
-            &RigPairRow {
-                own: own.clone(),
-                own_gap_px: None,
-                verdict: VERDICT_WITHDRAWN.into(),
-                gap_px: None,
-            },
-            run_id,
-        )?;
-        remove_outputs(o, [output, thumb].into_iter().flatten());
+        withdraw(db, o, own, &reason, VERDICT_WITHDRAWN, None, run_id)?;
         n += 1;
     }
     Ok(n)
+}
+
+/// Withdraws one done pair: failed at stage `rig` with `reason`, its row in `rig_pairs` with
+/// `verdict` (and `own_gap_px`), then its composite and thumbnail removed once the database no
+/// longer lists them.
+fn withdraw(
+    db: &mut RunDb,
+    o: &BatchOptions,
+    own: &OwnRegistration,
+    reason: &str,
+    verdict: &str,
+    own_gap_px: Option<f64>,
+    run_id: i64,
+) -> Result<()> {
+    let (output, thumb) = db.withdraw_pair(&own.id, reason, run_id)?;
+    db.record_rig_pair(
+        &RigPairRow {
+            own: own.clone(),
+            own_gap_px,
+            verdict: verdict.into(),
+            gap_px: None,
+        },
+        run_id,
+    )?;
+    remove_outputs(o, [output, thumb].into_iter().flatten());
+    Ok(())
 }
 
 /// Whether a pair was done with a registration of its own that started from another pair's
@@ -387,11 +403,12 @@ fn withdraw_contradicted(
     inlier_px: f64,
     run_id: i64,
 ) -> Result<usize> {
-    let mut out: Vec<(&OwnRegistration, f64, usize)> = Vec::new();
+    // (pair, gap to the nearest other confident pair, how many were compared, its start)
+    let mut out: Vec<(&OwnRegistration, f64, usize, Option<&str>)> = Vec::new();
     let others = samples.len().saturating_sub(1);
     for (i, nearest) in crate::register::rig::contradicted(samples, size, inlier_px) {
         if let Some(own) = owns.iter().find(|r| r.id == samples[i].id) {
-            out.push((own, nearest, others));
+            out.push((own, nearest, others, None));
         }
     }
     for own in owns.iter().filter(|r| seeded(r)) {
@@ -408,15 +425,14 @@ fn withdraw_contradicted(
         if let Some(g) = crate::register::rig::nearest_comparable(&subject, &witnesses, size)
             .filter(|g| *g > inlier_px)
         {
-            out.push((own, g, witnesses.len()));
+            out.push((own, g, witnesses.len(), own.prior_from.as_deref()));
         }
     }
     let n = out.len();
-    for (own, nearest, others) in out {
-        let start = match (seeded(own), own.prior_from.as_deref()) {
-            (true, Some(f)) => format!(", started from pair {f}'s homography,"),
-            _ => String::new(),
-        };
+    for (own, nearest, others, start) in out {
+        let start = start.map_or(String::new(), |f| {
+            format!(", started from pair {f}'s homography,")
+        });
         let reason = format!(
             "withdrawn by the rig pass: no rig model, and its own {} registration{start} lies \
              {nearest:.1} thermal px from the nearest of the flight's {others} other confident \
@@ -424,17 +440,15 @@ fn withdraw_contradicted(
              backs it",
             own.registration.as_deref().unwrap_or("?")
         );
-        let (output, thumb) = db.withdraw_pair(&own.id, &reason, run_id)?;
-        db.record_rig_pair(
-            &RigPairRow {
-                own: own.clone(),
-                own_gap_px: Some(nearest),
-                verdict: VERDICT_CONTRADICTED.into(),
-                gap_px: None,
-            },
+        withdraw(
+            db,
+            o,
+            own,
+            &reason,
+            VERDICT_CONTRADICTED,
+            Some(nearest),
             run_id,
         )?;
-        remove_outputs(o, [output, thumb].into_iter().flatten());
     }
     Ok(n)
 }
