@@ -132,6 +132,12 @@ pub struct MethodArgs {
     /// Margin over the best moved alignment below which it is a failure too (docs/CROSSMODAL.md).
     #[arg(long, default_value_t = irfuse::register::dense::confidence::DEFAULT_MIN_MARGIN)]
     pub min_margin: f64,
+    /// A thermal frame smaller than the dense finest level (256 px long side) must reach a
+    /// confidence higher by this much per unit of 256 / side − 1, or a margin 256 / side times
+    /// --min-margin (0 = off, the default; 5/3 makes a 160×120 frame need a confidence of 6 or a
+    /// margin of 0.24: measured, not kept, docs/CROSSMODAL.md "Small frames").
+    #[arg(long, default_value_t = irfuse::register::dense::confidence::DEFAULT_SMALL_FRAME_CONFIDENCE)]
+    pub small_frame_confidence: f64,
     /// Motion model of the dense registration at the finest level: `homography` (8 parameters),
     /// `affine` (6; for a scene with one object and little around it, where perspective is not
     /// pinned down) or `similarity` (4).

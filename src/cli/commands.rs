@@ -81,11 +81,17 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
     if !m.min_margin.is_finite() {
         return Err(Error::InvalidInput("--min-margin must be a number".into()));
     }
+    if !(m.small_frame_confidence.is_finite() && m.small_frame_confidence >= 0.0) {
+        return Err(Error::InvalidInput(
+            "--small-frame-confidence must be a number >= 0".into(),
+        ));
+    }
     o.method = m.register;
     o.features_on = m.features_on;
     o.dense.scale_hint = m.scale_hint;
     o.dense.min_confidence = m.min_confidence;
     o.dense.min_margin = m.min_margin;
+    o.dense.small_frame_confidence = m.small_frame_confidence;
     o.dense.search = m.scale_hint.is_none();
     o.dense_refine = m.dense_refine;
     o.dense.model = m.dense_model;

@@ -35,7 +35,54 @@ pub const DEFAULT_MIN_CONFIDENCE: f64 = 5.0;
 /// The documented minimum margin `ρ* − max(null)`.
 pub const DEFAULT_MIN_MARGIN: f64 = 0.15;
 
+/// How much the confidence threshold rises for a frame whose finest level is smaller than the
+/// designed one ([`DenseOptions::small_frame_confidence`], [`small_frame`]): **0, off**. 5/3
+/// (a 160 px frame then needs a confidence of 6 or a margin of 0.24) was measured: it removed
+/// 6 of the 7 false successes on the first rig's flight frames (tuning) and none of the 7 on the
+/// second rig's (held out), where it only withdrew claims within 4.2 px (docs/CROSSMODAL.md,
+/// "Small frames"), so it is not a default.
+pub const DEFAULT_SMALL_FRAME_CONFIDENCE: f64 = 0.0;
+
 pub(crate) const STD_FLOOR: f64 = 0.02;
+
+/// What a frame smaller than the designed finest level must show besides the usual gates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SmallFrame {
+    /// The finest level's long side, px.
+    pub side: usize,
+    /// A confidence of at least this …
+    pub confidence: f64,
+    /// … or a margin of at least this.
+    pub margin: f64,
+}
+
+/// The raised gate for a frame whose finest level's long side is `finest` px (`None`: the frame
+/// is at least [`DenseOptions::finest_side`], the rise is off, or the confidence gate is).
+///
+/// Both of the gate's statistics measure the optimum against chance structure, and chance
+/// structure is what a small frame has more of: the spread of a correlation over N pixels
+/// grows as 1/√N, i.e. as the inverse of the side, and the optimum is *fitted* over 8
+/// parameters while its null alignments are only evaluated, a gain that grows as the pixels
+/// per parameter fall. So a small frame must stand out by more in one of them, with r =
+/// `finest_side / finest`: a confidence of `min_confidence + small_frame_confidence · (r − 1)`,
+/// or a margin of `min_margin · r` (the spread's own scaling). The usual thresholds still hold.
+pub fn small_frame(opts: &DenseOptions, finest: usize) -> Option<SmallFrame> {
+    let ratio = opts.finest_side as f64 / finest.max(1) as f64;
+    let on = opts.min_confidence > 0.0 && opts.small_frame_confidence > 0.0;
+    (on && finest > 0 && ratio > 1.0).then(|| SmallFrame {
+        side: finest,
+        confidence: opts.min_confidence + opts.small_frame_confidence * (ratio - 1.0),
+        margin: opts.min_margin.max(0.0) * ratio,
+    })
+}
+
+/// Whether a judged optimum passes the small-frame gate (always, for a frame that has none).
+pub fn stands_out_small(gate: Option<&SmallFrame>, confidence: f64, margin: f64) -> bool {
+    match gate {
+        None => true,
+        Some(g) => confidence >= g.confidence || margin >= g.margin,
+    }
+}
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Judged {

@@ -144,6 +144,10 @@ pub struct DenseOptions {
     /// The second criterion's own peak near the optimum (`crosscheck::nmi_peak_offset`) must
     /// lie within this many finest-level source px of it (0 = off: measured and reported only).
     pub max_nmi_peak_level_px: f64,
+    /// A frame whose finest level is smaller than `finest_side` must reach a confidence higher
+    /// by this much per unit of `finest_side / finest − 1`, or a margin `finest_side / finest`
+    /// times `min_margin` ([`confidence::small_frame`]; 0 = the same gates for every size).
+    pub small_frame_confidence: f64,
 }
 
 impl Default for DenseOptions {
@@ -179,6 +183,7 @@ impl Default for DenseOptions {
             min_nmi_z_search: plausible::DEFAULT_MIN_NMI_Z_SEARCH,
             bounded: true,
             max_nmi_peak_level_px: plausible::DEFAULT_MAX_NMI_PEAK_LEVEL_PX,
+            small_frame_confidence: confidence::DEFAULT_SMALL_FRAME_CONFIDENCE,
         }
     }
 }
@@ -192,7 +197,8 @@ pub struct DenseResult {
     pub similarity: f64,
     /// ρ of the starting H (the initial H, or the best search peak), finest level.
     pub initial_similarity: f64,
-    /// See `confidence.rs`; compared with [`DenseOptions::min_confidence`].
+    /// See `confidence.rs`; compared with [`DenseOptions::min_confidence`] (and, for a frame
+    /// smaller than the finest level, [`confidence::small_frame`]).
     pub confidence: f64,
     /// ρ* minus the best null alignment's ρ; compared with [`DenseOptions::min_margin`].
     pub margin: f64,
@@ -643,6 +649,7 @@ pub fn register_dense_on(
         .count();
     let initial_similarity = refine::similarity_at(engine, src, dst, &start, finest, opts)?;
     let judged = confidence::judge(engine, src, dst, &fine.homography, finest, opts)?;
+    let small = confidence::small_frame(opts, finest);
     let ambiguous = rival.is_finite() && rival >= fine.similarity - opts.ambiguity_margin;
     let implausible = plausible::implausible(&fine.homography, size, &reference, &opts.bounds);
     let cross = crosscheck::cross_check(src, dst, &fine.homography, finest);
@@ -666,7 +673,7 @@ pub fn register_dense_on(
         note: format!(
             "dense: from {how}; {agree} of {} starts agree; ρ {:.3} → {:.3}; overlap {:.0}%; \
              null ρ mean {:.3} max {:.3}; confidence {:.2} (threshold {:.2}); \
-             margin {:.3} (threshold {:.3}); gradient-magnitude NMI {:.4} null max {:.4} z {:.2} \
+             margin {:.3} (threshold {:.3}){}; gradient-magnitude NMI {:.4} null max {:.4} z {:.2} \
              ({}), its peak {:.1} px ({:.1} level px) away ({}); {hops_fine} of {hops_tried} hops refined at the finest level{}{}{}",
             coarse_done.len(),
             initial_similarity,
@@ -678,6 +685,10 @@ pub fn register_dense_on(
             opts.min_confidence,
             judged.margin,
             opts.min_margin,
+            small.map_or(String::new(), |g| format!(
+                "; a {} px frame: confidence {:.2} or margin {:.3}",
+                g.side, g.confidence, g.margin
+            )),
             cross.nmi,
             cross.null_max,
             cross.z,
@@ -746,6 +757,19 @@ pub fn register_dense_on(
             reason: format!(
                 "dense optimum does not stand out (confidence {:.2} < {:.2})",
                 judged.confidence, opts.min_confidence
+            ),
+            partial: Some(Box::new(result)),
+        });
+    }
+    if let Some(g) = small
+        .filter(|_| !confidence::stands_out_small(small.as_ref(), judged.confidence, judged.margin))
+    {
+        return Err(DenseFailure {
+            kind: FailureKind::LowConfidence,
+            reason: format!(
+                "dense optimum does not stand out enough for a {} px frame (confidence {:.2} < \
+                 {:.2} and margin {:.3} < {:.3})",
+                g.side, judged.confidence, g.confidence, judged.margin, g.margin
             ),
             partial: Some(Box::new(result)),
         });

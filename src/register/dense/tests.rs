@@ -200,3 +200,77 @@ fn the_similarity_model_steps_only_along_a_similarity() {
     let e = corner_err(&m, &truth, (w, h));
     assert!(e < 0.5, "error {e}: {}", r.note);
 }
+
+#[test]
+fn a_frame_smaller_than_the_finest_level_must_stand_out_more() {
+    // Off by default: every size gets the same gates.
+    assert_eq!(confidence::small_frame(&DenseOptions::default(), 100), None);
+    // The value measured in docs/CROSSMODAL.md ("Small frames").
+    let o = DenseOptions {
+        small_frame_confidence: 5.0 / 3.0,
+        ..DenseOptions::default()
+    };
+    assert_eq!(o.finest_side, 256);
+    // The designed finest level or larger: no further gate.
+    for side in [256, 257, 640] {
+        assert_eq!(confidence::small_frame(&o, side), None, "{side}");
+    }
+    // A 160×120 flight frame: a confidence of 6, or a margin of 0.24.
+    let g = confidence::small_frame(&o, 160).expect("a small frame");
+    assert!(
+        (g.confidence - 6.0).abs() < 1e-9 && (g.margin - 0.24).abs() < 1e-9,
+        "{g:?}"
+    );
+    assert!(confidence::stands_out_small(Some(&g), 6.0, 0.15));
+    assert!(confidence::stands_out_small(Some(&g), 5.1, 0.24));
+    assert!(!confidence::stands_out_small(Some(&g), 5.9, 0.23));
+    assert!(confidence::stands_out_small(None, 0.0, 0.0));
+    // Smaller never needs less.
+    let (mut c, mut m) = (0.0, 0.0);
+    for side in (8..=255).rev() {
+        let g = confidence::small_frame(&o, side).unwrap();
+        assert!(g.confidence >= c && g.margin >= m, "{side}: {g:?}");
+        (c, m) = (g.confidence, g.margin);
+    }
+    // Switched off, or the confidence gate itself off: none.
+    let flat = DenseOptions {
+        small_frame_confidence: 0.0,
+        ..o.clone()
+    };
+    assert_eq!(confidence::small_frame(&flat, 100), None);
+    let off = DenseOptions {
+        min_confidence: 0.0,
+        ..o.clone()
+    };
+    assert_eq!(confidence::small_frame(&off, 100), None);
+
+    // A 100×70 frame of blocks registered exactly: the far alignments still overlap blocks, so
+    // its confidence is modest, but its margin clears the raised one; the note says so.
+    let big = scene(120, 90, 7);
+    let src = big.crop(13, 8, 100, 70);
+    let init = shift(10.0, 10.0);
+    let g = confidence::small_frame(&o, 100).unwrap();
+    let r = register_dense(&src, &big, Some(&init), &o).unwrap();
+    assert!(corner_err(&r.homography, &shift(13.0, 8.0), (100, 70)) < 0.5);
+    assert!(r.margin >= g.margin, "{}", r.note);
+    assert!(
+        r.note
+            .contains("a 100 px frame: confidence 7.60 or margin 0.384"),
+        "{}",
+        r.note
+    );
+    // Asked for a margin it does not reach (and a confidence above its own), it is refused, saying why.
+    let strict = DenseOptions {
+        min_margin: r.margin / g.margin * o.min_margin * 1.01,
+        small_frame_confidence: (r.confidence + 1.0 - o.min_confidence) / (256.0 / 100.0 - 1.0),
+        ..o.clone()
+    };
+    let e = register_dense(&src, &big, Some(&init), &strict).unwrap_err();
+    assert_eq!(e.kind, FailureKind::LowConfidence);
+    assert!(
+        e.reason
+            .contains("does not stand out enough for a 100 px frame"),
+        "{}",
+        e.reason
+    );
+}
