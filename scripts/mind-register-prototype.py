@@ -28,6 +28,9 @@ PRESMOOTH = 0.7
 
 
 def mind(a):
+    # Not scripts/nmi_criteria.mind (the truth checks' criterion C): this one adds the two
+    # diagonal neighbours and a pre-blur and replicates the border instead of wrapping it, so
+    # that its gradients are usable by Levenberg-Marquardt.
     a = cv2.GaussianBlur(a, (0, 0), PRESMOOTH)
     d = []
     for dx, dy in [(1, 0), (0, 1), (1, 1), (1, -1)]:
@@ -41,14 +44,14 @@ def mind(a):
     return (m / m.max(-1, keepdims=True)).astype(np.float32)
 
 
-def level_maps(src_shape, f, g):
+def level_maps(f, g):
     # pixel-centre convention x_l = (x + 0.5) * f - 0.5
     S = np.array([[f, 0, 0.5 * f - 0.5], [0, f, 0.5 * f - 0.5], [0, 0, 1]])
     D = np.array([[g, 0, 0.5 * g - 0.5], [0, g, 0.5 * g - 0.5], [0, 0, 1]])
     return S, D
 
 
-def basis(model, w, h):
+def basis(model):
     # directions of dH (in normalised src coords u = (x - cx)/L)
     if model == "sim":
         B = np.zeros((4, 8))
@@ -62,7 +65,7 @@ def basis(model, w, h):
 
 class Level:
     def __init__(self, src, dst, f, g):
-        self.S, self.D = level_maps(src.shape, f, g)
+        self.S, self.D = level_maps(f, g)
         self.s = cv2.resize(src, None, fx=f, fy=f, interpolation=cv2.INTER_AREA)
         self.d = cv2.resize(dst, None, fx=g, fy=g, interpolation=cv2.INTER_AREA)
         self.ms, self.md = mind(self.s), mind(self.d)
@@ -108,7 +111,7 @@ class Level:
         return float((r * r).sum(1).mean()), v.mean()
 
     def refine(self, Hl, model, iters=20):
-        B = basis(model, 0, 0)
+        B = basis(model)
         lam = 1e-3
         c0, _ = self.cost(Hl)
         for _ in range(iters):
@@ -237,10 +240,6 @@ def corner_err(Ht, He, shape):
     return float(np.linalg.norm(p[:2] / p[2] - C[:2], axis=0).mean())
 
 
-def dist_src(Ha, Hb, shape):
-    return corner_err(Ha, Hb, shape)
-
-
 def register(src, dst, H0, s):
     sl = max(src.shape)
     sides = [64, 128, 256]
@@ -259,7 +258,7 @@ def register(src, dst, H0, s):
         # distinct
         keep = []
         for c, H in res:
-            if all(dist_src(H, K, src.shape) > 3.0 for _, K in keep):
+            if all(corner_err(H, K, src.shape) > 3.0 for _, K in keep):
                 keep.append((c, H))
         cands = [H for _, H in keep[:3]]
         last = (lv, keep)

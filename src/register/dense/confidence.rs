@@ -76,11 +76,10 @@ pub fn small_frame(opts: &DenseOptions, finest: usize) -> Option<SmallFrame> {
     })
 }
 
-/// Whether a judged optimum passes the small-frame gate (always, for a frame that has none).
-pub fn stands_out_small(gate: Option<&SmallFrame>, confidence: f64, margin: f64) -> bool {
-    match gate {
-        None => true,
-        Some(g) => confidence >= g.confidence || margin >= g.margin,
+impl SmallFrame {
+    /// Whether a judged optimum stands out enough for this frame.
+    pub fn passes(&self, confidence: f64, margin: f64) -> bool {
+        confidence >= self.confidence || margin >= self.margin
     }
 }
 

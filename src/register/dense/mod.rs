@@ -761,9 +761,7 @@ pub fn register_dense_on(
             partial: Some(Box::new(result)),
         });
     }
-    if let Some(g) = small
-        .filter(|_| !confidence::stands_out_small(small.as_ref(), judged.confidence, judged.margin))
-    {
+    if let Some(g) = small.filter(|g| !g.passes(judged.confidence, judged.margin)) {
         return Err(DenseFailure {
             kind: FailureKind::LowConfidence,
             reason: format!(

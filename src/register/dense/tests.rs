@@ -221,10 +221,9 @@ fn a_frame_smaller_than_the_finest_level_must_stand_out_more() {
         (g.confidence - 6.0).abs() < 1e-9 && (g.margin - 0.24).abs() < 1e-9,
         "{g:?}"
     );
-    assert!(confidence::stands_out_small(Some(&g), 6.0, 0.15));
-    assert!(confidence::stands_out_small(Some(&g), 5.1, 0.24));
-    assert!(!confidence::stands_out_small(Some(&g), 5.9, 0.23));
-    assert!(confidence::stands_out_small(None, 0.0, 0.0));
+    assert!(g.passes(6.0, 0.15));
+    assert!(g.passes(5.1, 0.24));
+    assert!(!g.passes(5.9, 0.23));
     // Smaller never needs less.
     let (mut c, mut m) = (0.0, 0.0);
     for side in (8..=255).rev() {
