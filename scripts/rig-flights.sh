@@ -8,7 +8,8 @@
 # second rig's held-out set). BASELINE=path/to/irfuse also runs that binary (alternated per
 # flight, into OUT/NAME/base) for a before/after comparison on the same load. MORE=DIR passes
 # `--more DIR` to examples/rig_flights.rs (names `more/NAME`: the further held-out TNO scenes of
-# scripts/tno-more-pairs.py).
+# scripts/tno-more-pairs.py). EXTRA="--flag value ..." adds options to this tree's `irfuse batch`
+# (not the baseline's), to measure an option before it is a default.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 rig=${1:?first or second}
@@ -28,17 +29,19 @@ if [ -n "${MORE:-}" ]; then more=(--more "$MORE"); fi
 target/release/examples/rig_flights "$out" --rig "$rig" "${more[@]}" "${specs[@]}" >/dev/null
 names=()
 for s in "${specs[@]}"; do names+=("${s%%=*}"); done
-run() { # BIN NAME OUTNAME
+extra=()
+if [ -n "${EXTRA:-}" ]; then read -r -a extra <<<"$EXTRA"; fi
+run() { # BIN NAME OUTNAME [OPTION ...]
   local d=$out/$2
   rm -rf "${d:?}/$3"
   "$1" batch --thermal "$d/thermal" --rgb "$d/rgb" --thermal-times "$d/thermal.csv" \
     --rgb-times "$d/rgb.csv" --out "$d/$3" --backend cpu --offset-ms 0 --jobs 2 \
     --thumb-width 0 --scale-hint "$hint" --max-hint-move 0.15 --rig-consensus \
-    --json "$d/$3.json" >"$d/$3.log" 2>&1 || true
+    --json "$d/$3.json" "${@:4}" >"$d/$3.log" 2>&1 || true
 }
 for n in "${names[@]}"; do
   if [ -n "${BASELINE:-}" ]; then run "$BASELINE" "$n" base; fi
-  run target/release/irfuse "$n" run
+  run target/release/irfuse "$n" run "${extra[@]}"
 done
 if [ -n "${BASELINE:-}" ]; then
   echo "== baseline ($BASELINE)"

@@ -487,8 +487,12 @@ impl Pipeline {
         reg: &mut Registration,
     ) -> std::result::Result<dense::DenseResult, String> {
         let t = Instant::now();
+        // One start, the features' estimate; no backward check: the features are the
+        // independent method here, and a backward registration from the same single start
+        // would add little to them for twice the time of every confirmed pair.
         let dopts = DenseOptions {
             start_spread: 0.0,
+            backward: dense::backward::Backward::OFF,
             ..opts.dense.clone()
         };
         let outcome =

@@ -257,12 +257,21 @@ fn a_low_light_street_flight_comes_out_within_3_px_through_the_rig() {
     assert_meets_the_target(after);
 }
 
-/// A low-light facade of long straight paths (TNO 21): the confident pairs scatter (2 of 5
-/// within 3 px of each other), so there is no consensus; the flight's pooled evidence picks
-/// the candidate every frame backs, and every frame comes out within 3 thermal px.
+/// A low-light facade of long straight paths (TNO 21): without the backward check the confident
+/// pairs scatter (2 of 5 within 3 px of each other), so there is no consensus; the flight's
+/// pooled evidence picks the candidate every frame backs, and every frame comes out within 3
+/// thermal px. (With the backward check, the default, 3 pairs agree and the consensus gives the
+/// model, every frame within 3 px: `a_backed_low_light_facade_flight_gets_a_consensus_model`.)
 #[test]
 fn the_flight_evidence_gives_a_model_where_the_consensus_has_too_few_pairs() {
-    let (before, after, rig) = rig_flight("21", true);
+    let tmp = tempfile::tempdir().unwrap();
+    let f = flight(tmp.path(), "21", true);
+    let (before, after, rig) = run_rig_flight_with(
+        &tmp,
+        &f,
+        "21",
+        &["--backward-guard-px", "0", "--backward-backing-px", "0"],
+    );
     eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
     flight_evidence_of(&rig, 5.0);
     assert!(
@@ -270,6 +279,18 @@ fn the_flight_evidence_gives_a_model_where_the_consensus_has_too_few_pairs() {
         "the flight model is its own check"
     );
     assert!(before.0 < 20, "{before:?}");
+    assert_meets_the_target(after);
+}
+
+/// The same flight with the backward check (the default): the pairs it backs give a consensus
+/// of agreeing pairs, and every frame comes out within 3 thermal px.
+#[test]
+fn a_backed_low_light_facade_flight_gets_a_consensus_model() {
+    let (before, after, rig) = rig_flight("21", true);
+    eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
+    assert_eq!(rig["source"], "consensus", "{rig}");
+    assert!(rig["agrees"].as_u64().unwrap() >= 3, "{rig}");
+    assert!(rig["model"]["spread"]["max_px"].as_f64().unwrap() <= 3.0);
     assert_meets_the_target(after);
 }
 

@@ -189,6 +189,21 @@ pub struct MethodArgs {
     /// finest-level thermal px of it (0 = off; docs/CROSSMODAL.md, "Never lie").
     #[arg(long, default_value_t = irfuse::register::dense::plausible::DEFAULT_MAX_NMI_PEAK_LEVEL_PX)]
     pub max_nmi_peak_level_px: f64,
+    /// The backward registration (visible onto thermal) as a check: a dense claim is refused
+    /// when the backward one claims a map more than this many thermal px from it (0 = off;
+    /// docs/CROSSMODAL.md, "Forward and backward").
+    #[arg(long, default_value_t = irfuse::register::dense::backward::Backward::DEFAULT.guard_px)]
+    pub backward_guard_px: f64,
+    /// ... and a dense optimum refused only for not standing out enough is claimed when the
+    /// backward optimum lies within this many thermal px of it (0 = off) ...
+    #[arg(long, default_value_t = irfuse::register::dense::backward::Backward::DEFAULT.backing_px)]
+    pub backward_backing_px: f64,
+    /// ... if its confidence reaches this ...
+    #[arg(long, default_value_t = irfuse::register::dense::backward::Backward::DEFAULT.backing_min_confidence)]
+    pub backward_backing_confidence: f64,
+    /// ... and its margin this.
+    #[arg(long, default_value_t = irfuse::register::dense::backward::Backward::DEFAULT.backing_min_margin)]
+    pub backward_backing_margin: f64,
     /// After a feature success, refine the homography densely (kept only when confident).
     #[arg(long)]
     pub dense_refine: bool,

@@ -113,6 +113,25 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
         ));
     }
     o.dense.max_nmi_peak_level_px = m.max_nmi_peak_level_px;
+    let backward = [
+        m.backward_guard_px,
+        m.backward_backing_px,
+        m.backward_backing_confidence,
+        m.backward_backing_margin,
+    ];
+    if backward.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+        return Err(Error::InvalidInput(
+            "--backward-guard-px, --backward-backing-px, --backward-backing-confidence and \
+             --backward-backing-margin must be numbers >= 0"
+                .into(),
+        ));
+    }
+    o.dense.backward = irfuse::register::dense::backward::Backward {
+        guard_px: m.backward_guard_px,
+        backing_px: m.backward_backing_px,
+        backing_min_confidence: m.backward_backing_confidence,
+        backing_min_margin: m.backward_backing_margin,
+    };
     if !(m.local_norm_sigma.is_finite()
         && m.local_norm_sigma >= 0.0
         && m.local_norm_floor.is_finite()

@@ -209,6 +209,19 @@ pub fn cross_check(src: &Gray8, dst: &Gray8, h: &Homography, side: usize) -> Cro
     }
 }
 
+/// Why an optimum is refused when the second criterion peaks more than `bound` finest-level px
+/// from it (`None`: it stands, or the gate is off with `bound` ≤ 0).
+pub(crate) fn peak_refusal(cross: &CrossCheck, bound: f64) -> Option<String> {
+    let off = cross.peak_offset_level_px;
+    (bound > 0.0 && (off > bound || off.is_nan())).then(|| {
+        format!(
+            "the second criterion (NMI of gradient magnitudes) peaks {:.1} px ({off:.1} level \
+             px) from the dense optimum (bound {bound:.1} level px)",
+            cross.peak_offset_px
+        )
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -27,6 +27,7 @@
 //!
 //! Conventions: `src` is the thermal image, `dst` the visible one; H maps src pixels to dst
 //! pixels, pixel centres at integer coordinates, top-left centre (0, 0).
+pub mod backward;
 pub mod confidence;
 pub mod crosscheck;
 pub mod plausible;
@@ -148,6 +149,9 @@ pub struct DenseOptions {
     /// by this much per unit of `finest_side / finest − 1`, or a margin `finest_side / finest`
     /// times `min_margin` ([`confidence::small_frame`]; 0 = the same gates for every size).
     pub small_frame_confidence: f64,
+    /// The backward registration (visible onto thermal) as a check of the forward one
+    /// (`backward.rs`): it refuses a claim it contradicts and may back a near refusal.
+    pub backward: backward::Backward,
 }
 
 impl Default for DenseOptions {
@@ -184,6 +188,7 @@ impl Default for DenseOptions {
             bounded: true,
             max_nmi_peak_level_px: plausible::DEFAULT_MAX_NMI_PEAK_LEVEL_PX,
             small_frame_confidence: confidence::DEFAULT_SMALL_FRAME_CONFIDENCE,
+            backward: backward::Backward::DEFAULT,
         }
     }
 }
@@ -449,6 +454,51 @@ pub fn register_dense_on(
     init: Option<&Homography>,
     opts: &DenseOptions,
 ) -> Result<DenseResult, DenseFailure> {
+    if !backward::applies(init, opts) {
+        return register_one(engine, src, dst, init, opts)?.into_outcome();
+    }
+    // Both directions at once where a core is idle: on a claim (most pairs of a flight) the
+    // backward one is needed anyway, and each is deterministic however its rows are spread over
+    // threads. Where no core took it up before the forward verdict is in (a busy batch), it runs
+    // after, and only if that verdict calls for it — so a busy machine does no wasted work.
+    let t0 = Instant::now();
+    let not_needed = std::sync::atomic::AtomicBool::new(false);
+    let (forward, back) = rayon::join(
+        || {
+            let f = register_one(engine, src, dst, init, opts);
+            let needed = f.as_ref().is_ok_and(|j| backward::wanted(opts, j));
+            not_needed.store(!needed, std::sync::atomic::Ordering::Release);
+            f
+        },
+        || {
+            if not_needed.load(std::sync::atomic::Ordering::Acquire) {
+                return None;
+            }
+            backward::register_backward(engine, src, dst, init, opts)
+        },
+    );
+    let mut outcome = backward::decide(src, opts, forward?, back);
+    let ms = t0.elapsed().as_secs_f64() * 1e3;
+    match &mut outcome {
+        Ok(r) => r.ms = ms,
+        Err(f) => {
+            if let Some(p) = f.partial.as_mut() {
+                p.ms = ms;
+            }
+        }
+    }
+    outcome
+}
+
+/// One direction of [`register_dense_on`]: the optimum with every gate's verdict, before the
+/// backward check (`backward.rs`) has its say. `Err` only where there is no optimum to judge.
+pub(crate) fn register_one(
+    engine: &dyn crate::backend::Backend,
+    src: &Gray8,
+    dst: &Gray8,
+    init: Option<&Homography>,
+    opts: &DenseOptions,
+) -> Result<backward::Judged, DenseFailure> {
     let t0 = Instant::now();
     let init = validate(src, dst, init, opts)?;
     let sides = level_sides(src, opts);
@@ -721,105 +771,103 @@ pub fn register_dense_on(
         ),
         ms: t0.elapsed().as_secs_f64() * 1e3,
     };
-    if fine.overlap < opts.min_overlap {
-        return Err(DenseFailure {
-            kind: FailureKind::NoAlignment,
-            reason: format!(
-                "only {:.0}% of the source lands in the destination",
-                100.0 * fine.overlap
-            ),
-            partial: Some(Box::new(result)),
-        });
-    }
-    if ambiguous {
-        return Err(DenseFailure {
-            kind: FailureKind::Ambiguous,
-            reason: format!(
-                "two dense optima more than {:.1} px apart score alike (ρ {:.3} and {rival:.3})",
-                opts.distinct_px, fine.similarity
-            ),
-            partial: Some(Box::new(result)),
-        });
-    }
-    if judged.margin.is_nan() || judged.margin < opts.min_margin {
-        return Err(DenseFailure {
-            kind: FailureKind::LowConfidence,
-            reason: format!(
-                "dense optimum beats the best far alignment by too little (margin {:.3} < {:.3})",
-                judged.margin, opts.min_margin
-            ),
-            partial: Some(Box::new(result)),
-        });
-    }
-    if judged.confidence.is_nan() || judged.confidence < opts.min_confidence {
-        return Err(DenseFailure {
-            kind: FailureKind::LowConfidence,
-            reason: format!(
-                "dense optimum does not stand out (confidence {:.2} < {:.2})",
-                judged.confidence, opts.min_confidence
-            ),
-            partial: Some(Box::new(result)),
-        });
-    }
-    if let Some(g) = small.filter(|g| !g.passes(judged.confidence, judged.margin)) {
-        return Err(DenseFailure {
-            kind: FailureKind::LowConfidence,
-            reason: format!(
-                "dense optimum does not stand out enough for a {} px frame (confidence {:.2} < \
-                 {:.2} and margin {:.3} < {:.3})",
-                g.side, judged.confidence, g.confidence, judged.margin, g.margin
-            ),
-            partial: Some(Box::new(result)),
-        });
-    }
-    if let Some(why) = &implausible {
-        return Err(DenseFailure {
-            kind: FailureKind::Implausible,
-            reason: format!("the dense optimum is not a rigid rig's map: {why}"),
-            partial: Some(Box::new(result)),
-        });
-    }
-    if agree < need_agree {
-        return Err(DenseFailure {
-            kind: FailureKind::Unconfirmed,
-            reason: format!(
-                "only {agree} of {} starts reached the dense optimum (at least {need_agree} needed)",
-                coarse_done.len()
-            ),
-            partial: Some(Box::new(result)),
-        });
-    }
-    if min_nmi_z > 0.0 && (cross.z.is_nan() || cross.z < min_nmi_z) {
-        return Err(DenseFailure {
-            kind: FailureKind::Unconfirmed,
-            reason: format!(
-                "the second criterion (NMI of gradient magnitudes) does not back the dense \
-                 optimum (z {:.2} < {:.2})",
-                cross.z, min_nmi_z
-            ),
-            partial: Some(Box::new(result)),
-        });
-    }
-    if let Some(reason) = peak_refusal(&cross, opts.max_nmi_peak_level_px) {
-        return Err(DenseFailure {
-            kind: FailureKind::Unconfirmed,
-            reason,
-            partial: Some(Box::new(result)),
-        });
-    }
-    Ok(result)
-}
-
-/// Why an optimum is refused when the second criterion peaks more than `bound` finest-level px
-/// from it (`None`: it stands, or the gate is off with `bound` ≤ 0).
-fn peak_refusal(cross: &crosscheck::CrossCheck, bound: f64) -> Option<String> {
-    let off = cross.peak_offset_level_px;
-    (bound > 0.0 && (off > bound || off.is_nan())).then(|| {
-        format!(
-            "the second criterion (NMI of gradient magnitudes) peaks {:.1} px ({off:.1} level \
-             px) from the dense optimum (bound {bound:.1} level px)",
-            cross.peak_offset_px
+    // Every gate in order, as a function of the thresholds that the backward check may relax
+    // (`backward::Backing`): the first one failed is the refusal.
+    let gates = |min_confidence: f64,
+                 min_margin: f64,
+                 ambiguity: bool|
+     -> Option<(FailureKind, String)> {
+        if fine.overlap < opts.min_overlap {
+            return Some((
+                FailureKind::NoAlignment,
+                format!(
+                    "only {:.0}% of the source lands in the destination",
+                    100.0 * fine.overlap
+                ),
+            ));
+        }
+        if ambiguity && ambiguous {
+            return Some((
+                FailureKind::Ambiguous,
+                format!(
+                    "two dense optima more than {:.1} px apart score alike (ρ {:.3} and {rival:.3})",
+                    opts.distinct_px, fine.similarity
+                ),
+            ));
+        }
+        if judged.margin.is_nan() || judged.margin < min_margin {
+            return Some((
+                FailureKind::LowConfidence,
+                format!(
+                    "dense optimum beats the best far alignment by too little (margin {:.3} < {:.3})",
+                    judged.margin, min_margin
+                ),
+            ));
+        }
+        if judged.confidence.is_nan() || judged.confidence < min_confidence {
+            return Some((
+                FailureKind::LowConfidence,
+                format!(
+                    "dense optimum does not stand out (confidence {:.2} < {:.2})",
+                    judged.confidence, min_confidence
+                ),
+            ));
+        }
+        if let Some(g) = small.filter(|g| !g.passes(judged.confidence, judged.margin)) {
+            return Some((
+                FailureKind::LowConfidence,
+                format!(
+                    "dense optimum does not stand out enough for a {} px frame (confidence {:.2} < \
+                     {:.2} and margin {:.3} < {:.3})",
+                    g.side, judged.confidence, g.confidence, judged.margin, g.margin
+                ),
+            ));
+        }
+        if let Some(why) = &implausible {
+            return Some((
+                FailureKind::Implausible,
+                format!("the dense optimum is not a rigid rig's map: {why}"),
+            ));
+        }
+        if agree < need_agree {
+            return Some((
+                FailureKind::Unconfirmed,
+                format!(
+                    "only {agree} of {} starts reached the dense optimum (at least {need_agree} needed)",
+                    coarse_done.len()
+                ),
+            ));
+        }
+        if min_nmi_z > 0.0 && (cross.z.is_nan() || cross.z < min_nmi_z) {
+            return Some((
+                FailureKind::Unconfirmed,
+                format!(
+                    "the second criterion (NMI of gradient magnitudes) does not back the dense \
+                     optimum (z {:.2} < {:.2})",
+                    cross.z, min_nmi_z
+                ),
+            ));
+        }
+        crosscheck::peak_refusal(&cross, opts.max_nmi_peak_level_px)
+            .map(|r| (FailureKind::Unconfirmed, r))
+    };
+    let refusal = gates(opts.min_confidence, opts.min_margin, true);
+    // Refused only by the standing-out gates, above the backing's floors: the backward check
+    // may back it (never after a global search, where nothing of the rig is known).
+    let backable = refusal.is_some()
+        && !searched
+        && opts.backward.backing_px > 0.0
+        && gates(
+            opts.backward.backing_min_confidence,
+            opts.backward.backing_min_margin,
+            false,
         )
+        .is_none();
+    Ok(backward::Judged {
+        result,
+        refusal,
+        backable,
+        searched,
     })
 }
 

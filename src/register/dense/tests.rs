@@ -155,15 +155,15 @@ fn an_optimum_whose_second_criterion_peaks_elsewhere_is_refused() {
     let bound = plausible::DEFAULT_MAX_NMI_PEAK_LEVEL_PX;
     // At the optimum or one grid step away (diagonals too) it stands.
     for ok in [0.0, 1.0, std::f64::consts::SQRT_2] {
-        assert_eq!(peak_refusal(&at(ok), bound), None, "{ok}");
+        assert_eq!(crosscheck::peak_refusal(&at(ok), bound), None, "{ok}");
     }
     // Two steps, or the √5 of the tuning part's low-texture false claims, is refused.
     for far in [2.0, 5f64.sqrt(), f64::NAN] {
-        let why = peak_refusal(&at(far), bound).expect("refused");
+        let why = crosscheck::peak_refusal(&at(far), bound).expect("refused");
         assert!(why.contains("second criterion"), "{why}");
     }
     // 0 turns the gate off.
-    assert_eq!(peak_refusal(&at(5.0), 0.0), None);
+    assert_eq!(crosscheck::peak_refusal(&at(5.0), 0.0), None);
 }
 
 #[test]
@@ -271,5 +271,105 @@ fn a_frame_smaller_than_the_finest_level_must_stand_out_more() {
             .contains("does not stand out enough for a 100 px frame"),
         "{}",
         e.reason
+    );
+}
+
+#[test]
+fn the_backward_check_refuses_contradicted_claims_and_backs_near_refusals() {
+    use super::backward::{verdict, Backward, Verdict};
+    let b = Backward {
+        guard_px: 3.0,
+        backing_px: 1.0,
+        backing_min_confidence: 4.5,
+        backing_min_margin: 0.12,
+    };
+    // A claim stands where the backward registration agrees or claims nothing; two confident
+    // answers farther apart than the guard (or a backward map with no inverse) cannot both hold.
+    assert_eq!(verdict(&b, true, true, 2.9), Verdict::Stands);
+    assert_eq!(verdict(&b, true, false, 50.0), Verdict::Stands);
+    assert_eq!(verdict(&b, true, true, 3.1), Verdict::Contradicted);
+    assert_eq!(
+        verdict(&b, true, true, f64::INFINITY),
+        Verdict::Contradicted
+    );
+    assert_eq!(verdict(&b, true, true, f64::NAN), Verdict::Contradicted);
+    assert_eq!(verdict(&Backward::OFF, true, true, 50.0), Verdict::Stands);
+    // A near refusal is backed by a backward optimum within the bound, claimed or not.
+    assert_eq!(verdict(&b, false, false, 0.9), Verdict::Backed);
+    assert_eq!(verdict(&b, false, true, 1.1), Verdict::StaysRefused);
+    assert_eq!(verdict(&b, false, true, f64::NAN), Verdict::StaysRefused);
+    let no_backing = Backward {
+        backing_px: 0.0,
+        ..b
+    };
+    assert_eq!(
+        verdict(&no_backing, false, true, 0.0),
+        Verdict::StaysRefused
+    );
+
+    // End to end, on a crop of blocks registered exactly: asked for a confidence no optimum
+    // reaches, the optimum is refused ...
+    let big = scene(160, 120, 11);
+    let src = big.crop(20, 14, 120, 90);
+    let (init, truth) = (shift(17.0, 12.0), shift(20.0, 14.0));
+    assert!(DenseOptions::default().backward.is_on());
+    let strict = DenseOptions {
+        min_confidence: 1e3,
+        backward: Backward::OFF,
+        ..DenseOptions::default()
+    };
+    let e = register_dense(&src, &big, Some(&init), &strict).unwrap_err();
+    assert_eq!(e.kind, FailureKind::LowConfidence);
+    let refused = e.partial.expect("the refused optimum");
+    assert!(corner_err(&refused.homography, &truth, (120, 90)) < 0.5);
+    assert!(!refused.note.contains("backward"), "{}", refused.note);
+    // ... backed where the backward registration (which refuses too) lands on it ...
+    let backed = DenseOptions {
+        backward: Backward {
+            backing_min_confidence: 0.0,
+            backing_min_margin: 0.0,
+            ..b
+        },
+        ..strict.clone()
+    };
+    let r = register_dense(&src, &big, Some(&init), &backed).expect("backed");
+    assert!(corner_err(&r.homography, &truth, (120, 90)) < 0.5);
+    assert!(
+        r.note
+            .contains("backward registration (visible onto thermal) refuses")
+            && r.note.contains("backed by the backward optimum"),
+        "{}",
+        r.note
+    );
+    // ... not where its confidence is under the backing's floor (the backward registration, run
+    // beside it, is left unused and unsaid) ...
+    let floor = DenseOptions {
+        backward: Backward {
+            backing_min_confidence: refused.confidence + 1.0,
+            ..backed.backward
+        },
+        ..strict.clone()
+    };
+    let e = register_dense(&src, &big, Some(&init), &floor).unwrap_err();
+    assert!(!e.partial.unwrap().note.contains("backward"));
+    // ... and never after a global search, where nothing of the rig places either optimum.
+    let searched = DenseOptions {
+        search: true,
+        ..backed.clone()
+    };
+    let e = register_dense(&src, &big, None, &searched).unwrap_err();
+    assert!(e.partial.map_or(true, |p| !p.note.contains("backward")));
+    // With the usual gates a claim stands when the backward registration claims the same map.
+    let guarded = DenseOptions {
+        backward: b,
+        ..DenseOptions::default()
+    };
+    let r = register_dense(&src, &big, Some(&init), &guarded).expect("claimed");
+    assert!(corner_err(&r.homography, &truth, (120, 90)) < 0.5);
+    assert!(
+        r.note
+            .contains("backward registration (visible onto thermal) claims"),
+        "{}",
+        r.note
     );
 }
