@@ -98,14 +98,55 @@ pub(crate) fn wanted(opts: &DenseOptions, forward: &Judged) -> bool {
         }
 }
 
+/// Both directions of one pair: the forward registration's verdict, and the backward one's
+/// where that verdict may call for it (`None`: not run, stopped, or no inverse start).
+///
+/// Both run at once where a core is idle: on a claim (most pairs of a flight) the backward one
+/// is needed anyway, and each is deterministic however its rows are spread over threads. Where
+/// no core took it up before the forward verdict is in (a busy batch), it runs after, and only
+/// if that verdict calls for it; where it is under way when a verdict that does not call for it
+/// comes in (a refusal the backing cannot lift), it stops at its next start or level. So the
+/// outcome is the same either way, and a refused pair costs about its forward run alone
+/// (`docs/BENCHMARKS.md`, "The backward check").
+pub(crate) fn both_directions(
+    engine: &dyn crate::backend::Backend,
+    src: &Gray8,
+    dst: &Gray8,
+    init: Option<&Homography>,
+    opts: &DenseOptions,
+) -> (
+    Result<Judged, DenseFailure>,
+    Option<Result<Judged, DenseFailure>>,
+) {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let not_needed = AtomicBool::new(false);
+    rayon::join(
+        || {
+            let f = register_one(engine, src, dst, init, opts, None);
+            let needed = f.as_ref().is_ok_and(|j| wanted(opts, j));
+            not_needed.store(!needed, Ordering::Release);
+            f
+        },
+        || {
+            if not_needed.load(Ordering::Acquire) {
+                return None;
+            }
+            let b = register_backward(engine, src, dst, init, opts, Some(&not_needed));
+            // Finished or stopped, an unwanted answer is dropped here.
+            b.filter(|_| !not_needed.load(Ordering::Acquire))
+        },
+    )
+}
+
 /// The backward registration: visible onto thermal from the inverse start (`None`: the prior
-/// has no inverse).
+/// has no inverse). `stop`: see [`both_directions`].
 pub(crate) fn register_backward(
     engine: &dyn crate::backend::Backend,
     src: &Gray8,
     dst: &Gray8,
     init: Option<&Homography>,
     opts: &DenseOptions,
+    stop: Option<&std::sync::atomic::AtomicBool>,
 ) -> Option<Result<Judged, DenseFailure>> {
     let back_init = match init {
         Some(h) => Some(h.inverse()?),
@@ -122,6 +163,7 @@ pub(crate) fn register_backward(
         src,
         back_init.as_ref(),
         &back_opts,
+        stop,
     ))
 }
 

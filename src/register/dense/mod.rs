@@ -455,28 +455,10 @@ pub fn register_dense_on(
     opts: &DenseOptions,
 ) -> Result<DenseResult, DenseFailure> {
     if !backward::applies(init, opts) {
-        return register_one(engine, src, dst, init, opts)?.into_outcome();
+        return register_one(engine, src, dst, init, opts, None)?.into_outcome();
     }
-    // Both directions at once where a core is idle: on a claim (most pairs of a flight) the
-    // backward one is needed anyway, and each is deterministic however its rows are spread over
-    // threads. Where no core took it up before the forward verdict is in (a busy batch), it runs
-    // after, and only if that verdict calls for it — so a busy machine does no wasted work.
     let t0 = Instant::now();
-    let not_needed = std::sync::atomic::AtomicBool::new(false);
-    let (forward, back) = rayon::join(
-        || {
-            let f = register_one(engine, src, dst, init, opts);
-            let needed = f.as_ref().is_ok_and(|j| backward::wanted(opts, j));
-            not_needed.store(!needed, std::sync::atomic::Ordering::Release);
-            f
-        },
-        || {
-            if not_needed.load(std::sync::atomic::Ordering::Acquire) {
-                return None;
-            }
-            backward::register_backward(engine, src, dst, init, opts)
-        },
-    );
+    let (forward, back) = backward::both_directions(engine, src, dst, init, opts);
     let mut outcome = backward::decide(src, opts, forward?, back);
     let ms = t0.elapsed().as_secs_f64() * 1e3;
     match &mut outcome {
@@ -490,6 +472,18 @@ pub fn register_dense_on(
     outcome
 }
 
+/// Where a speculative run stops, between starts and levels, once `stop` is set: its answer is
+/// no longer wanted (the backward run of a pair whose forward verdict does not call for it).
+fn go_on(stop: Option<&std::sync::atomic::AtomicBool>) -> Result<(), DenseFailure> {
+    match stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::Acquire)) {
+        true => Err(fail(
+            FailureKind::NoAlignment,
+            "stopped: its answer is not wanted",
+        )),
+        false => Ok(()),
+    }
+}
+
 /// One direction of [`register_dense_on`]: the optimum with every gate's verdict, before the
 /// backward check (`backward.rs`) has its say. `Err` only where there is no optimum to judge.
 pub(crate) fn register_one(
@@ -498,6 +492,7 @@ pub(crate) fn register_one(
     dst: &Gray8,
     init: Option<&Homography>,
     opts: &DenseOptions,
+    stop: Option<&std::sync::atomic::AtomicBool>,
 ) -> Result<backward::Judged, DenseFailure> {
     let t0 = Instant::now();
     let init = validate(src, dst, init, opts)?;
@@ -582,6 +577,7 @@ pub(crate) fn register_one(
         let mut iters = 0;
         let mut last = None;
         for &side in coarse {
+            go_on(stop)?;
             let r = refine_coarse(&h, side)?;
             iters += r.iterations;
             h = r.homography;
@@ -623,6 +619,7 @@ pub(crate) fn register_one(
     }
     let mut fines: Vec<(refine::Refined, Homography, usize)> = Vec::new();
     for (c, start, iters) in &picked {
+        go_on(stop)?;
         let f = refine_level(&c.homography, finest)?;
         let it = iters + f.iterations;
         fines.push((f, *start, it));
@@ -640,6 +637,7 @@ pub(crate) fn register_one(
         // finest level again, most of a registration's time, only to land where they started.
         let mut refined_mid: Vec<Homography> = picked.iter().map(|c| c.0.homography).collect();
         for h in starts::hops((src.width, src.height), &best, opts.hop_px) {
+            go_on(stop)?;
             hops_tried += 1;
             let mut h = h;
             let mut it = 0;
@@ -665,6 +663,7 @@ pub(crate) fn register_one(
     // rig is known (a hint or a prior), whose map is close to a similarity: after a global
     // search it changed no result of the evaluation set and cost 12% of the time.
     let searched = init.is_none() && opts.search;
+    go_on(stop)?;
     let through = if searched {
         None
     } else {
@@ -697,6 +696,7 @@ pub(crate) fn register_one(
         .iter()
         .filter(|c| apart(&c.0.homography, &fine.homography) <= opts.distinct_px)
         .count();
+    go_on(stop)?;
     let initial_similarity = refine::similarity_at(engine, src, dst, &start, finest, opts)?;
     let judged = confidence::judge(engine, src, dst, &fine.homography, finest, opts)?;
     let small = confidence::small_frame(opts, finest);

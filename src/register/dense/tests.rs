@@ -373,3 +373,59 @@ fn the_backward_check_refuses_contradicted_claims_and_backs_near_refusals() {
         r.note
     );
 }
+
+#[test]
+fn a_backward_run_stops_once_its_answer_is_not_wanted() {
+    use std::sync::atomic::AtomicBool;
+    let big = scene(160, 120, 11);
+    let src = big.crop(20, 14, 120, 90);
+    let init = shift(17.0, 12.0);
+    let opts = DenseOptions::default();
+    // Told to stop, a run ends at its first start with no optimum to judge.
+    let stop = AtomicBool::new(true);
+    let e = super::register_one(
+        &crate::backend::CpuBackend,
+        &src,
+        &big,
+        Some(&init),
+        &opts,
+        Some(&stop),
+    )
+    .err()
+    .expect("stopped");
+    assert!(
+        e.partial.is_none() && e.reason.contains("stopped"),
+        "{}",
+        e.reason
+    );
+    // A refusal the backing cannot lift (its confidence under the floor) and a claim: the same
+    // outcome, bit for bit, whether the backward run went beside the forward one (two threads:
+    // stopped or dropped) or after it (one thread: not run at all).
+    let refusing = DenseOptions {
+        min_confidence: 1e3,
+        backward: super::backward::Backward {
+            backing_min_confidence: 1e3,
+            ..super::backward::Backward::DEFAULT
+        },
+        ..DenseOptions::default()
+    };
+    let on = |threads: usize, o: &DenseOptions| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| register_dense(&src, &big, Some(&init), o))
+    };
+    for _ in 0..3 {
+        let (a, b) = (on(2, &refusing).unwrap_err(), on(1, &refusing).unwrap_err());
+        let (a, b) = (a.partial.unwrap(), b.partial.unwrap());
+        assert_eq!(a.homography, b.homography);
+        assert!(!a.note.contains("backward") && !b.note.contains("backward"));
+        let (a, b) = (on(2, &opts).unwrap(), on(1, &opts).unwrap());
+        assert_eq!(a.homography, b.homography);
+        assert!(a
+            .note
+            .contains("backward registration (visible onto thermal) claims"));
+        assert_eq!(a.note, b.note);
+    }
+}
