@@ -23,13 +23,16 @@
 //!    when it is not a map a rigid rig makes (scale far from the hint or the prior, stretched,
 //!    tilted, far from the prior), when too few independent starts reached it, or when a second
 //!    criterion that was not maximised (NMI of gradient magnitudes) does not stand out of its
-//!    null at it. Thresholds and their origin: `docs/CROSSMODAL.md`, "Never lie".
+//!    null at it. Every gate, in the order it refuses, is in `gates.rs`; the backward
+//!    registration then checks their verdict (`backward.rs`). Thresholds and their origin:
+//!    `docs/CROSSMODAL.md`, "Never lie".
 //!
 //! Conventions: `src` is the thermal image, `dst` the visible one; H maps src pixels to dst
 //! pixels, pixel centres at integer coordinates, top-left centre (0, 0).
 pub mod backward;
 pub mod confidence;
 pub mod crosscheck;
+mod gates;
 pub mod plausible;
 pub mod refine;
 pub mod search;
@@ -698,171 +701,58 @@ pub(crate) fn register_one(
         .count();
     go_on(stop)?;
     let initial_similarity = refine::similarity_at(engine, src, dst, &start, finest, opts)?;
-    let judged = confidence::judge(engine, src, dst, &fine.homography, finest, opts)?;
-    let small = confidence::small_frame(opts, finest);
-    let ambiguous = rival.is_finite() && rival >= fine.similarity - opts.ambiguity_margin;
-    let implausible = plausible::implausible(&fine.homography, size, &reference, &opts.bounds);
-    let cross = crosscheck::cross_check(src, dst, &fine.homography, finest);
-    let need_agree = opts.min_agree.min(coarse_done.len());
-    let min_nmi_z = if searched {
-        opts.min_nmi_z.max(opts.min_nmi_z_search)
-    } else {
-        opts.min_nmi_z
+    let null = confidence::judge(engine, src, dst, &fine.homography, finest, opts)?;
+    let evidence = gates::Evidence {
+        opts,
+        similarity: fine.similarity,
+        overlap: fine.overlap,
+        rival,
+        small: confidence::small_frame(opts, finest),
+        implausible: plausible::implausible(&fine.homography, size, &reference, &opts.bounds),
+        agree,
+        starts: coarse_done.len(),
+        need_agree: opts.min_agree.min(coarse_done.len()),
+        cross: crosscheck::cross_check(src, dst, &fine.homography, finest),
+        min_nmi_z: if searched {
+            opts.min_nmi_z.max(opts.min_nmi_z_search)
+        } else {
+            opts.min_nmi_z
+        },
+        null,
     };
-
+    let path = gates::Route {
+        how: &how,
+        initial_similarity,
+        hops: (hops_fine, hops_tried),
+        through,
+        rebased,
+    };
     let result = DenseResult {
         homography: fine.homography,
         similarity: fine.similarity,
         initial_similarity,
-        confidence: judged.confidence,
-        margin: judged.margin,
+        confidence: evidence.null.confidence,
+        margin: evidence.null.margin,
         agree: (agree, coarse_done.len()),
-        nmi_z: cross.z,
+        nmi_z: evidence.cross.z,
         iterations,
         converged: fine.converged,
-        note: format!(
-            "dense: from {how}; {agree} of {} starts agree; ρ {:.3} → {:.3}; overlap {:.0}%; \
-             null ρ mean {:.3} max {:.3}; confidence {:.2} (threshold {:.2}); \
-             margin {:.3} (threshold {:.3}){}; gradient-magnitude NMI {:.4} null max {:.4} z {:.2} \
-             ({}), its peak {:.1} px ({:.1} level px) away ({}); {hops_fine} of {hops_tried} hops refined at the finest level{}{}{}",
-            coarse_done.len(),
-            initial_similarity,
-            fine.similarity,
-            100.0 * fine.overlap,
-            judged.null_mean,
-            judged.null_max,
-            judged.confidence,
-            opts.min_confidence,
-            judged.margin,
-            opts.min_margin,
-            small.map_or(String::new(), |g| format!(
-                "; a {} px frame: confidence {:.2} or margin {:.3}",
-                g.side, g.confidence, g.margin
-            )),
-            cross.nmi,
-            cross.null_max,
-            cross.z,
-            if min_nmi_z > 0.0 {
-                format!("threshold {min_nmi_z:.2}")
-            } else {
-                "reported, not a gate".to_string()
-            },
-            cross.peak_offset_px,
-            cross.peak_offset_level_px,
-            if opts.max_nmi_peak_level_px > 0.0 {
-                format!("bound {:.1} level px", opts.max_nmi_peak_level_px)
-            } else {
-                "reported, not a gate".to_string()
-            },
-            if rival.is_finite() {
-                format!("; best distinct rival ρ {rival:.3}")
-            } else {
-                String::new()
-            },
-            through.map_or(String::new(), |r| format!(
-                "; similarity through the best ρ {:.3}, {:.1} px away{}",
-                r.similarity,
-                r.gap_px,
-                if rebased { ", refined from" } else { "" }
-            )),
-            implausible
-                .as_ref()
-                .map_or(String::new(), |w| format!("; implausible: {w}"))
-        ),
+        note: evidence.note(&path),
         ms: t0.elapsed().as_secs_f64() * 1e3,
     };
-    // Every gate in order, as a function of the thresholds that the backward check may relax
-    // (`backward::Backing`): the first one failed is the refusal.
-    let gates = |min_confidence: f64,
-                 min_margin: f64,
-                 ambiguity: bool|
-     -> Option<(FailureKind, String)> {
-        if fine.overlap < opts.min_overlap {
-            return Some((
-                FailureKind::NoAlignment,
-                format!(
-                    "only {:.0}% of the source lands in the destination",
-                    100.0 * fine.overlap
-                ),
-            ));
-        }
-        if ambiguity && ambiguous {
-            return Some((
-                FailureKind::Ambiguous,
-                format!(
-                    "two dense optima more than {:.1} px apart score alike (ρ {:.3} and {rival:.3})",
-                    opts.distinct_px, fine.similarity
-                ),
-            ));
-        }
-        if judged.margin.is_nan() || judged.margin < min_margin {
-            return Some((
-                FailureKind::LowConfidence,
-                format!(
-                    "dense optimum beats the best far alignment by too little (margin {:.3} < {:.3})",
-                    judged.margin, min_margin
-                ),
-            ));
-        }
-        if judged.confidence.is_nan() || judged.confidence < min_confidence {
-            return Some((
-                FailureKind::LowConfidence,
-                format!(
-                    "dense optimum does not stand out (confidence {:.2} < {:.2})",
-                    judged.confidence, min_confidence
-                ),
-            ));
-        }
-        if let Some(g) = small.filter(|g| !g.passes(judged.confidence, judged.margin)) {
-            return Some((
-                FailureKind::LowConfidence,
-                format!(
-                    "dense optimum does not stand out enough for a {} px frame (confidence {:.2} < \
-                     {:.2} and margin {:.3} < {:.3})",
-                    g.side, judged.confidence, g.confidence, judged.margin, g.margin
-                ),
-            ));
-        }
-        if let Some(why) = &implausible {
-            return Some((
-                FailureKind::Implausible,
-                format!("the dense optimum is not a rigid rig's map: {why}"),
-            ));
-        }
-        if agree < need_agree {
-            return Some((
-                FailureKind::Unconfirmed,
-                format!(
-                    "only {agree} of {} starts reached the dense optimum (at least {need_agree} needed)",
-                    coarse_done.len()
-                ),
-            ));
-        }
-        if min_nmi_z > 0.0 && (cross.z.is_nan() || cross.z < min_nmi_z) {
-            return Some((
-                FailureKind::Unconfirmed,
-                format!(
-                    "the second criterion (NMI of gradient magnitudes) does not back the dense \
-                     optimum (z {:.2} < {:.2})",
-                    cross.z, min_nmi_z
-                ),
-            ));
-        }
-        crosscheck::peak_refusal(&cross, opts.max_nmi_peak_level_px)
-            .map(|r| (FailureKind::Unconfirmed, r))
-    };
-    let refusal = gates(opts.min_confidence, opts.min_margin, true);
+    let refusal = evidence.refusal(opts.min_confidence, opts.min_margin, true);
     // Refused only by the standing-out gates, above the backing's floors: the backward check
     // may back it (never after a global search, where nothing of the rig is known).
     let backable = refusal.is_some()
         && !searched
         && opts.backward.backing_px > 0.0
-        && gates(
-            opts.backward.backing_min_confidence,
-            opts.backward.backing_min_margin,
-            false,
-        )
-        .is_none();
+        && evidence
+            .refusal(
+                opts.backward.backing_min_confidence,
+                opts.backward.backing_min_margin,
+                false,
+            )
+            .is_none();
     Ok(backward::Judged {
         result,
         refusal,
