@@ -64,10 +64,9 @@ pub(crate) struct Judged {
     pub result: DenseResult,
     /// The first gate failed, with its reason; `None`: claimed.
     pub refusal: Option<(FailureKind, String)>,
-    /// Refused only by the standing-out gates, above the backing's floors.
+    /// Refused only by the standing-out gates, above the backing's floors (never after a
+    /// global search).
     pub backable: bool,
-    /// Started from a global search (no hint, no prior).
-    pub searched: bool,
 }
 
 impl Judged {
@@ -89,17 +88,17 @@ pub(crate) fn applies(init: Option<&Homography>, opts: &DenseOptions) -> bool {
 }
 
 /// Whether the forward verdict calls for the backward registration: a claim with the guard on,
-/// or a refusal the backing may lift.
+/// or a refusal the backing may lift. Asked only where the check [`applies`] (never after a
+/// global search).
 pub(crate) fn wanted(opts: &DenseOptions, forward: &Judged) -> bool {
-    !forward.searched
-        && match forward.refusal {
-            None => opts.backward.guard_px > 0.0,
-            Some(_) => forward.backable,
-        }
+    match forward.refusal {
+        None => opts.backward.guard_px > 0.0,
+        Some(_) => forward.backable,
+    }
 }
 
 /// Both directions of one pair: the forward registration's verdict, and the backward one's
-/// where that verdict may call for it (`None`: not run, stopped, or no inverse start).
+/// (`None`: not run, or no inverse start; a stopped run is an `Err` that `decide` leaves unused).
 ///
 /// Both run at once where a core is idle: on a claim (most pairs of a flight) the backward one
 /// is needed anyway, and each is deterministic however its rows are spread over threads. Where
@@ -127,20 +126,20 @@ pub(crate) fn both_directions(
             not_needed.store(!needed, Ordering::Release);
             f
         },
+        // An answer the forward verdict does not call for, finished or stopped, is left unused
+        // by `decide`.
         || {
             if not_needed.load(Ordering::Acquire) {
                 return None;
             }
-            let b = register_backward(engine, src, dst, init, opts, Some(&not_needed));
-            // Finished or stopped, an unwanted answer is dropped here.
-            b.filter(|_| !not_needed.load(Ordering::Acquire))
+            register_backward(engine, src, dst, init, opts, Some(&not_needed))
         },
     )
 }
 
 /// The backward registration: visible onto thermal from the inverse start (`None`: the prior
 /// has no inverse). `stop`: see [`both_directions`].
-pub(crate) fn register_backward(
+fn register_backward(
     engine: &dyn crate::backend::Backend,
     src: &Gray8,
     dst: &Gray8,

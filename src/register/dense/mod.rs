@@ -478,13 +478,13 @@ pub fn register_dense_on(
 /// Where a speculative run stops, between starts and levels, once `stop` is set: its answer is
 /// no longer wanted (the backward run of a pair whose forward verdict does not call for it).
 fn go_on(stop: Option<&std::sync::atomic::AtomicBool>) -> Result<(), DenseFailure> {
-    match stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::Acquire)) {
-        true => Err(fail(
+    if stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::Acquire)) {
+        return Err(fail(
             FailureKind::NoAlignment,
             "stopped: its answer is not wanted",
-        )),
-        false => Ok(()),
+        ));
     }
+    Ok(())
 }
 
 /// One direction of [`register_dense_on`]: the optimum with every gate's verdict, before the
@@ -757,7 +757,6 @@ pub(crate) fn register_one(
         result,
         refusal,
         backable,
-        searched,
     })
 }
 
