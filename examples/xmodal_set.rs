@@ -1,7 +1,9 @@
 //! Writes the cross-modal evaluation set (`src/eval/xmodal.rs`) for `irfuse eval-register`.
 //!
 //! `cargo run --release --example xmodal_set -- OUT_DIR [--draws N] [--seed S] [--ivf DIR]
-//!  [--more DIR]` (`--more`: the further held-out TNO scenes of `scripts/tno-more-pairs.py`)
+//!  [--more DIR] [--shrink MIN,MAX]` (`--more`: the further held-out TNO scenes of
+//!  `scripts/tno-more-pairs.py`; `--shrink`: the infrared shrink range of the whole-frame pairs,
+//!  default 1.5,3)
 //! then `irfuse eval-register OUT_DIR/TRUTH.json --unit src --modes hint,prior,search`.
 use irfuse::eval::crossmodal::CrossModalOptions;
 use irfuse::eval::xmodal::{load_more_scenes, load_scenes, make_xmodal_set, write_xmodal_set};
@@ -23,6 +25,18 @@ fn main() -> irfuse::Result<()> {
             "--seed" => opts.seed = num(7),
             "--ivf" => ivf = PathBuf::from(args.next().unwrap_or_default()),
             "--more" => more = Some(PathBuf::from(args.next().unwrap_or_default())),
+            "--shrink" => {
+                let v = args.next().unwrap_or_default();
+                let r: Vec<f64> = v.split(',').filter_map(|x| x.parse().ok()).collect();
+                match r[..] {
+                    [a, b] if a >= 1.0 && b >= a => opts.shrink = (a, b),
+                    _ => {
+                        return Err(irfuse::Error::InvalidInput(format!(
+                            "--shrink {v:?}: MIN,MAX with 1 <= MIN <= MAX"
+                        )))
+                    }
+                }
+            }
             _ => out = Some(PathBuf::from(a)),
         }
     }

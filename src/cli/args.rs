@@ -138,6 +138,11 @@ pub struct MethodArgs {
     /// margin of 0.24: measured, not kept, docs/CROSSMODAL.md "Small frames").
     #[arg(long, default_value_t = irfuse::register::dense::confidence::DEFAULT_SMALL_FRAME_CONFIDENCE)]
     pub small_frame_confidence: f64,
+    /// A dense claim on a thermal frame larger than the finest level (256 px long side) is
+    /// refined further at doubling sides up to the frame's own, capped at this (0 = off); every
+    /// gate stays at the finest level (docs/CROSSMODAL.md, "Polish at the frame's resolution").
+    #[arg(long, default_value_t = irfuse::register::dense::DenseOptions::default().polish_side)]
+    pub dense_polish_side: usize,
     /// Motion model of the dense registration at the finest level: `homography` (8 parameters),
     /// `affine` (6; for a scene with one object and little around it, where perspective is not
     /// pinned down) or `similarity` (4).

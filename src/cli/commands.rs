@@ -92,6 +92,7 @@ pub fn register_options(m: &MethodArgs) -> Result<RegisterOptions> {
     o.dense.min_confidence = m.min_confidence;
     o.dense.min_margin = m.min_margin;
     o.dense.small_frame_confidence = m.small_frame_confidence;
+    o.dense.polish_side = m.dense_polish_side;
     o.dense.search = m.scale_hint.is_none();
     o.dense_refine = m.dense_refine;
     o.dense.model = m.dense_model;

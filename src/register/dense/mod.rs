@@ -34,6 +34,7 @@ pub mod confidence;
 pub mod crosscheck;
 mod gates;
 pub mod plausible;
+mod polish;
 pub mod refine;
 pub mod search;
 pub mod starts;
@@ -89,6 +90,9 @@ pub struct DenseOptions {
     pub levels: usize,
     /// Long side of the source at the finest level (capped at the source's own size).
     pub finest_side: usize,
+    /// A claim is refined further at doubling sides up to the source's own long side, capped at
+    /// this (`polish.rs`; 0 or at most `finest_side`: off). Every gate stays at the finest level.
+    pub polish_side: usize,
     /// Iteration cap per level.
     pub max_iterations: usize,
     /// Known scale ratio, dst px per src px (e.g. from focal lengths and pixel pitches).
@@ -164,6 +168,7 @@ impl Default for DenseOptions {
             coarse_model: Motion::Similarity,
             levels: 3,
             finest_side: 256,
+            polish_side: polish::DEFAULT_POLISH_SIDE,
             max_iterations: 20,
             scale_hint: None,
             search: true,
@@ -422,6 +427,30 @@ pub fn centred_scaling(src: (usize, usize), dst: (usize, usize), s: f64) -> Homo
     )
 }
 
+/// What the optimum is judged against (`plausible.rs`): the hint's scale, the prior, and
+/// without a prior the centred scaling by an explicit hint.
+pub(crate) fn reference(
+    src: &Gray8,
+    dst: &Gray8,
+    init: Option<Homography>,
+    opts: &DenseOptions,
+) -> plausible::Reference {
+    plausible::Reference {
+        scale: opts.scale_hint,
+        prior: init,
+        // Only an explicit hint says where the rig puts the frame (the centred start without
+        // one is a guess from the frame sizes).
+        hint_start: match (init, opts.search, opts.scale_hint) {
+            (None, false, Some(s)) => Some(centred_scaling(
+                (src.width, src.height),
+                (dst.width, dst.height),
+                s,
+            )),
+            _ => None,
+        },
+    }
+}
+
 /// Source long side at each refinement level, coarse to fine, without repeats.
 fn level_sides(src: &Gray8, opts: &DenseOptions) -> Vec<usize> {
     let finest = opts.finest_side.min(src.width.max(src.height));
@@ -457,12 +486,18 @@ pub fn register_dense_on(
     init: Option<&Homography>,
     opts: &DenseOptions,
 ) -> Result<DenseResult, DenseFailure> {
-    if !backward::applies(init, opts) {
-        return register_one(engine, src, dst, init, opts, None)?.into_outcome();
-    }
     let t0 = Instant::now();
-    let (forward, back) = backward::both_directions(engine, src, dst, init, opts);
-    let mut outcome = backward::decide(src, opts, forward?, back);
+    let mut outcome = if backward::applies(init, opts) {
+        let (forward, back) = backward::both_directions(engine, src, dst, init, opts);
+        backward::decide(src, opts, forward?, back)
+    } else {
+        register_one(engine, src, dst, init, opts, None)?.into_outcome()
+    };
+    // Only a claim is polished: the verdict was made at the finest level, and a refused
+    // optimum is reported, never used.
+    if let Ok(r) = &mut outcome {
+        polish::polish(engine, src, dst, init, opts, r)?;
+    }
     let ms = t0.elapsed().as_secs_f64() * 1e3;
     match &mut outcome {
         Ok(r) => r.ms = ms,
@@ -541,20 +576,7 @@ pub(crate) fn register_one(
         }
     };
 
-    let reference = plausible::Reference {
-        scale: opts.scale_hint,
-        prior: init,
-        // Only an explicit hint says where the rig puts the frame (the centred start without
-        // one is a guess from the frame sizes).
-        hint_start: match (init, opts.search, opts.scale_hint) {
-            (None, false, Some(s)) => Some(centred_scaling(
-                (src.width, src.height),
-                (dst.width, dst.height),
-                s,
-            )),
-            _ => None,
-        },
-    };
+    let reference = reference(src, dst, init, opts);
     let region = refine::Region {
         reference,
         bounds: opts.bounds,

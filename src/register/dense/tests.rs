@@ -429,3 +429,42 @@ fn a_backward_run_stops_once_its_answer_is_not_wanted() {
         assert_eq!(a.note, b.note);
     }
 }
+
+#[test]
+fn a_claim_on_a_large_frame_is_polished_and_the_verdict_stays() {
+    // A 600×450 source: its finest level is 256 px (2.3 source px per level px), its polish
+    // 512 (1.2).
+    // Small rectangles: detail that the 256 px level blurs.
+    let big = rectangles(680, 520, 11, 600, 30);
+    let (w, h) = (600, 450);
+    let src = big.crop(37, 29, w, h);
+    let truth = shift(37.0, 29.0);
+    let init = shift(33.0, 33.0);
+    let off = DenseOptions {
+        polish_side: 0,
+        ..DenseOptions::default()
+    };
+    let on = DenseOptions::default();
+    let a = register_dense(&src, &big, Some(&init), &off).unwrap();
+    let b = register_dense(&src, &big, Some(&init), &on).unwrap();
+    assert!(!a.note.contains("polished"), "{}", a.note);
+    assert!(b.note.contains("polished at 512 px"), "{}", b.note);
+    // Every measure of the verdict is the finest level's.
+    assert_eq!(
+        (a.similarity, a.confidence, a.margin, a.nmi_z, a.agree),
+        (b.similarity, b.confidence, b.margin, b.nmi_z, b.agree)
+    );
+    let (ea, eb) = (
+        corner_err(&a.homography, &truth, (w, h)),
+        corner_err(&b.homography, &truth, (w, h)),
+    );
+    // Measured 0.049 px at the finest level, 0.018 polished (same-modality rectangles are an
+    // easy scene; on the cross-modal set's large frames the polish takes 0.2 px off the median).
+    assert!(eb < 0.6 * ea && eb < 0.05, "finest {ea}, polished {eb}");
+
+    // A refusal is not polished: the same frame onto another scene.
+    let other = scene(680, 520, 12);
+    let f = register_dense(&src, &other, Some(&init), &on).unwrap_err();
+    let p = f.partial.expect("an optimum was judged");
+    assert!(!p.note.contains("polished"), "{}", p.note);
+}
