@@ -374,3 +374,32 @@ fn dense_registration_matches_cpu() {
     assert!((gpu.similarity - cpu.similarity).abs() < 1e-4 * cpu.similarity.abs());
     assert!((gpu.confidence - cpu.confidence).abs() < 1e-2 * cpu.confidence.abs());
 }
+
+/// A claim on a frame larger than the finest level is polished (`dense/polish.rs`) on the GPU as
+/// on the CPU: the same polish, the same H within a hundredth of a pixel.
+#[test]
+fn a_polished_claim_matches_cpu() {
+    let g = gpu_or_skip!();
+    let big = textured(440, 340, 91);
+    let src = big.crop(24, 20, 400, 300);
+    let init = irfuse::geometry::Homography::new(1.0, 0.0, 21.0, 0.0, 1.0, 23.0, 0.0, 0.0, 1.0);
+    let opts = irfuse::register::dense::DenseOptions {
+        search: false,
+        ..Default::default()
+    };
+    let cpu = irfuse::register::dense::register_dense(&src, &big, Some(&init), &opts).unwrap();
+    let gpu =
+        irfuse::register::dense::register_dense_on(g, &src, &big, Some(&init), &opts).unwrap();
+    for (who, r) in [("cpu", &cpu), ("gpu", &gpu)] {
+        assert!(r.note.contains("polished at 400 px"), "{who}: {}", r.note);
+    }
+    let e = gpu
+        .homography
+        .corner_error(&cpu.homography, (400, 300), irfuse::eval::ErrorUnit::Src);
+    assert!(e < 0.01, "GPU and CPU polished maps {e} px apart");
+    let truth = irfuse::geometry::Homography::new(1.0, 0.0, 24.0, 0.0, 1.0, 20.0, 0.0, 0.0, 1.0);
+    let t = cpu
+        .homography
+        .corner_error(&truth, (400, 300), irfuse::eval::ErrorUnit::Src);
+    assert!(t < 0.1, "{t} px from the truth");
+}
