@@ -26,6 +26,8 @@
 //!    null at it. Every gate, in the order it refuses, is in `gates.rs`; the backward
 //!    registration then checks their verdict (`backward.rs`). Thresholds and their origin:
 //!    `docs/CROSSMODAL.md`, "Never lie".
+//! 5. **Polish** (`polish.rs`): a claim on a frame larger than the finest level is refined once
+//!    more at up to [`DenseOptions::polish_side`]; it sharpens the map and decides nothing.
 //!
 //! Conventions: `src` is the thermal image, `dst` the visible one; H maps src pixels to dst
 //! pixels, pixel centres at integer coordinates, top-left centre (0, 0).

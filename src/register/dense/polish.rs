@@ -76,23 +76,15 @@ pub(crate) fn polish(
         ..opts.clone()
     };
     let opts = &polish_opts;
+    // ρ of the claim at the last side, for the note: what the polish gained there.
+    let start_rho = super::refine::similarity_at(engine, src, dst, &r.homography, top, opts)?;
     let mut h = r.homography;
-    let (mut first_rho, mut last_rho) = (None, 0.0);
+    let mut end_rho = start_rho;
     let mut iterations = Vec::new();
     for &side in &sides {
         let step = refine_level(engine, src, dst, &h, side, opts, bounded)?;
         iterations.push(step.iterations.to_string());
-        if side == top {
-            first_rho = Some(super::refine::similarity_at(
-                engine,
-                src,
-                dst,
-                &r.homography,
-                side,
-                opts,
-            )?);
-            last_rho = step.similarity;
-        }
+        end_rho = step.similarity;
         h = step.homography;
     }
     let finest = opts.finest_side.min(src.width.max(src.height));
@@ -104,9 +96,8 @@ pub(crate) fn polish(
         .collect::<Vec<_>>()
         .join("/");
     let rho = format!(
-        "{} iterations, ρ {:.3} → {last_rho:.3} at {top} px",
-        iterations.join("+"),
-        first_rho.unwrap_or(0.0)
+        "{} iterations, ρ {start_rho:.3} → {end_rho:.3} at {top} px",
+        iterations.join("+")
     );
     let kept = if !moved.is_finite() || moved > MAX_MOVE_LEVEL_PX * level_px {
         format!(
