@@ -76,15 +76,15 @@ pub(crate) fn polish(
         ..opts.clone()
     };
     let opts = &polish_opts;
-    // ρ of the claim at the last side, for the note: what the polish gained there.
-    let start_rho = super::refine::similarity_at(engine, src, dst, &r.homography, top, opts)?;
     let mut h = r.homography;
-    let mut end_rho = start_rho;
+    // ρ at the last side's start and end, for the note (the refinement measures both; with the
+    // default cap there is one side, so the start is the claim).
+    let (mut start_rho, mut end_rho) = (0.0, 0.0);
     let mut iterations = Vec::new();
     for &side in &sides {
         let step = refine_level(engine, src, dst, &h, side, opts, bounded)?;
         iterations.push(step.iterations.to_string());
-        end_rho = step.similarity;
+        (start_rho, end_rho) = (step.initial_similarity, step.similarity);
         h = step.homography;
     }
     let finest = opts.finest_side.min(src.width.max(src.height));
