@@ -274,3 +274,47 @@ fn the_similarity_through_a_bent_optimum_competes_with_it() {
         assert!(note.contains("refined from"), "frame {k}: {note}");
     }
 }
+
+/// On a low-texture crop of TNO 14 the coarse levels drift from the hint's scale to one 8.5%
+/// below it, and the finest level keeps that basin, 13 thermal px from the truth (refused, for
+/// too small a margin). Inside the rig's scale bound (8% since 2026-12-25, 15% before) the
+/// refinement cannot follow the drift and the truth's basin wins.
+#[test]
+fn the_scale_bound_keeps_a_low_texture_crop_out_of_a_drifted_basin() {
+    let pairs = set(&["low-texture"]);
+    let x = &pairs
+        .iter()
+        .find(|p| p.pair.name == "tno/14~lowtexture#0")
+        .expect("the TNO 14 low-texture pair")
+        .pair;
+    let hint = |scale_bound: f64| {
+        let mut o = DenseOptions {
+            search: false,
+            scale_hint: Some(x.shrink),
+            ..DenseOptions::default()
+        };
+        o.bounds.scale = scale_bound;
+        register_dense(&x.thermal, &x.visible, None, &o)
+    };
+    let err = |h: &Homography| {
+        h.corner_error(
+            &x.truth,
+            (x.thermal.width, x.thermal.height),
+            ErrorUnit::Src,
+        )
+    };
+    let r = hint(irfuse::register::dense::plausible::DEFAULT_BOUNDS.scale).expect("claimed");
+    assert!(
+        err(&r.homography) <= 3.0,
+        "{:.2} px: {}",
+        err(&r.homography),
+        r.note
+    );
+    match hint(0.15) {
+        Ok(r) => panic!("claimed at the old bound, {:.2} px", err(&r.homography)),
+        Err(f) => {
+            let p = f.partial.expect("an optimum was judged");
+            assert!(err(&p.homography) > 6.0, "{:.2} px", err(&p.homography));
+        }
+    }
+}

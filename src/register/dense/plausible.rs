@@ -125,9 +125,12 @@ pub const DEFAULT_MAX_NMI_PEAK_LEVEL_PX: f64 = 1.5;
 
 /// The night-street optimum this guards against was 23% off in scale; the similar-scene claims
 /// of the tuning part (one trench's thermal frame on another trench's visible frame) moved the
-/// centre 8.6% of the footprint from the hint's.
+/// centre 8.6% of the footprint from the hint's. The scale bound, 15% until 2026-12-25, is 8%:
+/// the true maps of the tuning part of the widened set lie within 5.5% of the hint, and on its
+/// low-texture crops the coarse levels drift to a scale 8.5% below the hint, a basin the finest
+/// level never leaves (docs/CROSSMODAL.md, "Scale bound").
 pub const DEFAULT_BOUNDS: Bounds = Bounds {
-    scale: 0.15,
+    scale: 0.08,
     anisotropy: 0.15,
     perspective: 0.25,
     prior_move: 0.10,
@@ -228,6 +231,28 @@ mod tests {
             hint_start: None,
         };
         assert_eq!(implausible(&h, (100, 80), &r, &B), None);
+    }
+
+    #[test]
+    fn the_default_scale_bound_keeps_the_true_maps_and_refuses_the_coarse_drift() {
+        let r = Reference {
+            scale: Some(1.4286),
+            prior: None,
+            hint_start: None,
+        };
+        let at =
+            |k: f64| Homography::new(1.4286 * k, 0.0, 20.0, 0.0, 1.4286 * k, 25.0, 0.0, 0.0, 1.0);
+        // The tuning part's worst true map, 5.5% from the hint, on either side.
+        for k in [0.945, 1.055] {
+            assert_eq!(
+                implausible(&at(k), (200, 150), &r, &DEFAULT_BOUNDS),
+                None,
+                "{k}"
+            );
+        }
+        // The low-texture crop's coarse optimum, 8.5% below the hint.
+        let why = implausible(&at(0.915), (200, 150), &r, &DEFAULT_BOUNDS).expect("refused");
+        assert!(why.contains("scale") && why.contains("±8%"), "{why}");
     }
 
     #[test]
