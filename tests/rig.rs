@@ -513,9 +513,11 @@ fn without_a_model_the_carried_and_the_contradicted_frames_are_withdrawn() {
 }
 
 /// The held-out rig over TNO 03's trench in daylight (a 3-D scene: each 160×120 crop aligns a
-/// little elsewhere): its confident pairs lie 3–13 px from one another, so no model is made and
-/// each is contradicted by the others. None of them, nor any frame carried from them, may be
-/// left done; before the contradicted pairs were withdrawn 3 wrong frames were.
+/// little elsewhere), with the scale bound of 15% it was measured with before 2026-12-25: its
+/// confident pairs lie 3–13 px from one another, so no model is made and each is contradicted
+/// by the others. None of them, nor any frame carried from them, may be left done; before the
+/// contradicted pairs were withdrawn 3 wrong frames were. (At the default 8% the same flight
+/// gets a flight-evidence model and 20 of 20 frames within 3 px: docs/BATCH.md.)
 #[test]
 fn a_flight_whose_confident_pairs_all_disagree_leaves_no_frame_done() {
     let tmp = tempfile::tempdir().unwrap();
@@ -524,7 +526,7 @@ fn a_flight_whose_confident_pairs_all_disagree_leaves_no_frame_done() {
         tmp.path(),
         &RigFlightSpec::standard(ir, vi, 20, false, correction).on_second_rig(),
     );
-    let (before, after, rig) = run_rig_flight(&tmp, &f, "03");
+    let (before, after, rig) = run_rig_flight_with(&tmp, &f, "03", &["--max-scale-change", "0.15"]);
     eprintln!("before {before:?} after {after:?} (within 3 px, wrong done, done)");
     assert!(rig["model"].is_null(), "{rig}");
     assert!(

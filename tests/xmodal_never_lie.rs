@@ -225,7 +225,10 @@ fn auto_keeps_a_feature_estimate_only_when_the_dense_registration_confirms_it() 
 /// similarity through it scores higher; the homography refined from that similarity then
 /// competes (`register/dense/through.rs`). Frames 2 and 8 of the tests' rig over TNO 10 in
 /// daylight (160×120 thermal) were claimed 9.3 thermal px off the truth (perspective 22–24%)
-/// before; the similarity through those optima lay 0.6–0.7 px from it.
+/// before; the similarity through those optima lay 0.6–0.7 px from it. Since the scale bound is
+/// 8% (15% before) frame 8's backward registration claims a map 9.4 px from the forward one, so
+/// the pair is refused at the default: frame 8 is checked at the old bound too, and at the
+/// default nothing wrong may be claimed.
 #[test]
 fn the_similarity_through_a_bent_optimum_competes_with_it() {
     let row = irfuse::eval::crossmodal::TNO_TRUTH
@@ -244,13 +247,15 @@ fn the_similarity_through_a_bent_optimum_competes_with_it() {
         ),
     );
     let truth = Homography::from_rows(&f.truth);
-    for k in [2, 8] {
+    for (k, scale_bound) in [(2, None), (8, Some("0.15")), (8, None)] {
         let (rgb, thermal) = (
             f.rgb.join(format!("V_{k:05}.png")),
             f.thermal.join(format!("T_{k:05}.png")),
         );
-        let composite = tmp.path().join(format!("c{k}.png"));
-        let (code, r, err) = common::fuse(&[
+        let composite = tmp
+            .path()
+            .join(format!("c{k}_{}.png", scale_bound.unwrap_or("default")));
+        let mut args = vec![
             "fuse",
             "--register",
             "dense",
@@ -264,7 +269,19 @@ fn the_similarity_through_a_bent_optimum_competes_with_it() {
             thermal.to_str().unwrap(),
             "-o",
             composite.to_str().unwrap(),
-        ]);
+        ];
+        if let Some(b) = scale_bound {
+            args.extend(["--max-scale-change", b]);
+        }
+        let (code, r, err) = common::fuse(&args);
+        if k == 8 && scale_bound.is_none() {
+            assert_ne!(code, 0, "frame 8 at the default: {r}");
+            assert!(
+                err.contains("backward registration") && !composite.exists(),
+                "{err}"
+            );
+            continue;
+        }
         assert_eq!(code, 0, "{err}");
         let note = r["registration_note"].as_str().unwrap_or("");
         assert_eq!(r["registration"], "dense", "frame {k}: {note}");
