@@ -19,6 +19,7 @@ Needs numpy and opencv-python-headless (comparison tooling, not a runtime depend
 """
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -28,10 +29,18 @@ import numpy as np
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 TNO = os.path.join(ROOT, "..", "shared", "data", "ivf", "tno")
-# TNO 03's verified correction, infrared px -> visible px (src/eval/crossmodal.rs, TNO_TRUTH).
-R = np.array([[0.99817442, -0.01290945, 3.78657668], [0.00638953, 0.95383893, -2.24157649]])
 WALL = (380, 150, 600, 470)  # x0, y0, x1, y1: the right wall, infrared px
 HINT = {"first": "1.8", "second": "2.0"}
+
+
+def correction(pair):
+    """The pair's verified correction, infrared px -> visible px, as `TNO_TRUTH` in
+    src/eval/crossmodal.rs holds it (the rows the flights are rendered through)."""
+    text = open(os.path.join(ROOT, "src", "eval", "crossmodal.rs"), encoding="utf-8").read()
+    m = re.search(r'\("%s", \[([^\]]*)\], true\)' % pair, text)
+    if not m:
+        sys.exit(f"no verified correction for TNO {pair} in src/eval/crossmodal.rs")
+    return np.array([float(v) for v in m.group(1).split(",")]).reshape(3, 3)[:2]
 
 
 def spots(img, dark):
@@ -58,7 +67,7 @@ def main():
     irfuse, first, second = sys.argv[1:4]
     ir = cv2.imread(os.path.join(TNO, "ir", "03.png"), 0).astype(np.float32)
     vi = cv2.imread(os.path.join(TNO, "vi", "03.png"), 0).astype(np.float32)
-    viw = cv2.warpAffine(vi, R, (ir.shape[1], ir.shape[0]), flags=cv2.WARP_INVERSE_MAP)
+    viw = cv2.warpAffine(vi, correction("03"), (ir.shape[1], ir.shape[0]), flags=cv2.WARP_INVERSE_MAP)
     a, b = spots(ir, True), spots(viw, False)
     pairs = []
     for p in a:

@@ -429,15 +429,16 @@ pub fn centred_scaling(src: (usize, usize), dst: (usize, usize), s: f64) -> Homo
     )
 }
 
-/// What the optimum is judged against (`plausible.rs`): the hint's scale, the prior, and
-/// without a prior the centred scaling by an explicit hint.
-pub(crate) fn reference(
+/// The rig's plausible maps for this pair (`plausible.rs`), which refinements stay inside and
+/// the optimum is judged against: the hint's scale, the prior (`init`, validated), and without a
+/// prior the centred scaling by an explicit hint, within `opts.bounds`.
+pub(crate) fn region(
     src: &Gray8,
     dst: &Gray8,
     init: Option<Homography>,
     opts: &DenseOptions,
-) -> plausible::Reference {
-    plausible::Reference {
+) -> refine::Region {
+    let reference = plausible::Reference {
         scale: opts.scale_hint,
         prior: init,
         // Only an explicit hint says where the rig puts the frame (the centred start without
@@ -450,6 +451,11 @@ pub(crate) fn reference(
             )),
             _ => None,
         },
+    };
+    refine::Region {
+        reference,
+        bounds: opts.bounds,
+        src: (src.width, src.height),
     }
 }
 
@@ -578,13 +584,8 @@ pub(crate) fn register_one(
         }
     };
 
-    let reference = reference(src, dst, init, opts);
-    let region = refine::Region {
-        reference,
-        bounds: opts.bounds,
-        src: (src.width, src.height),
-    };
-    let region = opts.bounded.then_some(&region);
+    let rig = region(src, dst, init, opts);
+    let region = opts.bounded.then_some(&rig);
     let refine_level =
         |h: &Homography, side: usize| refine::refine_level(engine, src, dst, h, side, opts, region);
     let coarse_opts = DenseOptions {
@@ -732,7 +733,7 @@ pub(crate) fn register_one(
         overlap: fine.overlap,
         rival,
         small: confidence::small_frame(opts, finest),
-        implausible: plausible::implausible(&fine.homography, size, &reference, &opts.bounds),
+        implausible: plausible::implausible(&fine.homography, size, &rig.reference, &opts.bounds),
         agree,
         starts: coarse_done.len(),
         need_agree: opts.min_agree.min(coarse_done.len()),

@@ -14,7 +14,7 @@
 //! finer fields found another optimum), and the claim keeps the finest level's map.
 //!
 //! Measured: `docs/CROSSMODAL.md`, "Polish at the frame's resolution".
-use super::refine::{refine_level, Region};
+use super::refine::refine_level;
 use super::{plausible, DenseFailure, DenseOptions, DenseResult};
 use crate::backend::Backend;
 use crate::geometry::{ErrorUnit, Homography};
@@ -64,12 +64,7 @@ pub(crate) fn polish(
     let Some(&top) = sides.last() else {
         return Ok(());
     };
-    let reference = super::reference(src, dst, init.and_then(|h| h.normalized()), opts);
-    let region = Region {
-        reference,
-        bounds: opts.bounds,
-        src: size,
-    };
+    let region = super::region(src, dst, init.and_then(|h| h.normalized()), opts);
     let bounded = opts.bounded.then_some(&region);
     let polish_opts = DenseOptions {
         max_iterations: opts.max_iterations.min(POLISH_ITERATIONS),
